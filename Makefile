@@ -1,0 +1,46 @@
+# Thin front end over the granbench CLI. `make demo` and `make test` are the two
+# set-up commands of the README: both create .venv and install the package first.
+PYTHON ?= $(shell command -v python3.11 || command -v python3)
+VENV   ?= .venv
+BIN    := $(VENV)/bin
+GB     := $(BIN)/granbench
+JOBS   ?= 2
+
+.PHONY: install test test-all validation demo report paper bench status clean-venv
+
+$(BIN)/.installed: pyproject.toml
+	$(PYTHON) -m venv $(VENV)
+	$(BIN)/python -m pip install --upgrade pip >/dev/null
+	$(BIN)/python -m pip install -e ".[test,dist]"
+	touch $@
+
+install: $(BIN)/.installed
+
+# Default tier: unit + verification + regression (under 15 min on 2 cores).
+test: install
+	$(BIN)/python -m pytest -q
+
+# Full-size validation runs (opt-in, long).
+validation: install
+	$(BIN)/python -m pytest -q -m validation tests/validation
+
+# The main job: the small chute cases with both solvers, then their report.
+demo: install
+	$(GB) report chute_30:small chute_40:small --solver both -j $(JOBS) --out reports/
+
+report: install
+	$(GB) report chute_30:small chute_40:small impact_block:small --solver both -j $(JOBS) --out reports/
+
+# Full-size reconstructed cases of the paper (long: see README).
+paper: install
+	$(GB) report chute_30 chute_40 --solver both -j $(JOBS) --out reports/
+
+bench: install
+	$(GB) bench dem-bed --n 20000 --steps 400 --threads 2
+	$(GB) bench mpm-collapse --particles 40000 --dim 2 --threads 2
+
+status: install
+	$(GB) status
+
+clean-venv:
+	rm -rf $(VENV)

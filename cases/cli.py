@@ -1,0 +1,223 @@
+"""``granbench``: the command-line front end.
+
+    granbench cases                      list the library cases
+    granbench show CASE[:variant]        resolved case + derived quantities
+    granbench show --schema              every case key with unit and meaning
+    granbench run CASE… --solver dem|mpm|both [-j N] [--set k=v]
+    granbench status [CASE…]             done / stale / missing / failed targets
+    granbench clean CASE… [--solver …]   remove a target's outputs
+    granbench bench dem-bed|mpm-collapse …
+    granbench report CASE… [--out reports/]
+    granbench export RESULT.h5           XDMF beside the file for ParaView
+
+CASE is a library name (``granbench cases``) or a path to a TOML file, with an
+optional ``:variant``. Exit status: 0 success, 1 a run failed, 2 bad input.
+"""
+
+from __future__ import annotations
+
+import argparse
+import importlib
+import shutil
+import sys
+import textwrap
+
+from .loader import CaseError, library_names, list_variants, load_case
+
+
+def _fmt(v) -> str:
+    if isinstance(v, float):
+        return f"{v:.6g}"
+    if isinstance(v, tuple):
+        return "; ".join(v) if v else "—"
+    return "—" if v is None else str(v)
+
+
+def cmd_cases(a) -> int:
+    for n in library_names():
+        c = load_case(n)
+        vs = list_variants(n)
+        print(f"{n:<16} {c.description}" + (f"  [variants: {', '.join(vs)}]" if vs else ""))
+    return 0
+
+
+def _print_schema():
+    from .schema import schema_rows
+    print(f"{'key':<42} {'type':<8} {'unit':<7} {'required':<9} default / meaning")
+    for key, t, unit, req, default, doc in schema_rows():
+        d = "" if req else f"[{_fmt(default)}] "
+        print(f"{key:<42} {t:<8} {unit:<7} {'yes' if req else 'no':<9} {d}{doc}")
+
+
+def cmd_show(a) -> int:
+    if a.schema:
+        _print_schema()
+        return 0
+    if not a.case:
+        print("error: show needs CASE (or --schema)", file=sys.stderr)
+        return 2
+    import dataclasses
+
+    from .derived import summary
+    case = load_case(a.case, a.overrides)
+    print(f"case {case.label}  (hash {case.content_hash}, file {case.source})")
+    print(textwrap.fill(case.description, 100, initial_indent="  ", subsequent_indent="  "))
+    if case.overrides:
+        print(f"  overrides: {', '.join(case.overrides)}")
+    from .schema import BLOCKS
+    blocks = [(b, getattr(case, b)) for b in BLOCKS] + [(f"numerics.{b}", getattr(case.numerics, b))
+                                                          for b in ("dem", "mpm")]
+    for bname, block in blocks:
+        print(f"\n[{bname}]")
+        for f in dataclasses.fields(block):
+            unit = f.metadata.get("unit", "")
+            val = getattr(block, f.name)
+            print(f"  {f.name:<28} {_fmt(val):<24} {'' if unit == '1' else unit}")
+    print("\nderived quantities")
+    for k, (v, unit) in summary(case).items():
+        print(f"  {k:<42} {_fmt(v):<24} {'' if unit == '1' else unit}")
+    return 0
+
+
+def _targets(a, solvers):
+    from .runner import Target
+    kw = {"results_dir": a.results} if a.results else {}
+    return [Target(spec, s, tuple(a.overrides), **kw) for spec in a.case for s in solvers]
+
+
+def _solvers(name):
+    return ("dem", "mpm") if name == "both" else (name,)
+
+
+def cmd_run(a) -> int:
+    from .runner import run_targets
+    targets = _targets(a, _solvers(a.solver))
+    for t in targets:  # validate every case before anything runs
+        t.case
+    recs = run_targets(targets, jobs=a.jobs, force=a.force, timeout=a.timeout, quiet=a.quiet)
+    failed = [r for r in recs if r["status"] == "failed"]
+    for r in failed:
+        print(f"failed: {r['target']}: {r['why']}\n{textwrap.indent(r.get('log_tail', ''), '    | ')}",
+              file=sys.stderr)
+    return 1 if failed else 0
+
+
+def cmd_status(a) -> int:
+    specs = a.case or [f"{n}{':' + v if v else ''}" for n in library_names() for v in [None, *list_variants(n)]]
+    a.case = specs
+    for t in _targets(a, ("dem", "mpm")):
+        state, why = t.state()
+        print(f"{state:<8} {t.name:<40} {why}")
+    return 0
+
+
+def cmd_clean(a) -> int:
+    for t in _targets(a, _solvers(a.solver)):
+        removed = []
+        for p in (t.path, t.failure_path, t.log_path, t.path.with_suffix(".h5.tmp"),
+                  t.path.with_suffix(".incomplete.h5"), t.path.with_suffix(".xdmf")):
+            if p.exists():
+                p.unlink()
+                removed.append(p.name)
+        print(f"clean {t.name}: {', '.join(removed) if removed else 'nothing to remove'}")
+    return 0
+
+
+BENCHES = {"dem-bed": "benchmarks.dem_bed", "mpm-collapse": "benchmarks.mpm_collapse"}
+
+
+def cmd_bench(a, rest) -> int:
+    try:
+        mod = importlib.import_module(BENCHES[a.name])
+    except ModuleNotFoundError as e:
+        print(f"error: benchmark {a.name} is not available ({e})", file=sys.stderr)
+        return 2
+    return int(mod.main(rest) or 0)
+
+
+def _delegate(module: str, a, rest) -> int:
+    mod = importlib.import_module(module)
+    return int(mod.main(a, rest) or 0)
+
+
+def build_parser() -> argparse.ArgumentParser:
+    ap = argparse.ArgumentParser(prog="granbench", description=__doc__,
+                                 formatter_class=argparse.RawDescriptionHelpFormatter)
+    sub = ap.add_subparsers(dest="cmd", required=True, metavar="COMMAND")
+
+    sub.add_parser("cases", help="list the library cases")
+
+    p = sub.add_parser("show", help="print a resolved case and its derived quantities")
+    p.add_argument("case", nargs="?", help="library name or path to a .toml, optionally :variant")
+    p.add_argument("--set", action="append", default=[], dest="overrides", metavar="KEY=VALUE",
+                   help="override a key, e.g. geometry.inclination_deg=35 (validated like the file)")
+    p.add_argument("--schema", action="store_true", help="print every case key with type, unit and meaning")
+
+    def runlike(p, solver_default="both"):
+        p.add_argument("case", nargs="+", help="library name or path to a .toml, optionally :variant")
+        p.add_argument("--solver", choices=("dem", "mpm", "both"), default=solver_default)
+        p.add_argument("--set", action="append", default=[], dest="overrides", metavar="KEY=VALUE")
+        p.add_argument("--results", default=None, help="results folder (default: ./results or $GRANBENCH_RESULTS)")
+
+    p = sub.add_parser("run", help="run targets that are stale or missing")
+    runlike(p)
+    p.add_argument("-j", "--jobs", type=int, default=1, help="targets run in parallel (default 1)")
+    p.add_argument("--force", action="store_true", help="rerun even if up to date")
+    p.add_argument("--timeout", type=float, default=None, help="seconds before a worker is killed")
+    p.add_argument("-q", "--quiet", action="store_true", help="no progress lines")
+
+    p = sub.add_parser("status", help="list done / stale / missing / failed targets")
+    p.add_argument("case", nargs="*")
+    p.add_argument("--set", action="append", default=[], dest="overrides", metavar="KEY=VALUE")
+    p.add_argument("--results", default=None)
+
+    p = sub.add_parser("clean", help="remove a target's outputs")
+    runlike(p)
+
+    p = sub.add_parser("bench", help="performance benchmarks (particle-steps per second)", add_help=False)
+    p.add_argument("name", choices=sorted(BENCHES))
+
+    p = sub.add_parser("report", help="run missing targets and build the comparison report", add_help=False)
+    p = sub.add_parser("export", help="write an XDMF description for ParaView", add_help=False)
+    p = sub.add_parser("sweep", help="expand a parameter grid into targets and run them", add_help=False)
+    p = sub.add_parser("baseline", help="show or update regression baselines", add_help=False)
+    return ap
+
+
+DELEGATED = {"report": "compare.cli_report", "export": "compare.cli_export", "sweep": "cases.sweep",
+             "baseline": "cases.baseline"}
+
+
+def main(argv=None) -> int:
+    argv = list(sys.argv[1:] if argv is None else argv)
+    ap = build_parser()
+    if argv and argv[0] in ("bench", *DELEGATED):
+        a, rest = ap.parse_known_args(argv[:2] if argv[0] == "bench" else argv[:1])
+        rest = argv[2:] if argv[0] == "bench" else argv[1:]
+    else:
+        a, rest = ap.parse_args(argv), []
+    try:
+        if a.cmd == "bench":
+            return cmd_bench(a, rest)
+        if a.cmd in DELEGATED:
+            try:
+                mod = importlib.import_module(DELEGATED[a.cmd])
+            except ModuleNotFoundError:
+                print(f"error: '{a.cmd}' is not available in this build yet", file=sys.stderr)
+                return 2
+            return int(mod.main(rest) or 0)
+        return {"cases": cmd_cases, "show": cmd_show, "run": cmd_run, "status": cmd_status,
+                "clean": cmd_clean}[a.cmd](a)
+    except CaseError as e:
+        print(f"error: {e}", file=sys.stderr)
+        return 2
+    except BrokenPipeError:  # output piped into head & co.
+        sys.stderr.close()
+        return 0
+    except KeyboardInterrupt:
+        print("interrupted: finished results are kept; unfinished targets left no complete file", file=sys.stderr)
+        return 130
+
+
+if __name__ == "__main__":
+    sys.exit(main())

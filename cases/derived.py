@@ -1,0 +1,299 @@
+"""Derived quantities: pure functions of case values, SI units throughout.
+
+Each function states its formula and, where it is not textbook-obvious, its
+source. Both solvers and the compare module take these from here, so that a
+formula exists once.
+"""
+
+from __future__ import annotations
+
+import math
+
+G = 9.81
+"""Gravitational acceleration, m/s² (the value used by both solvers)."""
+
+
+# --------------------------------------------------------------------- masses
+def bulk_density(grain_density: float, porosity: float) -> float:
+    """Bulk density ρ = ρs (1 − n), kg/m³."""
+    return grain_density * (1.0 - porosity)
+
+
+def sphere_mass(diameter: float, grain_density: float) -> float:
+    """Mass of a solid sphere m = ρs π d³ / 6, kg."""
+    return grain_density * math.pi * diameter ** 3 / 6.0
+
+
+def mean_cubed_diameter(d_min: float, d_max: float, distribution: str) -> float:
+    """⟨d³⟩ over the grain-size distribution, m³.
+
+    ``uniform_number``: d uniform in [a, b] by number: ⟨d³⟩ = (b⁴ − a⁴) / (4 (b − a)).
+    ``uniform_volume``: each size class carries equal volume, i.e. number density
+    ∝ d⁻³: ⟨d³⟩ = (b − a) / ((a⁻² − b⁻²) / 2).
+    """
+    a, b = d_min, d_max
+    if b == a:
+        return a ** 3
+    if distribution == "uniform_number":
+        return (b ** 4 - a ** 4) / (4.0 * (b - a))
+    if distribution == "uniform_volume":
+        return (b - a) / ((a ** -2 - b ** -2) / 2.0)
+    raise ValueError(f"unknown size distribution {distribution!r}")
+
+
+def particle_mass_range(d_min: float, d_max: float, grain_density: float) -> tuple[float, float]:
+    """(m_min, m_max), kg, of the spheres in [d_min, d_max]."""
+    return sphere_mass(d_min, grain_density), sphere_mass(d_max, grain_density)
+
+
+def estimated_particle_count(volume: float, porosity: float, d_min: float, d_max: float,
+                             distribution: str) -> int:
+    """Number of spheres whose solid volume is (1 − n) V: N = (1 − n) V / (π ⟨d³⟩ / 6)."""
+    return int(round((1.0 - porosity) * volume / (math.pi / 6.0 * mean_cubed_diameter(d_min, d_max, distribution))))
+
+
+def effective_mass(m1: float, m2: float = math.inf) -> float:
+    """Reduced mass m1 m2 / (m1 + m2), kg; a wall has m2 = ∞ so m_eff = m1."""
+    if math.isinf(m2):
+        return m1
+    return m1 * m2 / (m1 + m2)
+
+
+# ---------------------------------------------------------- spring-dashpot
+def dashpot_coefficient(beta: float, m_eff: float, k: float) -> float:
+    """Viscous coefficient c = 2 β √(m_eff k), N·s/m (β: damping ratio)."""
+    return 2.0 * beta * math.sqrt(m_eff * k)
+
+
+def _omegas(k: float, m_eff: float, beta: float) -> tuple[float, float]:
+    w0 = math.sqrt(k / m_eff)
+    return w0, w0 * math.sqrt(1.0 - beta * beta)
+
+
+def contact_duration(k: float, m_eff: float, beta: float) -> float:
+    """Damped contact duration until the overlap vanishes, s.
+
+    t_c = π / √(k/m_eff − (c/2m_eff)²) = π / (ω0 √(1 − β²)) for c = 2β√(m_eff k).
+    """
+    return math.pi / _omegas(k, m_eff, beta)[1]
+
+
+def _clamped_phase(beta: float) -> float:
+    """ω_d · t_end when the normal force is clamped at zero.
+
+    With δ(t) = (v0/ω_d) e^(−βω0 t) sin(ω_d t), the force k δ + c δ̇ = −m δ̈
+    returns to zero where (a² − ω_d²) sin(ω_d t) = 2 a ω_d cos(ω_d t), a = βω0;
+    in units of ω0: φ = atan2(2β√(1−β²), 2β² − 1) ∈ (π/2, π].
+    """
+    return math.atan2(2.0 * beta * math.sqrt(1.0 - beta * beta), 2.0 * beta * beta - 1.0)
+
+
+def contact_duration_clamped(k: float, m_eff: float, beta: float) -> float:
+    """Contact duration when the contact ends as the (clamped) force reaches zero, s: φ/ω_d."""
+    return _clamped_phase(beta) / _omegas(k, m_eff, beta)[1]
+
+
+def restitution_overlap(beta: float) -> float:
+    """Normal restitution if the contact lasts until the overlap vanishes.
+
+    e = exp(−π β / √(1 − β²)) (β = 0.3 → 0.372).
+    """
+    return math.exp(-math.pi * beta / math.sqrt(1.0 - beta * beta))
+
+
+def restitution_clamped(beta: float) -> float:
+    """Normal restitution with the force clamped at zero (contact ends when F = 0).
+
+    The separation speed is |δ̇(t_end)|: e = e^(−aφ/ω_d) |cos φ − (a/ω_d) sin φ|
+    with a/ω_d = β/√(1−β²), φ from :func:`_clamped_phase`. β = 0.3 → 0.4503.
+    This is what the DEM solver implements (no tensile contact force).
+    """
+    if beta == 0.0:
+        return 1.0
+    s = math.sqrt(1.0 - beta * beta)
+    phi = _clamped_phase(beta)
+    r = beta / s
+    return math.exp(-r * phi) * abs(math.cos(phi) - r * math.sin(phi))
+
+
+def damping_ratio_from_restitution(e: float, clamped: bool = False) -> float:
+    """Inverse of the restitution functions: β such that e(β) = e.
+
+    Overlap convention: β = −ln e / √(π² + ln² e) (closed form). Clamped
+    convention: bisection on the monotone :func:`restitution_clamped`.
+    """
+    if not 0.0 < e <= 1.0:
+        raise ValueError(f"restitution must lie in (0, 1], got {e}")
+    if e == 1.0:
+        return 0.0
+    if not clamped:
+        le = math.log(e)
+        return -le / math.sqrt(math.pi ** 2 + le * le)
+    lo, hi = 0.0, 1.0 - 1e-12
+    for _ in range(200):
+        mid = 0.5 * (lo + hi)
+        if restitution_clamped(mid) > e:
+            lo = mid
+        else:
+            hi = mid
+    return 0.5 * (lo + hi)
+
+
+def dem_critical_dt(k: float, m_eff: float, beta: float) -> float:
+    """Stability bound of the explicit (velocity-Verlet) step for a damped spring, s.
+
+    Δt_crit = (2/ω0) (√(1 + β²) − β), ω0 = √(k/m_eff) (e.g. O'Sullivan & Bray
+    2004; Tu & Andrade 2008). Use the smallest effective mass present.
+    """
+    return 2.0 / math.sqrt(k / m_eff) * (math.sqrt(1.0 + beta * beta) - beta)
+
+
+def dem_time_step(material, contact, dt_safety: float, dt_explicit: float | None = None):
+    """DEM time step and the constraint that set it.
+
+    Candidates: the damped contact durations t_c of the smallest particle
+    against the smallest particle (m_eff = m_min/2) and against a wall
+    (m_eff = m_min), normal (k_n) and tangential with rotation (k_s acting on
+    m_eff·2/7 for solid spheres); dt = dt_safety · min t_c. The explicit step
+    must also stay below :func:`dem_critical_dt` for the stiffest pair.
+    Returns (dt, reason, bound) with ``bound`` the stability limit; raises
+    ValueError if the configured dt exceeds it.
+    """
+    m_min, _ = particle_mass_range(material.d_min_m, material.d_max_m, material.grain_density_kg_m3)
+    beta = contact.damping_ratio
+    cands = {
+        "particle-particle normal": (contact.kn_N_m, m_min / 2.0),
+        "particle-wall normal": (contact.kn_N_m, m_min),
+        "particle-particle tangential": (contact.ks_N_m, m_min / 2.0 * 2.0 / 7.0),
+    }
+    tcs = {name: contact_duration(k, m, beta) for name, (k, m) in cands.items()}
+    which = min(tcs, key=tcs.get)
+    bound = min(dem_critical_dt(k, m, beta) for k, m in cands.values())
+    if dt_explicit is not None:
+        dt, reason = dt_explicit, "explicit numerics.dem.dt_s"
+    else:
+        dt = dt_safety * tcs[which]
+        reason = f"dt_safety {dt_safety:g} × t_c({which}) = {tcs[which]:.4g} s"
+    if dt > bound:
+        raise ValueError(f"DEM dt {dt:.4g} s exceeds the stability bound {bound:.4g} s "
+                         f"(2/ω0·(√(1+β²)−β) for the smallest mass)")
+    return dt, reason, bound
+
+
+# ------------------------------------------------------------------ continuum
+def bulk_modulus(E: float, nu: float) -> float:
+    """K = E / (3 (1 − 2ν)), Pa."""
+    return E / (3.0 * (1.0 - 2.0 * nu))
+
+
+def shear_modulus(E: float, nu: float) -> float:
+    """G = E / (2 (1 + ν)), Pa."""
+    return E / (2.0 * (1.0 + nu))
+
+
+def constrained_modulus(E: float, nu: float) -> float:
+    """P-wave (oedometric) modulus M = K + 4G/3 = E (1 − ν) / ((1 + ν)(1 − 2ν)), Pa."""
+    return E * (1.0 - nu) / ((1.0 + nu) * (1.0 - 2.0 * nu))
+
+
+def p_wave_speed(M: float, rho: float) -> float:
+    """c_p = √(M / ρ), m/s."""
+    return math.sqrt(M / rho)
+
+
+def mpm_cfl_dt(dx: float, c_p: float, v_max: float, cfl: float) -> float:
+    """Explicit MPM step Δt = cfl · dx / (c_p + |v|max), s."""
+    return cfl * dx / (c_p + v_max)
+
+
+def k0_jaky(phi_rad: float) -> float:
+    """At-rest earth-pressure coefficient K0 = 1 − sin φ (Jáky 1944)."""
+    return 1.0 - math.sin(phi_rad)
+
+
+def k0_elastic(nu: float) -> float:
+    """Laterally confined elastic column: σh/σv = ν / (1 − ν)."""
+    return nu / (1.0 - nu)
+
+
+def rankine_ka(phi_rad: float) -> float:
+    """Active Rankine coefficient Ka = (1 − sin φ) / (1 + sin φ)."""
+    s = math.sin(phi_rad)
+    return (1.0 - s) / (1.0 + s)
+
+
+def rankine_kp(phi_rad: float) -> float:
+    """Passive Rankine coefficient Kp = (1 + sin φ) / (1 − sin φ)."""
+    return 1.0 / rankine_ka(phi_rad)
+
+
+def mc_triaxial_stress_ratio(phi_rad: float) -> float:
+    """Mohr-Coulomb q/p at failure in triaxial compression: 6 sin φ / (3 − sin φ)."""
+    s = math.sin(phi_rad)
+    return 6.0 * s / (3.0 - s)
+
+
+# ------------------------------------------------------------------ incline
+def sliding_acceleration(theta_rad: float, mu: float, g: float = G) -> float:
+    """Block sliding down an incline: a = g (sin θ − μ cos θ), 0 if it stays put, m/s²."""
+    return max(0.0, g * (math.sin(theta_rad) - mu * math.cos(theta_rad)))
+
+
+def rolling_acceleration(theta_rad: float, mu: float, g: float = G) -> float:
+    """Solid sphere on an incline, m/s².
+
+    Rolls without slip, a = (5/7) g sin θ, while μ ≥ (2/7) tan θ; otherwise it
+    slides with kinetic friction, a = g (sin θ − μ cos θ).
+    """
+    if mu >= 2.0 / 7.0 * math.tan(theta_rad):
+        return 5.0 / 7.0 * g * math.sin(theta_rad)
+    return g * (math.sin(theta_rad) - mu * math.cos(theta_rad))
+
+
+def slip_time_on_flat(v0: float, mu: float, g: float = G) -> float:
+    """Sphere launched sliding without spin on a flat plane: slip ends at t = 2 v0 / (7 μ g), s."""
+    return 2.0 * v0 / (7.0 * mu * g)
+
+
+# ------------------------------------------------------------------ summary
+def summary(case) -> dict:
+    """Derived quantities of a case for ``granbench show``: name → (value, unit)."""
+    g, m, c, k = case.geometry, case.material, case.contact, case.continuum
+    rho = m.bulk_density_kg_m3
+    d50m = sphere_mass(m.d50_m, m.grain_density_kg_m3)
+    mmin, mmax = particle_mass_range(m.d_min_m, m.d_max_m, m.grain_density_kg_m3)
+    out = {
+        "bulk density ρs(1−n)": (rho, "kg/m³"),
+        "sample volume": (g.sample_volume_m3, "m³"),
+        "sample mass": (rho * g.sample_volume_m3, "kg"),
+        "particle mass range": (f"{mmin:.4g} – {mmax:.4g}", "kg"),
+        "estimated DEM particle count": (estimated_particle_count(
+            g.sample_volume_m3, m.porosity, m.d_min_m, m.d_max_m, m.size_distribution), "1"),
+        "restitution (force clamped at 0, used)": (restitution_clamped(c.damping_ratio), "1"),
+        "restitution (until overlap vanishes)": (restitution_overlap(c.damping_ratio), "1"),
+        "t_c particle-particle, d50": (contact_duration(c.kn_N_m, d50m / 2, c.damping_ratio), "s"),
+        "t_c particle-wall, d50": (contact_duration(c.kn_N_m, d50m, c.damping_ratio), "s"),
+    }
+    try:
+        dt, reason, bound = dem_time_step(m, c, case.numerics.dem.dt_safety, case.numerics.dem.dt_s)
+        out["DEM dt"] = (dt, "s")
+        out["DEM dt set by"] = (reason, "")
+        out["DEM stability bound"] = (bound, "s")
+    except ValueError as e:  # shown, not hidden: show is a diagnostic
+        out["DEM dt"] = (f"ERROR: {e}", "")
+    M = constrained_modulus(k.youngs_modulus_Pa, k.poisson_ratio)
+    cp = p_wave_speed(M, rho)
+    dx = case.numerics.mpm.cell_size_m
+    out.update({
+        "MPM K, G": (f"{bulk_modulus(k.youngs_modulus_Pa, k.poisson_ratio):.4g}, "
+                     f"{shear_modulus(k.youngs_modulus_Pa, k.poisson_ratio):.4g}", "Pa"),
+        "MPM M (constrained)": (M, "Pa"),
+        "MPM wave speed c_p": (cp, "m/s"),
+        "MPM CFL dt at rest": (mpm_cfl_dt(dx, cp, 0.0, case.numerics.mpm.cfl), "s"),
+        "K0 = 1 − sin φ": (k0_jaky(k.friction_angle_rad), "1"),
+        "Rankine Ka, Kp": (f"{rankine_ka(k.friction_angle_rad):.4g}, {rankine_kp(k.friction_angle_rad):.4g}", "1"),
+        "sliding acceleration g(sinθ − μb cosθ)": (sliding_acceleration(g.inclination_rad, m.friction_base), "m/s²"),
+    })
+    if g.retaining_wall:
+        out["gate-to-wall travel"] = (g.travel_m, "m")
+    return out

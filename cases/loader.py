@@ -1,0 +1,288 @@
+"""Read a case TOML file into a validated :class:`cases.schema.Case`.
+
+Resolution order: the file's base tables → the named variant's tables
+(``[variants.NAME.block]``, deep-merged) → programmatic overrides
+(``block.key=value`` strings, the CLI's ``--set``). Validation runs once on the
+result, so an override gets exactly the same checks as the file.
+
+Every problem raises :class:`CaseError` naming the file, the key, the value and
+the rule broken. Nothing the physics depends on is defaulted: only the numerics
+blocks and a few explicitly optional keys (documented in the schema) have
+defaults.
+"""
+
+from __future__ import annotations
+
+import copy
+import dataclasses
+import difflib
+import math
+import re
+import tomllib
+from pathlib import Path
+from typing import Any, Iterable
+
+from .schema import BLOCKS, NUMERICS_BLOCKS, Case, Numerics
+
+LIBRARY = Path(__file__).resolve().parent / "library"
+TOP_KEYS = {"name", "description", "variants", "numerics", *BLOCKS}
+
+
+class CaseError(ValueError):
+    """A case file (or override) broke a rule. Attributes name what and where."""
+
+    def __init__(self, file, key: str | None, value: Any, rule: str):
+        self.file, self.key, self.value, self.rule = str(file), key, value, rule
+        where = f"{self.file}" + (f": key '{key}'" if key else "")
+        val = "" if value is _NOVALUE else f" = {value!r}"
+        super().__init__(f"{where}{val}: {rule}")
+
+
+_NOVALUE = object()
+
+
+# ----------------------------------------------------------------- locating
+def resolve_path(spec: str) -> tuple[Path, str | None]:
+    """Split ``NAME[:variant]`` or ``path.toml[:variant]`` into (file, variant)."""
+    variant = None
+    m = re.match(r"^(.*?\.toml|[^:]+):([A-Za-z0-9_\-]+)$", spec)
+    if m:
+        spec, variant = m.group(1), m.group(2)
+    p = Path(spec)
+    if p.suffix == ".toml" or "/" in spec or p.exists():
+        if not p.exists():
+            raise CaseError(spec, None, _NOVALUE, "no such case file")
+        return p.resolve(), variant
+    lib = LIBRARY / f"{spec}.toml"
+    if not lib.exists():
+        names = library_names()
+        hint = difflib.get_close_matches(spec, names, n=1)
+        raise CaseError(spec, None, _NOVALUE, "not a library case or a file"
+                        + (f"; did you mean '{hint[0]}'?" if hint else f"; library cases: {', '.join(names)}"))
+    return lib, variant
+
+
+def library_names() -> list[str]:
+    return sorted(p.stem for p in LIBRARY.glob("*.toml"))
+
+
+def read_toml(path: Path) -> dict:
+    try:
+        with open(path, "rb") as f:
+            return tomllib.load(f)
+    except tomllib.TOMLDecodeError as e:  # message carries "(at line N, column M)"
+        raise CaseError(path, None, _NOVALUE, f"malformed TOML: {e}") from None
+
+
+# ----------------------------------------------------------------- merging
+def _deep_merge(base: dict, over: dict) -> dict:
+    out = copy.deepcopy(base)
+    for k, v in over.items():
+        if isinstance(v, dict) and isinstance(out.get(k), dict):
+            out[k] = _deep_merge(out[k], v)
+        else:
+            out[k] = copy.deepcopy(v)
+    return out
+
+
+def parse_override(text: str, file) -> tuple[list[str], Any]:
+    """``"geometry.inclination_deg=35"`` → (["geometry", "inclination_deg"], 35)."""
+    if "=" not in text:
+        raise CaseError(file, text, _NOVALUE, "an override must read block.key=value")
+    key, raw = text.split("=", 1)
+    key, raw = key.strip(), raw.strip()
+    try:
+        value = tomllib.loads(f"v = {raw}")["v"]
+    except tomllib.TOMLDecodeError:
+        value = raw  # a bare word such as release=velocity is a string
+    return key.split("."), value
+
+
+def apply_overrides(raw: dict, overrides: Iterable[str], file) -> dict:
+    out = copy.deepcopy(raw)
+    for text in overrides:
+        path, value = parse_override(text, file)
+        node = out
+        for p in path[:-1]:
+            node = node.setdefault(p, {})
+            if not isinstance(node, dict):
+                raise CaseError(file, ".".join(path), value, f"'{p}' is not a table")
+        node[path[-1]] = value
+    return out
+
+
+# --------------------------------------------------------------- validation
+def _suggest(key: str, allowed: Iterable[str]) -> str:
+    allowed = list(allowed)
+    hit = [a for a in allowed if a.startswith(key) or key.startswith(a)]
+    hit = hit or difflib.get_close_matches(key, allowed, n=1, cutoff=0.6)
+    return f"; did you mean '{hit[0]}'?" if hit else f"; allowed keys: {', '.join(sorted(allowed))}"
+
+
+def _check_type(file, key, value, tname: str):
+    optional = tname.startswith("Optional[")
+    base = tname[len("Optional["):-1] if optional else tname
+    if isinstance(value, dict):
+        raise CaseError(file, key, value, f"expected a {base}, got a table")
+    if base == "float":
+        if isinstance(value, bool) or not isinstance(value, (int, float)):
+            raise CaseError(file, key, value, "expected a number")
+        value = float(value)
+        if not math.isfinite(value):
+            raise CaseError(file, key, value, "must be finite (NaN and inf are not allowed)")
+        return value
+    if base == "int":
+        if isinstance(value, bool) or not isinstance(value, int):
+            raise CaseError(file, key, value, "expected an integer")
+        return value
+    if base == "bool":
+        if not isinstance(value, bool):
+            raise CaseError(file, key, value, "expected true or false")
+        return value
+    if base == "str":
+        if not isinstance(value, str):
+            raise CaseError(file, key, value, "expected a string")
+        return value
+    if base == "tuple":
+        if not isinstance(value, list) or not all(isinstance(v, str) for v in value):
+            raise CaseError(file, key, value, "expected a list of strings")
+        return tuple(value)
+    raise AssertionError(f"schema type {tname} not handled")
+
+
+def _check_range(file, key, value, md):
+    if value is None:
+        return
+    if md.get("choices") is not None and value not in md["choices"]:
+        raise CaseError(file, key, value, f"must be one of {', '.join(map(repr, md['choices']))}")
+    for bound, op, word in (("gt", lambda v, b: v > b, ">"), ("ge", lambda v, b: v >= b, "≥"),
+                            ("lt", lambda v, b: v < b, "<"), ("le", lambda v, b: v <= b, "≤")):
+        b = md.get(bound)
+        if b is not None and not op(value, b):
+            raise CaseError(file, key, value, f"must be {word} {b} ({md['unit']})")
+
+
+def _build_block(file, prefix: str, cls, table: Any):
+    if not isinstance(table, dict):
+        raise CaseError(file, prefix, table, "expected a table")
+    fields = {f.name: f for f in dataclasses.fields(cls)}
+    for k in table:
+        if k not in fields:
+            raise CaseError(file, f"{prefix}.{k}", table[k], "unknown key" + _suggest(k, fields))
+    kwargs = {}
+    for name, f in fields.items():
+        key = f"{prefix}.{name}"
+        required = f.default is dataclasses.MISSING and f.default_factory is dataclasses.MISSING
+        if name not in table:
+            if required:
+                raise CaseError(file, key, _NOVALUE, f"missing required key ({f.metadata['doc']}, "
+                                                     f"{f.metadata['unit']})")
+            continue
+        v = _check_type(file, key, table[name], str(f.type))
+        _check_range(file, key, v, f.metadata)
+        kwargs[name] = v
+    # required_if: an optional key that another key's value makes necessary
+    for name, f in fields.items():
+        rule = f.metadata.get("required_if")
+        if rule and table.get(rule[0], None) == rule[1] and name not in table:
+            raise CaseError(file, f"{prefix}.{name}", _NOVALUE,
+                            f"required when {prefix}.{rule[0]} = {rule[1]!r} ({f.metadata['doc']})")
+    return cls(**kwargs)
+
+
+def _cross_checks(file, c: Case):
+    g, m, n = c.geometry, c.material, c.numerics
+    if m.d_min_m > m.d_max_m:
+        raise CaseError(file, "material.d_min_m", m.d_min_m, f"must not exceed material.d_max_m = {m.d_max_m}")
+    if not (m.d_min_m <= m.d50_m <= m.d_max_m):
+        raise CaseError(file, "material.d50_m", m.d50_m, f"must lie in [d_min_m, d_max_m] = [{m.d_min_m}, {m.d_max_m}]")
+    if g.gate_x_m >= g.chute_length_m:
+        raise CaseError(file, "geometry.gate_x_m", g.gate_x_m,
+                        f"the sample box must fit in the chute (gate_x < chute_length_m = {g.chute_length_m})")
+    smallest = min(g.gate_x_m, g.chute_width_m, g.sample_height_m)
+    if m.d_max_m >= smallest:
+        raise CaseError(file, "material.d_max_m", m.d_max_m,
+                        f"a grain must fit in the sample box (smallest box side {smallest} m)")
+    if g.retaining_wall:
+        if g.wall_x_m <= g.gate_x_m:
+            raise CaseError(file, "geometry.wall_x_m", g.wall_x_m,
+                            f"the retaining wall must stand downstream of the gate (gate_x_m = {g.gate_x_m})")
+        if g.wall_x_m > g.chute_length_m:
+            raise CaseError(file, "geometry.wall_x_m", g.wall_x_m,
+                            f"the retaining wall must stand on the chute (chute_length_m = {g.chute_length_m})")
+    else:
+        for k in ("wall_x_m", "wall_height_m"):
+            if getattr(g, k) is not None:
+                raise CaseError(file, f"geometry.{k}", getattr(g, k), "given, but geometry.retaining_wall = false")
+    if c.continuum.dilatancy_angle_deg > c.continuum.friction_angle_deg:
+        raise CaseError(file, "continuum.dilatancy_angle_deg", c.continuum.dilatancy_angle_deg,
+                        f"must not exceed continuum.friction_angle_deg = {c.continuum.friction_angle_deg}")
+    if c.preparation.release == "velocity" and c.preparation.initial_velocity_m_s <= 0:
+        raise CaseError(file, "preparation.initial_velocity_m_s", c.preparation.initial_velocity_m_s,
+                        "must be > 0 when preparation.release = 'velocity'")
+    for k in ("timeseries_interval_s", "snapshot_interval_s"):
+        v = getattr(c.output, k)
+        if v > c.run.end_time_s:
+            raise CaseError(file, f"output.{k}", v, f"must not exceed run.end_time_s = {c.run.end_time_s}")
+    if n.mpm.cell_size_m > 0.5 * min(g.gate_x_m, g.sample_height_m):
+        raise CaseError(file, "numerics.mpm.cell_size_m", n.mpm.cell_size_m,
+                        "the sample must span at least two cells in x and z")
+    if n.mpm.slice_width_m is not None and n.mpm.slice_width_m > g.chute_width_m:
+        raise CaseError(file, "numerics.mpm.slice_width_m", n.mpm.slice_width_m,
+                        f"must not exceed geometry.chute_width_m = {g.chute_width_m}")
+
+
+def build_case(raw: dict, file, variant: str | None = None, overrides: tuple = ()) -> Case:
+    """Validate a resolved dict (after variant merge and overrides) into a Case."""
+    for k in raw:
+        if k not in TOP_KEYS:
+            raise CaseError(file, k, raw[k], "unknown top-level key" + _suggest(k, TOP_KEYS))
+    for k in ("name", "description"):
+        if not isinstance(raw.get(k), str):
+            raise CaseError(file, k, raw.get(k, _NOVALUE), "required string")
+    blocks = {}
+    for b, cls in BLOCKS.items():
+        if b not in raw:
+            raise CaseError(file, b, _NOVALUE, f"missing required table [{b}]")
+        blocks[b] = _build_block(file, b, cls, raw[b])
+    num = raw.get("numerics", {})
+    if not isinstance(num, dict):
+        raise CaseError(file, "numerics", num, "expected a table")
+    for k in num:
+        if k not in NUMERICS_BLOCKS:
+            raise CaseError(file, f"numerics.{k}", num[k], "unknown numerics block" + _suggest(k, NUMERICS_BLOCKS))
+    numerics = Numerics(**{b: _build_block(file, f"numerics.{b}", cls, num.get(b, {}))
+                           for b, cls in NUMERICS_BLOCKS.items()})
+    case = Case(name=raw["name"], description=raw["description"], numerics=numerics,
+                variant=variant, source=str(file), overrides=tuple(overrides), **blocks)
+    _cross_checks(file, case)
+    return case
+
+
+def load_case(spec: str, overrides: Iterable[str] = ()) -> Case:
+    """Load ``NAME[:variant]`` (library) or ``path.toml[:variant]`` with overrides."""
+    path, variant = resolve_path(spec)
+    raw = read_toml(path)
+    variants = raw.pop("variants", {})
+    if not isinstance(variants, dict):
+        raise CaseError(path, "variants", variants, "expected a table of named variants")
+    if variant is not None:
+        if variant not in variants:
+            raise CaseError(path, f"variants.{variant}", _NOVALUE, "no such variant"
+                            + (_suggest(variant, variants) if variants else "; the file defines none"))
+        raw = _deep_merge(raw, variants[variant])
+    overrides = tuple(overrides)
+    raw = apply_overrides(raw, overrides, path)
+    try:
+        return build_case(raw, path, variant, overrides)
+    except CaseError as e:
+        hit = [o for o in overrides if e.key and o.split("=", 1)[0].strip() == e.key]
+        if hit or variant:
+            origin = f"{path} (override --set {hit[-1]})" if hit else f"{path} [variant {variant}]"
+            raise CaseError(origin, e.key, e.value, e.rule) from None
+        raise
+
+
+def list_variants(spec: str) -> list[str]:
+    path, _ = resolve_path(spec)
+    return sorted(read_toml(path).get("variants", {}))

@@ -1,0 +1,393 @@
+"""The result file: one HDF5 file per solver run (DESIGN.md §4).
+
+Names, units and the schema version are defined here once; both solvers write
+through :class:`ResultWriter` and compare reads through :func:`read_result`.
+
+Layout::
+
+    /                      attrs: schema_version, case_name, case_variant, case_hash,
+                           solver, solver_version, git_commit, start_time, end_time,
+                           wall_seconds, dt_s, dt_reason, steps, completed, failure,
+                           channel_width_m
+    /provenance            attrs: case_json (canonical case), numerics_json, extra_json
+    /timeseries/<column>   one row per output interval (see TIMESERIES)
+    /snapshots/<k>         attrs: time_s; datasets per point (see SNAPSHOT_FIELDS)
+
+Wall forces are the force exerted BY the grains ON each wall, in N, in the
+chute frame. The writer stores the vector and derives, with the wall's outward
+normal n (from the grains into the wall) and tangent t of :data:`WALL_FRAME`,
+the normal component F·n (compression positive) and the tangential one F·t.
+
+A file is written as ``NAME.h5.tmp`` and renamed to ``NAME.h5`` on a completed
+close; a failed run is renamed to ``NAME.incomplete.h5`` with ``completed =
+False`` and the failure message; a killed run leaves only the ``.tmp`` file.
+"""
+
+from __future__ import annotations
+
+import datetime as _dt
+import json
+import os
+import subprocess
+import time
+from dataclasses import dataclass, field
+from pathlib import Path
+from typing import Any
+
+import h5py
+import numpy as np
+
+SCHEMA_VERSION = "1.0"
+SUPPORTED_VERSIONS = ("1.0",)
+
+G_PROVENANCE = "provenance"
+G_TIMESERIES = "timeseries"
+G_SNAPSHOTS = "snapshots"
+
+WALLS = ("base", "lateral_left", "lateral_right", "retaining")
+# wall → (outward normal: from the grains into the wall, tangent for the tangential component)
+WALL_FRAME = {
+    "base": ((0.0, 0.0, -1.0), (1.0, 0.0, 0.0)),          # tangential > 0: drag down the chute
+    "lateral_left": ((0.0, -1.0, 0.0), (1.0, 0.0, 0.0)),  # wall at y = −W/2
+    "lateral_right": ((0.0, 1.0, 0.0), (1.0, 0.0, 0.0)),  # wall at y = +W/2
+    "retaining": ((1.0, 0.0, 0.0), (0.0, 0.0, 1.0)),      # tangential > 0: drag up the wall
+}
+
+# column → (unit, doc, trailing shape or None for scalar, required)
+TIMESERIES: dict[str, tuple[str, str, Any, bool]] = {
+    "time_s": ("s", "end of the output interval, time since release", None, True),
+    "kinetic_energy_J": ("J", "translational kinetic energy", None, True),
+    "kinetic_energy_rot_J": ("J", "rotational kinetic energy (DEM)", None, False),
+    "front_x_m": ("m", "largest x of any grain/point (flow front)", None, True),
+    "mass_lost_kg": ("kg", "cumulative mass removed after leaving the domain", None, True),
+    "wall_pressure_Pa": ("Pa", "normal pressure on the retaining wall per height bin, interval mean", "bins", False),
+    "max_overlap_ratio": ("1", "largest overlap / smaller diameter over the interval (DEM)", None, False),
+    "neighbour_rebuilds": ("1", "cumulative neighbour-list rebuilds (DEM)", None, False),
+    "contacts": ("1", "number of active contacts at the end of the interval (DEM)", None, False),
+    "max_cfl": ("1", "largest dt·(c_p + |v|)/dx over the interval (MPM)", None, False),
+}
+for _w in WALLS:
+    TIMESERIES[f"force_{_w}_N"] = ("N", f"force by the grains on the {_w} wall, vector, interval mean", 3, True)
+DERIVED_TIMESERIES = {}
+for _w in WALLS:
+    DERIVED_TIMESERIES[f"force_{_w}_normal_N"] = ("N", f"normal force on the {_w} wall (compression > 0)")
+    DERIVED_TIMESERIES[f"force_{_w}_tangential_N"] = ("N", f"tangential force on the {_w} wall along t")
+
+# snapshot field → (unit, doc, trailing shape, required)
+SNAPSHOT_FIELDS: dict[str, tuple[str, str, tuple, bool]] = {
+    "position_m": ("m", "point position in the chute frame", (3,), True),
+    "velocity_m_s": ("m/s", "point velocity", (3,), True),
+    "mass_kg": ("kg", "point mass", (), True),
+    "volume_m3": ("m³", "point volume (DEM: sphere solid volume; MPM: current material volume)", (), True),
+    "radius_m": ("m", "sphere radius (DEM)", (), False),
+    "angular_velocity_rad_s": ("rad/s", "angular velocity (DEM)", (3,), False),
+    "stress_Pa": ("Pa", "Cauchy stress, tension positive (MPM)", (3, 3), False),
+    "id": ("1", "stable point identifier", (), False),
+}
+
+_CHUNK_ROWS = 256
+
+
+class ResultFormatError(ValueError):
+    """A file is not a granbench result of a supported schema version."""
+
+
+class IncompleteResultError(ResultFormatError):
+    """A result file whose run did not complete (read it with allow_incomplete=True)."""
+
+
+def git_commit(repo: Path | None = None) -> str:
+    """HEAD of the repository holding this package, '+dirty' if modified, else 'unknown'."""
+    repo = repo or Path(__file__).resolve().parents[1]
+    try:
+        head = subprocess.run(["git", "rev-parse", "HEAD"], cwd=repo, capture_output=True,
+                              text=True, timeout=10).stdout.strip()
+        if not head:
+            return "unknown"
+        dirty = subprocess.run(["git", "status", "--porcelain", "--untracked-files=no"], cwd=repo,
+                               capture_output=True, text=True, timeout=10).stdout.strip()
+        return head + ("+dirty" if dirty else "")
+    except (OSError, subprocess.SubprocessError):
+        return "unknown"
+
+
+def final_path(path: Path | str) -> Path:
+    p = Path(path)
+    return p if p.suffix == ".h5" else p.with_suffix(".h5")
+
+
+def tmp_path(path: Path | str) -> Path:
+    return final_path(path).with_suffix(".h5.tmp")
+
+
+def incomplete_path(path: Path | str) -> Path:
+    return final_path(path).with_suffix(".incomplete.h5")
+
+
+def _now() -> str:
+    return _dt.datetime.now(_dt.timezone.utc).isoformat(timespec="seconds")
+
+
+class ResultWriter:
+    """Write one run's result file; use as a context manager.
+
+    Parameters: ``path`` (final ``.h5`` name), ``case`` (a :class:`cases.schema.Case`),
+    ``solver`` ("dem" | "mpm"), ``solver_version``, ``numerics`` (dict of what the
+    solver actually used), ``dt`` (s) and ``dt_reason``, ``channel_width_m`` (the
+    model's own width, by which forces are divided per unit width),
+    ``wall_pressure_edges_m`` (bin edges over the retaining wall's height, m).
+    """
+
+    def __init__(self, path, *, case, solver: str, solver_version: str, numerics: dict,
+                 dt: float, dt_reason: str, channel_width_m: float,
+                 wall_pressure_edges_m=None, extra: dict | None = None):
+        if solver not in ("dem", "mpm"):
+            raise ValueError(f"solver must be 'dem' or 'mpm', got {solver!r}")
+        self.path = final_path(path)
+        self.path.parent.mkdir(parents=True, exist_ok=True)
+        self.tmp = tmp_path(self.path)
+        for p in (self.tmp, incomplete_path(self.path)):
+            if p.exists():
+                p.unlink()
+        self._t0 = time.time()
+        self._f = h5py.File(self.tmp, "w")
+        a = self._f.attrs
+        a.update(dict(schema_version=SCHEMA_VERSION, case_name=case.name, case_variant=case.variant or "",
+                      case_label=case.label, case_hash=case.content_hash, solver=solver,
+                      solver_version=str(solver_version), git_commit=git_commit(), start_time=_now(),
+                      end_time="", wall_seconds=0.0, dt_s=float(dt), dt_reason=str(dt_reason), steps=0,
+                      completed=False, failure="", channel_width_m=float(channel_width_m)))
+        prov = self._f.create_group(G_PROVENANCE)
+        prov.attrs["case_json"] = case.to_json()
+        prov.attrs["overrides_json"] = json.dumps(list(case.overrides))
+        prov.attrs["numerics_json"] = json.dumps(numerics, sort_keys=True, default=_json_default)
+        prov.attrs["extra_json"] = json.dumps(extra or {}, sort_keys=True, default=_json_default)
+        ts = self._f.create_group(G_TIMESERIES)
+        if wall_pressure_edges_m is not None:
+            ts.attrs["wall_pressure_edges_m"] = np.asarray(wall_pressure_edges_m, float)
+        self._f.create_group(G_SNAPSHOTS)
+        self._buf: list[dict] = []
+        self._rows = 0
+        self._nsnap = 0
+        self._closed = False
+
+    # ------------------------------------------------------------ rows
+    def append_timeseries(self, **row):
+        """Append one row: scalars, or arrays of the declared trailing shape."""
+        unknown = set(row) - set(TIMESERIES)
+        if unknown:
+            raise KeyError(f"unknown time-series column(s) {sorted(unknown)}; declared: {sorted(TIMESERIES)}")
+        if self._buf and set(row) != set(self._buf[0]):
+            raise KeyError("every time-series row must carry the same columns "
+                           f"(first row: {sorted(self._buf[0])}, this row: {sorted(row)})")
+        if not self._buf and self._rows == 0:
+            missing = [k for k, v in TIMESERIES.items() if v[3] and k not in row]
+            if missing:
+                raise KeyError(f"required time-series column(s) missing: {missing}")
+        self._buf.append({k: np.asarray(v, dtype=float) for k, v in row.items()})
+        if len(self._buf) >= _CHUNK_ROWS:
+            self.flush()
+
+    def flush(self):
+        """Write buffered rows to disk (also derives normal/tangential wall forces)."""
+        if not self._buf:
+            return
+        ts = self._f[G_TIMESERIES]
+        cols = {k: np.stack([r[k] for r in self._buf]) for k in self._buf[0]}
+        for w in WALLS:
+            key = f"force_{w}_N"
+            if key in cols:
+                n, t = (np.asarray(v) for v in WALL_FRAME[w])
+                cols[f"force_{w}_normal_N"] = cols[key] @ n
+                cols[f"force_{w}_tangential_N"] = cols[key] @ t
+        n_new = len(self._buf)
+        for k, v in cols.items():
+            if k not in ts:
+                unit, doc = (TIMESERIES.get(k) or DERIVED_TIMESERIES[k])[:2]
+                d = ts.create_dataset(k, shape=(0,) + v.shape[1:], maxshape=(None,) + v.shape[1:],
+                                      dtype="f8", chunks=(_CHUNK_ROWS,) + v.shape[1:])
+                d.attrs["unit"], d.attrs["doc"] = unit, doc
+            d = ts[k]
+            d.resize(self._rows + n_new, axis=0)
+            d[self._rows:] = v
+        self._rows += n_new
+        self._buf.clear()
+        self._f.flush()
+
+    # ------------------------------------------------------------ snapshots
+    def write_snapshot(self, time_s: float, **fields):
+        """Write the points at ``time_s``: position_m (N,3), velocity_m_s (N,3), mass_kg (N,), …"""
+        unknown = set(fields) - set(SNAPSHOT_FIELDS)
+        if unknown:
+            raise KeyError(f"unknown snapshot field(s) {sorted(unknown)}; declared: {sorted(SNAPSHOT_FIELDS)}")
+        missing = [k for k, v in SNAPSHOT_FIELDS.items() if v[3] and k not in fields]
+        if missing:
+            raise KeyError(f"required snapshot field(s) missing: {missing}")
+        n = len(np.asarray(fields["mass_kg"]))
+        g = self._f[G_SNAPSHOTS].create_group(f"{self._nsnap:05d}")
+        g.attrs["time_s"] = float(time_s)
+        for k, v in fields.items():
+            unit, doc, shape, _ = SNAPSHOT_FIELDS[k]
+            arr = np.asarray(v, dtype=np.int64 if k == "id" else float)
+            if arr.shape != (n,) + shape:
+                raise ValueError(f"snapshot field {k} has shape {arr.shape}, expected {(n,) + shape}")
+            d = g.create_dataset(k, data=arr, compression="gzip", compression_opts=4, shuffle=True)
+            d.attrs["unit"], d.attrs["doc"] = unit, doc
+        self._nsnap += 1
+        self._f.flush()
+
+    @property
+    def rows_written(self) -> int:
+        return self._rows + len(self._buf)
+
+    @property
+    def snapshots_written(self) -> int:
+        return self._nsnap
+
+    # ------------------------------------------------------------ closing
+    def close(self, completed: bool = True, steps: int = 0, failure: str = "", attrs: dict | None = None) -> Path:
+        """Finish the file; returns its final path (``.h5`` or ``.incomplete.h5``)."""
+        if self._closed:
+            return self.path if completed else incomplete_path(self.path)
+        self.flush()
+        a = self._f.attrs
+        a["completed"] = bool(completed)
+        a["steps"] = int(steps)
+        a["failure"] = str(failure)
+        a["end_time"] = _now()
+        a["wall_seconds"] = time.time() - self._t0
+        for k, v in (attrs or {}).items():
+            a[k] = v if isinstance(v, (int, float, str, bool, np.ndarray)) else json.dumps(v, default=_json_default)
+        self._f.close()
+        self._closed = True
+        dest = self.path if completed else incomplete_path(self.path)
+        os.replace(self.tmp, dest)
+        return dest
+
+    def __enter__(self):
+        return self
+
+    def __exit__(self, exc_type, exc, tb):
+        if not self._closed:
+            if exc_type is None:
+                self.close(completed=True, steps=self._f.attrs["steps"])
+            else:
+                self.close(completed=False, steps=self._f.attrs["steps"], failure=f"{exc_type.__name__}: {exc}")
+        return False
+
+    def set_steps(self, steps: int):
+        self._f.attrs["steps"] = int(steps)
+
+
+def _json_default(o):
+    if isinstance(o, np.ndarray):
+        return o.tolist()
+    if isinstance(o, (np.integer, np.floating, np.bool_)):
+        return o.item()
+    if isinstance(o, Path):
+        return str(o)
+    raise TypeError(f"not JSON-serialisable: {type(o).__name__}")
+
+
+# --------------------------------------------------------------------- reading
+@dataclass(frozen=True)
+class Snapshot:
+    time_s: float
+    fields: dict  # name → array
+
+    def __getitem__(self, k):
+        return self.fields[k]
+
+
+@dataclass(frozen=True)
+class Result:
+    """A result file in memory: attributes, case, time series and snapshots."""
+
+    path: Path
+    attrs: dict
+    case: dict
+    numerics: dict
+    extra: dict
+    timeseries: dict
+    snapshots: tuple
+    wall_pressure_edges_m: np.ndarray | None = None
+    units: dict = field(default_factory=dict)
+
+    @property
+    def solver(self) -> str:
+        return self.attrs["solver"]
+
+    @property
+    def completed(self) -> bool:
+        return bool(self.attrs["completed"])
+
+    @property
+    def channel_width_m(self) -> float:
+        return float(self.attrs["channel_width_m"])
+
+    @property
+    def time_s(self) -> np.ndarray:
+        return self.timeseries["time_s"]
+
+
+def read_result(path, allow_incomplete: bool = False) -> Result:
+    """Read a result file. Refuses unknown schema versions; an incomplete file
+    raises :class:`IncompleteResultError` unless ``allow_incomplete``."""
+    path = Path(path)
+    try:
+        f = h5py.File(path, "r")
+    except OSError as e:
+        raise ResultFormatError(f"{path}: not a readable HDF5 file ({e})") from None
+    with f:
+        a = {k: (v.decode() if isinstance(v, bytes) else v) for k, v in f.attrs.items()}
+        ver = a.get("schema_version")
+        if ver not in SUPPORTED_VERSIONS:
+            raise ResultFormatError(f"{path}: schema version {ver!r} is not supported "
+                                    f"(this reader knows {', '.join(SUPPORTED_VERSIONS)})")
+        if not bool(a.get("completed", False)) and not allow_incomplete:
+            raise IncompleteResultError(f"{path}: the run did not complete ({a.get('failure') or 'no close'}); "
+                                        "pass allow_incomplete=True to read what it wrote")
+        prov = f[G_PROVENANCE].attrs
+        ts_g = f[G_TIMESERIES]
+        ts = {k: ts_g[k][()] for k in ts_g}
+        units = {k: ts_g[k].attrs["unit"] for k in ts_g}
+        edges = ts_g.attrs.get("wall_pressure_edges_m")
+        snaps = []
+        for k in sorted(f[G_SNAPSHOTS]):
+            g = f[G_SNAPSHOTS][k]
+            snaps.append(Snapshot(float(g.attrs["time_s"]), {n: g[n][()] for n in g}))
+        return Result(path=path, attrs=a, case=json.loads(prov["case_json"]),
+                      numerics=json.loads(prov["numerics_json"]), extra=json.loads(prov["extra_json"]),
+                      timeseries=ts, snapshots=tuple(snaps), wall_pressure_edges_m=edges, units=units)
+
+
+class OutputSchedule:
+    """When to write: time-series rows every ``timeseries_interval_s`` and
+    snapshots every ``snapshot_interval_s`` after release, both at t = 0 too.
+
+    ``due(t)`` is asked after each step with the current time t (s); it returns
+    (row_due, snapshot_due) and advances past every output time ≤ t + tol
+    (tol = 1e-9·interval, so that t = k·interval computed by repeated addition
+    still counts). A solver with a step not dividing the interval writes at the
+    first step at or after each output time and records the actual time.
+    """
+
+    def __init__(self, timeseries_interval_s: float, snapshot_interval_s: float, end_time_s: float):
+        self.dt_ts, self.dt_snap, self.end = float(timeseries_interval_s), float(snapshot_interval_s), float(end_time_s)
+        self.k_ts = 0    # index of the next row time (row k at k·dt_ts)
+        self.k_snap = 0
+
+    def due(self, t: float) -> tuple[bool, bool]:
+        row = t >= self.k_ts * self.dt_ts - 1e-9 * self.dt_ts
+        snap = t >= self.k_snap * self.dt_snap - 1e-9 * self.dt_snap
+        while self.k_ts * self.dt_ts - 1e-9 * self.dt_ts <= t:
+            self.k_ts += 1
+        while self.k_snap * self.dt_snap - 1e-9 * self.dt_snap <= t:
+            self.k_snap += 1
+        return row, snap
+
+    def state(self) -> dict:
+        return {"k_ts": self.k_ts, "k_snap": self.k_snap}
+
+    def restore(self, state: dict):
+        self.k_ts, self.k_snap = int(state["k_ts"]), int(state["k_snap"])

@@ -1,0 +1,314 @@
+"""The case schema: frozen, typed dataclasses, one per TOML block.
+
+Every field carries its unit, a one-line doc and its allowed range in its
+dataclass metadata; :mod:`cases.loader` validates a TOML file against these
+declarations, so the table below *is* the specification of a case file.
+``granbench show --schema`` prints it.
+
+Conventions (DESIGN.md §2): SI units, angles in degrees in the file (keys ending
+in ``_deg``) and in radians through ``*_rad`` properties, converted here once.
+Chute frame: x down the chute along the base, y across, z normal to the base;
+the base is z = 0, lateral walls y = ±W/2, the back wall of the sample box
+x = 0, the gate x = gate_x, the retaining wall x = wall_x (normal −x).
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import hashlib
+import json
+import math
+from dataclasses import dataclass, field
+from typing import Any, Optional
+
+import numpy as np
+
+from .derived import G
+
+
+def spec(unit: str, doc: str, *, default: Any = dataclasses.MISSING, gt=None, ge=None,
+         lt=None, le=None, choices=None, required_if=None):
+    """Declare a case field: unit ("1" for dimensionless), doc, default, range.
+
+    A field without ``default`` is required. ``default=None`` marks an optional
+    field that the physics does not need unless another key asks for it
+    (``required_if=("key", value)`` makes that rule explicit).
+    """
+    md = dict(unit=unit, doc=doc, gt=gt, ge=ge, lt=lt, le=le, choices=choices,
+              required_if=required_if)
+    if default is dataclasses.MISSING:
+        return field(metadata=md)
+    return field(default=default, metadata=md)
+
+
+@dataclass(frozen=True, kw_only=True)
+class Geometry:
+    """Chute, sample box, gate and retaining wall, in the chute frame."""
+
+    chute_length_m: float = spec("m", "length of the chute base from the back wall (x = 0) to its end", gt=0)
+    chute_width_m: float = spec("m", "channel width W between the lateral walls (y = ±W/2)", gt=0)
+    inclination_deg: float = spec("deg", "chute inclination θ to the horizontal", ge=0, lt=90)
+    gate_x_m: float = spec("m", "gate position; the sample fills x ∈ [0, gate_x] behind it", gt=0)
+    sample_height_m: float = spec("m", "height of the sample box normal to the base", gt=0)
+    retaining_wall: bool = spec("1", "whether a rigid retaining wall closes the chute")
+    wall_x_m: Optional[float] = spec("m", "retaining-wall position along x (normal −x)", default=None,
+                                     gt=0, required_if=("retaining_wall", True))
+    wall_height_m: Optional[float] = spec("m", "retaining-wall height above the base", default=None,
+                                          gt=0, required_if=("retaining_wall", True))
+
+    @property
+    def inclination_rad(self) -> float:
+        return math.radians(self.inclination_deg)
+
+    @property
+    def gravity(self) -> np.ndarray:
+        """Gravity after release in the chute frame, m/s², shape (3,): g(sin θ, 0, −cos θ)."""
+        t = self.inclination_rad
+        return np.array([G * math.sin(t), 0.0, -G * math.cos(t)])
+
+    @property
+    def sample_volume_m3(self) -> float:
+        return self.gate_x_m * self.chute_width_m * self.sample_height_m
+
+    @property
+    def travel_m(self) -> Optional[float]:
+        """Gate-to-wall distance, m (None without a retaining wall)."""
+        return None if self.wall_x_m is None else self.wall_x_m - self.gate_x_m
+
+
+@dataclass(frozen=True, kw_only=True)
+class Material:
+    """Shared facts about the grains and the surfaces (both solvers)."""
+
+    grain_density_kg_m3: float = spec("kg/m³", "density of the grain solid ρs", gt=0)
+    porosity: float = spec("1", "porosity n of the sample (bulk density ρs(1−n))", gt=0, lt=1)
+    d50_m: float = spec("m", "median grain diameter", gt=0)
+    d_min_m: float = spec("m", "smallest grain diameter", gt=0)
+    d_max_m: float = spec("m", "largest grain diameter", gt=0)
+    size_distribution: str = spec("1", "how diameters are drawn in [d_min, d_max]",
+                                  choices=("uniform_number", "uniform_volume"))
+    friction_base: float = spec("1", "Coulomb friction coefficient grain–base μ_b", ge=0)
+    friction_lateral: float = spec("1", "Coulomb friction coefficient grain–lateral walls μ_w,l", ge=0)
+    friction_wall: float = spec("1", "Coulomb friction coefficient grain–retaining wall μ_w,r", ge=0)
+
+    @property
+    def bulk_density_kg_m3(self) -> float:
+        return self.grain_density_kg_m3 * (1.0 - self.porosity)
+
+
+@dataclass(frozen=True, kw_only=True)
+class Contact:
+    """DEM contact physics: linear spring-dashpot with a Coulomb slider."""
+
+    kn_N_m: float = spec("N/m", "normal contact stiffness k_n", gt=0)
+    ks_N_m: float = spec("N/m", "tangential contact stiffness k_s", gt=0)
+    damping_ratio: float = spec("1", "viscous damping ratio β, normal and tangential (c = 2β√(m_eff k))",
+                                ge=0, lt=1)
+    friction_angle_deg: float = spec("deg", "interparticle friction angle (μ = tan φ)", ge=0, lt=90)
+    rolling_friction: float = spec("1", "rolling-resistance coefficient (0 = spheres roll freely)",
+                                   default=0.0, ge=0)
+
+    @property
+    def friction(self) -> float:
+        return math.tan(math.radians(self.friction_angle_deg))
+
+
+@dataclass(frozen=True, kw_only=True)
+class Continuum:
+    """MPM physics: linear elasticity with a Mohr-Coulomb yield surface."""
+
+    youngs_modulus_Pa: float = spec("Pa", "Young's modulus E", gt=0)
+    poisson_ratio: float = spec("1", "Poisson's ratio ν", gt=-1, lt=0.5)
+    friction_angle_deg: float = spec("deg", "Mohr-Coulomb friction angle φ", ge=0, lt=90)
+    dilatancy_angle_deg: float = spec("deg", "dilatancy angle ψ of the plastic potential", ge=0, lt=90)
+    cohesion_Pa: float = spec("Pa", "cohesion c", ge=0)
+
+    @property
+    def friction_angle_rad(self) -> float:
+        return math.radians(self.friction_angle_deg)
+
+    @property
+    def dilatancy_angle_rad(self) -> float:
+        return math.radians(self.dilatancy_angle_deg)
+
+
+@dataclass(frozen=True, kw_only=True)
+class Preparation:
+    """How the sample is made before t = 0 and how it is released at t = 0."""
+
+    dem: str = spec("1", "DEM sample preparation: random placement + settling, or one sphere dropped (bounce test)",
+                    choices=("random_settle", "single_sphere"))
+    settle_ke_per_mass_J_kg: Optional[float] = spec(
+        "J/kg", "DEM settling ends when kinetic energy per mass falls below this", default=None, gt=0,
+        required_if=("dem", "random_settle"))
+    settle_max_time_s: Optional[float] = spec(
+        "s", "DEM settling gives up (error) after this simulated time", default=None, gt=0,
+        required_if=("dem", "random_settle"))
+    drop_height_m: Optional[float] = spec(
+        "m", "single_sphere: initial gap between the sphere's underside and the target's top", default=None,
+        gt=0, required_if=("dem", "single_sphere"))
+    bounce_target: str = spec("1", "single_sphere: what the sphere falls on (a fixed sphere of the same size, "
+                              "or the base plane)", default="plane", choices=("plane", "sphere"))
+    mpm_stress: str = spec("1", "MPM initial stress: geostatic (σv = ρ g depth, σh = K0 σv) or damped settling",
+                           choices=("geostatic", "settle"))
+    release: str = spec("1", "gate removal at t = 0, or a prescribed initial velocity (impact phase)",
+                        choices=("gate", "velocity"))
+    initial_velocity_m_s: float = spec("m/s", "uniform initial velocity along +x (release = velocity)",
+                                       default=0.0, ge=0, required_if=("release", "velocity"))
+
+
+@dataclass(frozen=True, kw_only=True)
+class Output:
+    """Output schedule for the result file."""
+
+    timeseries_interval_s: float = spec("s", "interval of time-series rows (forces are impulse/interval)", gt=0)
+    snapshot_interval_s: float = spec("s", "interval between point snapshots", gt=0)
+    wall_pressure_bins: int = spec("1", "bins over the retaining-wall height for the pressure profile", ge=1)
+
+
+@dataclass(frozen=True, kw_only=True)
+class RunControl:
+    """Run length and randomness."""
+
+    end_time_s: float = spec("s", "simulated time after release", gt=0)
+    seed: int = spec("1", "seed of every random draw (DEM packing)", ge=0)
+
+
+@dataclass(frozen=True, kw_only=True)
+class DemNumerics:
+    """DEM numerics: change accuracy and cost, not the physics."""
+
+    dt_safety: float = spec("1", "dt = dt_safety × the smallest damped contact duration", default=0.05, gt=0, le=0.2)
+    dt_s: Optional[float] = spec("s", "explicit time step (refused above the stability bound)", default=None, gt=0)
+    skin_fraction: float = spec("1", "Verlet skin as a fraction of d_max", default=0.2, gt=0, le=2)
+    threads: int = spec("1", "numba threads (0 = all cores)", default=0, ge=0)
+    max_overlap_fraction: float = spec("1", "run stops if an overlap exceeds this fraction of the smaller diameter",
+                                       default=0.2, gt=0, lt=1)
+
+
+@dataclass(frozen=True, kw_only=True)
+class MpmNumerics:
+    """MPM numerics: grid, points, transfers, time step, backend."""
+
+    dim: int = spec("1", "2 = plane strain in x–z, 3 = three-dimensional", default=2, choices=(2, 3))
+    cell_size_m: float = spec("m", "background grid spacing", default=0.01, gt=0)
+    particles_per_cell: int = spec("1", "material points per cell per direction", default=2, ge=1, le=6)
+    shape: str = spec("1", "shape functions", default="quadratic_bspline", choices=("quadratic_bspline",))
+    transfer: str = spec("1", "velocity transfer", default="apic", choices=("apic", "pic", "flip"))
+    flip_blend: float = spec("1", "FLIP fraction when transfer = flip", default=0.95, ge=0, le=1)
+    cfl: float = spec("1", "safety factor on the CFL bound dx/(c_p + |v|max)", default=0.4, gt=0, le=1)
+    dt_s: Optional[float] = spec("s", "explicit time step (refused above the CFL bound)", default=None, gt=0)
+    arch: str = spec("1", "Taichi backend", default="cpu", choices=("cpu", "gpu"))
+    precision: str = spec("1", "floating-point precision", default="f64", choices=("f64", "f32"))
+    slice_width_m: Optional[float] = spec("m", "model width: plane-strain thickness (2-D) or slice width (3-D); "
+                                          "none = the chute width", default=None, gt=0)
+    lateral_boundary: str = spec("1", "lateral walls of the slice", default="smooth",
+                                 choices=("smooth", "frictional"))
+    max_speed_m_s: float = spec("m/s", "run stops if a point moves faster than this", default=50.0, gt=0)
+    threads: int = spec("1", "Taichi CPU threads (0 = all cores)", default=0, ge=0)
+
+
+@dataclass(frozen=True, kw_only=True)
+class Numerics:
+    dem: DemNumerics = field(default_factory=DemNumerics)
+    mpm: MpmNumerics = field(default_factory=MpmNumerics)
+
+
+@dataclass(frozen=True, kw_only=True)
+class Reference:
+    """Where the case comes from: citation, what was measured, what we reconstructed."""
+
+    citation: str = spec("1", "the source of the case")
+    measured: str = spec("1", "what the source measured, in words")
+    reconstructed: tuple = spec("1", "list of values not given by the source and reconstructed here", default=())
+    measured_peak_force_kN_m: Optional[float] = spec("kN/m", "measured maximum normal wall force per unit width",
+                                                     default=None, ge=0)
+
+
+@dataclass(frozen=True, kw_only=True)
+class Case:
+    """A fully resolved, validated case (after variant and overrides)."""
+
+    name: str
+    description: str
+    geometry: Geometry
+    material: Material
+    contact: Contact
+    continuum: Continuum
+    preparation: Preparation
+    output: Output
+    run: RunControl
+    numerics: Numerics
+    reference: Reference
+    variant: Optional[str] = None
+    source: Optional[str] = None          # file it was read from (not part of the hash)
+    overrides: tuple = ()                 # "key=value" strings applied (part of the hash through values)
+
+    @property
+    def label(self) -> str:
+        return self.name if not self.variant else f"{self.name}:{self.variant}"
+
+    def physics_dict(self) -> dict:
+        """Canonical dict of everything that defines the case (no source path)."""
+        d = dataclasses.asdict(self)
+        for k in ("source", "overrides"):
+            d.pop(k)
+        return _jsonable(d)
+
+    def to_json(self) -> str:
+        return json.dumps(self.physics_dict(), sort_keys=True, separators=(",", ":"))
+
+    @property
+    def content_hash(self) -> str:
+        """SHA-256 (first 16 hex digits) of the canonical case JSON."""
+        return hashlib.sha256(self.to_json().encode()).hexdigest()[:16]
+
+    def solver_hash(self, solver: str) -> str:
+        """Hash of what one solver reads: shared physics + its own numerics block."""
+        d = self.physics_dict()
+        other = {"dem": "mpm", "mpm": "dem"}[solver]
+        d["numerics"].pop(other)
+        d.pop("contact" if solver == "mpm" else "continuum")
+        d.pop("description"), d.pop("reference")
+        return hashlib.sha256(json.dumps(d, sort_keys=True).encode()).hexdigest()[:16]
+
+
+BLOCKS = {
+    "geometry": Geometry,
+    "material": Material,
+    "contact": Contact,
+    "continuum": Continuum,
+    "preparation": Preparation,
+    "output": Output,
+    "run": RunControl,
+    "reference": Reference,
+}
+NUMERICS_BLOCKS = {"dem": DemNumerics, "mpm": MpmNumerics}
+
+
+def _jsonable(x):
+    if isinstance(x, dict):
+        return {k: _jsonable(v) for k, v in x.items()}
+    if isinstance(x, (list, tuple)):
+        return [_jsonable(v) for v in x]
+    if isinstance(x, float) and not math.isfinite(x):
+        raise ValueError("non-finite value in a case")
+    return x
+
+
+def schema_rows():
+    """Yield (key, type, unit, required, default, doc) for every case key."""
+    def rows(prefix, cls):
+        for f in dataclasses.fields(cls):
+            md = f.metadata
+            req = f.default is dataclasses.MISSING and f.default_factory is dataclasses.MISSING
+            default = None if req else f.default
+            yield (f"{prefix}.{f.name}", _type_name(f.type), md.get("unit"), req, default, md.get("doc"))
+    for b, cls in BLOCKS.items():
+        yield from rows(b, cls)
+    for b, cls in NUMERICS_BLOCKS.items():
+        yield from rows(f"numerics.{b}", cls)
+
+
+def _type_name(t) -> str:
+    return str(t).replace("Optional[", "").replace("]", "").replace("typing.", "")
