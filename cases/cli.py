@@ -4,8 +4,9 @@
     granbench show CASE[:variant]        resolved case + derived quantities
     granbench show --schema              every case key with unit and meaning
     granbench run CASE… --solver dem|mpm|both [-j N] [--set k=v]
-    granbench status [CASE…]             done / stale / missing / failed targets
+    granbench status [CASE…]             done / stale / missing / failed / running targets
     granbench clean CASE… [--solver …]   remove a target's outputs
+    granbench sweep CASE --grid K=a,b …  parameter sweep (granbench sweep --help)
     granbench bench dem-bed|mpm-collapse …
     granbench report CASE… [--out reports/]
     granbench export RESULT.h5           XDMF beside the file for ParaView
@@ -89,38 +90,67 @@ def _solvers(name):
     return ("dem", "mpm") if name == "both" else (name,)
 
 
+# ---- run / status / clean (owned by the runner; see cases/runner.py) ----
 def cmd_run(a) -> int:
-    from .runner import run_targets
+    from .runner import Interrupted, run_targets
     targets = _targets(a, _solvers(a.solver))
     for t in targets:  # validate every case before anything runs
         t.case
-    recs = run_targets(targets, jobs=a.jobs, force=a.force, timeout=a.timeout, quiet=a.quiet)
+    try:
+        recs = run_targets(targets, jobs=a.jobs, force=a.force, timeout=a.timeout, quiet=a.quiet,
+                           scheduler=a.scheduler, checkpoint_interval=a.checkpoint_interval)
+    except Interrupted:
+        return 130
     failed = [r for r in recs if r["status"] == "failed"]
     for r in failed:
         print(f"failed: {r['target']}: {r['why']}\n{textwrap.indent(r.get('log_tail', ''), '    | ')}",
               file=sys.stderr)
-    return 1 if failed else 0
+    locked = [r for r in recs if r["status"] == "locked"]
+    for r in locked:
+        print(f"not run: {r['target']}: {r['why']}", file=sys.stderr)
+    return 1 if failed or locked else 0
 
 
 def cmd_status(a) -> int:
+    from .runner import discover
+    explicit = bool(a.case)
     specs = a.case or [f"{n}{':' + v if v else ''}" for n in library_names() for v in [None, *list_variants(n)]]
     a.case = specs
-    for t in _targets(a, ("dem", "mpm")):
+    targets = _targets(a, _solvers(a.solver))
+    if not explicit:  # also every other target found in the results folder (sweep points, …)
+        known = {(t.spec, t.solver, t.overrides) for t in targets}
+        targets += [t for t in discover(a.results) if (t.spec, t.solver, t.overrides) not in known]
+    counts = {}
+    for t in targets:
         state, why = t.state()
-        print(f"{state:<8} {t.name:<40} {why}")
+        counts[state] = counts.get(state, 0) + 1
+        if a.state and state not in a.state:
+            continue
+        print(f"{state:<8} {t.name:<44} {why}")
+    print("; ".join(f"{v} {k}" for k, v in sorted(counts.items())) or "no targets")
     return 0
 
 
 def cmd_clean(a) -> int:
+    from .runner import Lock
+    busy = 0
     for t in _targets(a, _solvers(a.solver)):
+        holder = Lock.holder(t.lock_path)
+        if holder:
+            print(f"clean {t.name}: skipped, being written by {holder}")
+            busy += 1
+            continue
+        files = t.outputs()
+        if a.all_keys:
+            for other in t.other_results():
+                files += t.outputs(other.stem.split("-", 1)[1])
         removed = []
-        for p in (t.path, t.failure_path, t.log_path, t.path.with_suffix(".h5.tmp"),
-                  t.path.with_suffix(".incomplete.h5"), t.path.with_suffix(".xdmf")):
-            if p.exists():
+        for p in files:
+            if p.exists():  # a .lock here is a dead runner's (held ones were skipped above)
                 p.unlink()
                 removed.append(p.name)
         print(f"clean {t.name}: {', '.join(removed) if removed else 'nothing to remove'}")
-    return 0
+    return 1 if busy else 0
 
 
 BENCHES = {"dem-bed": "benchmarks.dem_bed", "mpm-collapse": "benchmarks.mpm_collapse"}
@@ -165,14 +195,22 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--force", action="store_true", help="rerun even if up to date")
     p.add_argument("--timeout", type=float, default=None, help="seconds before a worker is killed")
     p.add_argument("-q", "--quiet", action="store_true", help="no progress lines")
+    p.add_argument("--scheduler", default=None, metavar="ADDRESS",
+                   help="hand the targets to a dask.distributed scheduler (e.g. tcp://host:8786)")
+    p.add_argument("--checkpoint-interval", type=float, default=None, metavar="S",
+                   help="wall seconds between checkpoints of solvers that support them (default 300)")
 
-    p = sub.add_parser("status", help="list done / stale / missing / failed targets")
-    p.add_argument("case", nargs="*")
+    p = sub.add_parser("status", help="list done / stale / missing / failed / running targets")
+    p.add_argument("case", nargs="*", help="default: every library case and variant + what the results folder holds")
+    p.add_argument("--solver", choices=("dem", "mpm", "both"), default="both")
     p.add_argument("--set", action="append", default=[], dest="overrides", metavar="KEY=VALUE")
     p.add_argument("--results", default=None)
+    p.add_argument("--state", action="append", choices=("done", "stale", "missing", "failed", "running"),
+                   help="only list targets in this state (repeatable)")
 
-    p = sub.add_parser("clean", help="remove a target's outputs")
+    p = sub.add_parser("clean", help="remove a target's outputs (result, log, failure record, checkpoints)")
     runlike(p)
+    p.add_argument("--all-keys", action="store_true", help="also remove the target's stale results of other keys")
 
     p = sub.add_parser("bench", help="performance benchmarks (particle-steps per second)", add_help=False)
     p.add_argument("name", choices=sorted(BENCHES))
@@ -185,7 +223,7 @@ def build_parser() -> argparse.ArgumentParser:
 
 
 DELEGATED = {"report": "compare.cli_report", "export": "compare.cli_export", "sweep": "cases.sweep",
-             "baseline": "cases.baseline"}
+             "baseline": "compare.baseline"}
 
 
 def main(argv=None) -> int:

@@ -171,6 +171,25 @@ class ResultWriter:
         self._nsnap = 0
         self._closed = False
 
+    @classmethod
+    def reopen(cls, path, tmp, wall_seconds_so_far: float = 0.0) -> "ResultWriter":
+        """Continue writing an existing in-progress file ``tmp`` (checkpoint resume).
+
+        ``path`` is the final name the file will get; rows and snapshots already
+        in ``tmp`` are kept and new ones appended after them; ``wall_seconds``
+        at close counts the earlier attempt's ``wall_seconds_so_far`` too.
+        """
+        w = cls.__new__(cls)
+        w.path, w.tmp = final_path(path), Path(tmp)
+        w._t0 = time.time() - float(wall_seconds_so_far)
+        w._f = h5py.File(w.tmp, "a")
+        ts = w._f[G_TIMESERIES]
+        w._rows = int(ts["time_s"].shape[0]) if "time_s" in ts else 0
+        w._nsnap = len(w._f[G_SNAPSHOTS])
+        w._buf = []
+        w._closed = False
+        return w
+
     # ------------------------------------------------------------ rows
     def append_timeseries(self, **row):
         """Append one row: scalars, or arrays of the declared trailing shape."""

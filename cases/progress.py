@@ -1,0 +1,172 @@
+"""Progress display of the runner: one live line per running target and an overall bar.
+
+No dependency (tqdm is not installed in the project's environment and ``rich``
+is not a declared dependency): on a terminal the block of live lines is
+redrawn in place with ANSI cursor movement; elsewhere (CI, a log file, a pipe)
+progress comes out as plain, rate-limited lines without carriage returns;
+``quiet`` prints only failures and the final summary.
+
+Workers report ``progress sim_t=… end_t=… steps=… steps_per_s=… eta_s=…``
+(:mod:`cases.worker`); :func:`parse_progress` reads such a line.
+"""
+
+from __future__ import annotations
+
+import io
+import os
+import re
+import sys
+import threading
+import time
+
+_PROGRESS = re.compile(r"^progress\s+(.*)$")
+
+
+def parse_progress(line: str) -> dict | None:
+    """``progress sim_t=0.1 end_t=1 steps=5 steps_per_s=9 eta_s=3`` → dict of floats (None if not one)."""
+    m = _PROGRESS.match(line.strip())
+    if not m:
+        return None
+    out = {}
+    for item in m.group(1).split():
+        k, _, v = item.partition("=")
+        try:
+            out[k] = float(v)
+        except ValueError:
+            return None
+    return out if "sim_t" in out and "end_t" in out else None
+
+
+def _fmt_eta(s: float | None) -> str:
+    if s is None or s != s or s == float("inf"):
+        return "?"
+    s = int(round(s))
+    return f"{s // 3600}:{s % 3600 // 60:02d}:{s % 60:02d}" if s >= 3600 else f"{s // 60}:{s % 60:02d}"
+
+
+def describe(p: dict) -> str:
+    """One-line text of a parsed progress record."""
+    frac = p["sim_t"] / p["end_t"] if p["end_t"] else 0.0
+    return (f"t = {p['sim_t']:.3f} / {p['end_t']:.3f} s ({100 * frac:3.0f} %), "
+            f"{p.get('steps_per_s', 0):,.0f} steps/s, ETA {_fmt_eta(p.get('eta_s'))}")
+
+
+def bar(done: int, total: int, width: int = 24) -> str:
+    frac = done / total if total else 1.0
+    full = int(round(width * frac))
+    return "[" + "#" * full + "." * (width - full) + f"] {done}/{total}"
+
+
+class Progress:
+    """Thread-safe progress reporter.
+
+    ``start(name, why)`` a target begins, ``update(name, line)`` a worker output
+    line (progress lines are parsed, others ignored here), ``finish(name, status, msg)``
+    a target ends (done / skipped / failed / locked / interrupted), ``log(msg)``
+    an arbitrary message, ``close()`` the end (prints the summary).
+    """
+
+    def __init__(self, total: int, *, stream=None, quiet: bool = False, tty: bool | None = None,
+                 interval_s: float | None = None):
+        self.stream = stream or sys.stdout
+        self.total = total
+        self.quiet = quiet
+        self.tty = (hasattr(self.stream, "isatty") and self.stream.isatty()) if tty is None else tty
+        if os.environ.get("TERM") == "dumb":
+            self.tty = False
+        self.interval_s = (float(os.environ.get("GRANBENCH_PROGRESS_INTERVAL_S", 10)) if interval_s is None
+                           else interval_s)
+        self._lock = threading.Lock()
+        self._live: dict[str, str] = {}       # name → last progress text
+        self._last_plain: dict[str, float] = {}
+        self._drawn = 0
+        self._last_draw = 0.0
+        self.counts: dict[str, int] = {}
+        self.t0 = time.time()
+
+    # -- terminal block
+    def _clear(self):
+        if self.tty and self._drawn:
+            self.stream.write(f"\x1b[{self._drawn}F\x1b[J")
+            self._drawn = 0
+
+    def _draw(self):
+        if not self.tty or self.quiet:
+            return
+        lines = [f"  {n}: {txt}" for n, txt in self._live.items()]
+        lines.append(f"{bar(sum(self.counts.values()), self.total)}  running {len(self._live)}, "
+                     f"elapsed {_fmt_eta(time.time() - self.t0)}")
+        cols = 200
+        try:
+            cols = os.get_terminal_size(self.stream.fileno()).columns or 200
+        except (OSError, ValueError, AttributeError, io.UnsupportedOperation):
+            pass
+        cols = cols if cols >= 20 else 200
+        self.stream.write("".join(line[: cols - 1] + "\n" for line in lines))
+        self.stream.flush()
+        self._drawn = len(lines)
+        self._last_draw = time.time()
+
+    def _emit(self, msg: str):
+        self._clear()
+        self.stream.write(msg + "\n")
+        self._draw()
+        self.stream.flush()
+
+    # -- events
+    def log(self, msg: str, *, important: bool = False):
+        if self.quiet and not important:
+            return
+        with self._lock:
+            self._emit(msg)
+
+    def start(self, name: str, why: str = ""):
+        with self._lock:
+            self._live[name] = "starting"
+            if not self.quiet:
+                self._emit(f"run  {name}: {why}" if why else f"run  {name}")
+
+    def update(self, name: str, line: str):
+        p = parse_progress(line)
+        if p is None:
+            return
+        text = describe(p)
+        with self._lock:
+            if name not in self._live:
+                self._live[name] = text
+            self._live[name] = text
+            if self.quiet:
+                return
+            now = time.time()
+            if self.tty:
+                if now - self._last_draw >= 0.1:
+                    self._clear()
+                    self._draw()
+            elif now - self._last_plain.get(name, 0.0) >= self.interval_s or p["sim_t"] >= p["end_t"]:
+                self._last_plain[name] = now
+                self.stream.write(f"  {name}: {text}\n")
+                self.stream.flush()
+
+    def finish(self, name: str, status: str, msg: str = ""):
+        with self._lock:
+            self._live.pop(name, None)
+            self.counts[status] = self.counts.get(status, 0) + 1
+            important = status in ("failed", "locked", "interrupted")
+            if (self.quiet and not important) or status == "skipped":
+                return  # skips are announced up front by the runner
+            word = {"done": "done", "skipped": "skip", "failed": "FAIL", "locked": "busy",
+                    "interrupted": "stop"}.get(status, status)
+            line = f"{word} {name}" + (f": {msg}" if msg else "")
+            if not self.tty and status != "skipped":
+                line += f"   {bar(sum(self.counts.values()), self.total)}"
+            self._emit(line)
+
+    def close(self) -> str:
+        with self._lock:
+            self._clear()
+            parts = [f"{v} {k}" for k, v in sorted(self.counts.items())]
+            summary = (f"{self.total} target(s): " + (", ".join(parts) if parts else "nothing to do")
+                       + f" in {time.time() - self.t0:.1f} s")
+            self.stream.write(summary + "\n")
+            self.stream.flush()
+            return summary

@@ -1,0 +1,1 @@
+"""Test-only stand-ins (never imported by the package itself)."""

@@ -1,0 +1,61 @@
+"""Progress display: parsing worker lines, plain lines off a terminal, a redrawn block on one, quiet mode."""
+
+import io
+
+from cases.progress import Progress, bar, describe, parse_progress
+
+LINE = "progress sim_t=0.75 end_t=1.5 steps=375 steps_per_s=1234.5 eta_s=65"
+
+
+def test_parse_and_describe():
+    p = parse_progress(LINE)
+    assert p == {"sim_t": 0.75, "end_t": 1.5, "steps": 375, "steps_per_s": 1234.5, "eta_s": 65}
+    assert describe(p) == "t = 0.750 / 1.500 s ( 50 %), 1,234 steps/s, ETA 1:05"
+    assert parse_progress("wrote x.h5") is None and parse_progress("progress garbage") is None
+    assert bar(1, 4, width=8) == "[##......] 1/4"
+
+
+def test_plain_lines_off_a_terminal():
+    out = io.StringIO()
+    pr = Progress(2, stream=out, interval_s=3600)
+    pr.start("a / dem", "missing (no result yet)")
+    pr.update("a / dem", LINE)
+    pr.update("a / dem", LINE)                                 # rate-limited: not printed again
+    pr.update("a / dem", "progress sim_t=1.5 end_t=1.5 steps=750 steps_per_s=1000 eta_s=0")  # the end always is
+    pr.finish("a / dem", "done", "1.0 s")
+    pr.finish("b / mpm", "failed", "worker crashed")
+    pr.close()
+    text = out.getvalue()
+    assert "\r" not in text and "\x1b[" not in text
+    lines = text.splitlines()
+    assert lines[0] == "run  a / dem: missing (no result yet)"
+    assert sum("a / dem: t = " in ln for ln in lines) == 2
+    assert "done a / dem: 1.0 s   [############............] 1/2" in lines
+    assert "FAIL b / mpm: worker crashed" in text
+    assert lines[-1].startswith("2 target(s): 1 done, 1 failed in ")
+
+
+def test_terminal_block_is_redrawn_in_place():
+    out = io.StringIO()
+    pr = Progress(1, stream=out, tty=True)
+    pr.start("a / dem")
+    pr._last_draw = 0
+    pr.update("a / dem", LINE)
+    assert "\x1b[" in out.getvalue() and "a / dem: t = 0.750" in out.getvalue()
+    pr.finish("a / dem", "done")
+    pr.close()
+    assert "1 target(s): 1 done in " in out.getvalue().splitlines()[-1]
+
+
+def test_quiet_prints_failures_and_the_summary_only():
+    out = io.StringIO()
+    pr = Progress(2, stream=out, quiet=True)
+    pr.log("skip x")
+    pr.start("a / dem")
+    pr.update("a / dem", LINE)
+    pr.finish("a / dem", "done")
+    pr.finish("b / dem", "failed", "boom")
+    pr.close()
+    lines = out.getvalue().splitlines()
+    assert lines[0].startswith("FAIL b / dem: boom") and lines[1].startswith("2 target(s): 1 done, 1 failed")
+    assert len(lines) == 2
