@@ -1,0 +1,28 @@
+"""MPM solver: Mohr-Coulomb elastic-perfectly plastic material points on Taichi grids.
+
+Entry point: ``mpm.solver.run(case, out_path, progress=None) -> Path``.
+
+Modules
+  runtime         the one ``ti.init`` (arch, precision, threads), idempotent
+  constitutive    Mohr-Coulomb return mapping + objective stress update (ti.func),
+                  batch kernels for element tests
+  constitutive_ref  NumPy single-point twin of the above (tests)
+  boundary        grid-node Coulomb contact with rigid planes, wall ids
+  kernels         the fused explicit step (coloured P2G, grid update, G2P) on packed
+                  ndarrays — compiled once per (dim, transfer, precision)
+  sim             SimConfig + MpmSim: state arrays, params, step, export/import state
+  solver          case -> sim, preparation, release, adaptive CFL dt, outputs
+  devplot         developer figure of a result file (wall force + snapshots)
+
+Method choices (also written into each result file's numerics):
+  - USL (update stress last) with APIC (default), PIC or FLIP transfers and the MLS-MPM
+    force on quadratic B-splines;
+  - Hughes-Winget objective stress rotation; linear elasticity (E, nu); Mohr-Coulomb
+    yield (phi, c), non-associated potential (psi), closed-form plane / edge / apex
+    returns in principal space, tension cut-off at the apex for c = 0;
+  - walls as grid-node Coulomb contact: base, back wall (x = 0), retaining wall (a plate
+    two cells thick), gate (preparation only), lateral walls of a 3-D slice (smooth or
+    frictional); a 2-D slice is plane strain and its lateral force is -sum(s_yy V)/w;
+  - dt = cfl dx / (c_p + |v|max), adaptive per output interval, an explicit dt above the
+    bound is an error.
+"""

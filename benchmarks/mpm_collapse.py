@@ -1,0 +1,127 @@
+"""MPM benchmark: granular column collapse, particle-steps per second.
+
+    python -m benchmarks.mpm_collapse --particles 40000 [--threads T] [--dim 2|3]
+                                      [--steps S] [--warmup W] [--precision f64|f32] [--json]
+    granbench bench mpm-collapse --particles N [--threads T] [--dim 2|3] [--json]
+
+Workload: a column of aspect ratio 2 in geostatic stress (K0 = 1 - sin phi) (height = 2 x width; 3-D: square footprint of side
+= width), phi = 30 deg, c = 0, psi = 0, E = 1 MPa, nu = 0.3, rho = 1500 kg/m^3, released
+on a frictional base (mu = 0.4) against a smooth back wall; 2 points per cell per
+direction (4 per cell in 2-D, 8 in 3-D); the Mohr-Coulomb return mapping on; APIC.
+The cell size is 1 cm and the column size follows from N; the grid spans 4.5 column
+widths (the runout of an a = 2 collapse) and 1.1 heights. The timed section is a fixed
+number of steps after a warm-up (the warm-up's first step includes the kernel compile,
+reported separately). dt is the CFL step at rest.
+Peak memory: the process's peak resident set size (ru_maxrss). Also printed: particle-steps
+per CPU-second of the process (all threads), a figure that other processes competing
+for the cores do not change, and the 1-minute load average during the run.
+"""
+from __future__ import annotations
+
+import argparse
+import json
+import math
+import os
+import resource
+import sys
+import time
+
+import numpy as np
+
+
+def setup(n_particles: int, dim: int):
+    from mpm.sim import MpmSim, SimConfig, fill_box
+    dx = 0.01
+    ppc = 2
+    per_cell = ppc ** dim
+    if dim == 2:
+        wc = max(2, int(round(math.sqrt(n_particles / per_cell / 2.0))))
+        w, h = wc * dx, 2 * wc * dx
+        lo, hi = (-dx, -dx), (4.5 * w, 1.1 * h)
+        box = ((0.0, 0.0), (w, h))
+        grav = (0.0, -9.81)
+    else:
+        wc = max(2, int(round((n_particles / per_cell / 2.0) ** (1.0 / 3.0))))
+        w, h = wc * dx, 2 * wc * dx
+        lo, hi = (-dx, -0.5 * w - dx, -dx), (4.5 * w, 0.5 * w + dx, 1.1 * h)
+        box = ((0.0, -0.5 * w, 0.0), (w, 0.5 * w, h))
+        grav = (0.0, 0.0, -9.81)
+    E, nu, rho = 1e6, 0.3, 1500.0
+    cfg = SimConfig(dim=dim, dx=dx, lo=lo, hi=hi, gravity=grav, density=rho, E=E, nu=nu,
+                    phi=math.radians(30.0), psi=0.0, cohesion=0.0, plastic=True,
+                    transfer="apic", mu_base=0.4, mu_back=0.0,
+                    mu_lateral=0.0 if dim == 3 else None, lateral_half_width=0.5 * w)
+    x, vol = fill_box(box[0], box[1], dx, ppc, dim=dim)
+    sim = MpmSim(cfg, len(x))
+    # geostatic initial stress, K0 = 1 - sin(phi)
+    szz = -rho * 9.81 * (h - x[:, -1])
+    sig = np.zeros((len(x), dim, dim))
+    for d in range(dim - 1):
+        sig[:, d, d] = (1.0 - math.sin(math.radians(30.0))) * szz
+    sig[:, -1, -1] = szz
+    sim.set_particles(x, vol, sig=sig, syy=(1.0 - math.sin(math.radians(30.0))) * szz)
+    M = E * (1 - nu) / ((1 + nu) * (1 - 2 * nu))
+    cp = math.sqrt(M / rho)
+    sim.set_dt(0.4 * dx / cp)
+    return sim, {"width_m": w, "height_m": h, "cells": sim.nn.tolist(), "dt_s": sim.dt}
+
+
+def main(argv=None) -> int:
+    ap = argparse.ArgumentParser(prog="granbench bench mpm-collapse", description=__doc__,
+                                 formatter_class=argparse.RawDescriptionHelpFormatter)
+    ap.add_argument("--particles", type=int, default=40000)
+    ap.add_argument("--threads", type=int, default=0, help="Taichi CPU threads (0 = all cores)")
+    ap.add_argument("--dim", type=int, choices=(2, 3), default=2)
+    ap.add_argument("--steps", type=int, default=0, help="timed steps (default: ~1e7 particle-steps, 50..400)")
+    ap.add_argument("--warmup", type=int, default=20)
+    ap.add_argument("--precision", choices=("f64", "f32"), default="f64")
+    ap.add_argument("--arch", choices=("cpu", "gpu"), default="cpu")
+    ap.add_argument("--json", action="store_true", help="print one JSON object")
+    a = ap.parse_args(argv)
+
+    from mpm import runtime
+    t0 = time.perf_counter()
+    rt = runtime.init(a.arch, a.precision, a.threads or None)
+    t_init = time.perf_counter() - t0
+    sim, info = setup(a.particles, a.dim)
+    n = sim.n_particles
+    t0 = time.perf_counter()
+    sim.step(1)
+    sim.read_stats()
+    t_compile = time.perf_counter() - t0
+    sim.step(max(0, a.warmup - 1))
+    sim.read_stats()
+    steps = a.steps or int(min(400, max(50, 1e7 / n)))
+    t0 = time.perf_counter()
+    c0 = time.process_time()
+    done = 0
+    while done < steps:  # the solver's own pattern: chunks of 64 steps, then a stats read
+        c = min(64, steps - done)
+        sim.step(c)
+        sim.read_stats()
+        done += c
+    elapsed = time.perf_counter() - t0
+    cpu = time.process_time() - c0
+    rate = n * steps / elapsed
+    peak_mb = resource.getrusage(resource.RUSAGE_SELF).ru_maxrss / 1024.0
+    out = {
+        "benchmark": "mpm-collapse", "particle_steps_per_s": rate, "particles": n,
+        "dim": a.dim, "steps": steps, "threads": rt["threads"], "precision": a.precision,
+        "arch": a.arch, "seconds": elapsed, "steps_per_s": steps / elapsed,
+        "cpu_s": cpu, "particle_steps_per_cpu_s": n * steps / cpu,
+        "load_avg_1min": os.getloadavg()[0], "compile_s": t_compile, "init_s": t_init, "peak_rss_MB": peak_mb,
+        "grid_nodes": info["cells"], "dt_s": info["dt_s"], "warmup_steps": a.warmup,
+    }
+    if a.json:
+        print(json.dumps(out))
+    else:
+        print(f"mpm-collapse dim={a.dim} particles={n} threads={rt['threads']} {a.precision}: "
+              f"{rate:.3e} particle-steps/s ({steps} steps in {elapsed:.2f} s, "
+              f"{steps / elapsed:.1f} steps/s); compile+first step {t_compile:.2f} s; "
+              f"grid {info['cells']}; peak RSS {peak_mb:.0f} MB; "
+              f"{n * steps / cpu:.3e} particle-steps per CPU-second; load {os.getloadavg()[0]:.1f}")
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())

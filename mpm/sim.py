@@ -1,0 +1,336 @@
+"""MPM simulation state and one explicit step, independent of the case schema.
+
+``SimConfig`` holds plain numbers (SI); ``MpmSim`` owns the particle and grid arrays
+(Taichi ndarrays, exportable as NumPy with ``export_state`` / ``import_state``) and calls
+the kernels of ``mpm.kernels``. ``mpm.solver`` turns a case into a SimConfig and runs the
+time loop with outputs; tests build SimConfigs directly.
+"""
+from __future__ import annotations
+
+import dataclasses
+import math
+from dataclasses import dataclass, field
+
+import numpy as np
+import taichi as ti
+
+from mpm import kernels as K
+from mpm import runtime
+from mpm.boundary import N_WALLS
+from mpm.constitutive_ref import elastic_moduli
+
+TRANSFERS = {"apic": K.T_APIC, "pic": K.T_PIC, "flip": K.T_FLIP}
+MAX_BINS = K.MAX_BINS
+
+
+@dataclass
+class SimConfig:
+    dim: int = 2
+    dx: float = 0.01
+    # grid covers [lo - pad*dx, hi + pad*dx] along each axis (chute frame, dim axes:
+    # 2-D (x, z), 3-D (x, y, z)); particles leaving [lo, hi] are removed
+    lo: tuple = (0.0, 0.0)
+    hi: tuple = (1.0, 1.0)
+    pad: int = 3
+    gravity: tuple = (0.0, -9.81)
+    # material
+    density: float = 1000.0          # bulk density of the continuum, kg/m^3
+    E: float = 1e5
+    nu: float = 0.25
+    phi: float = math.radians(30.0)  # rad
+    psi: float = 0.0                 # rad
+    cohesion: float = 0.0
+    plastic: bool = True
+    # transfer
+    transfer: str = "apic"
+    flip_blend: float = 0.95
+    damping: float = 0.0             # viscous grid damping rate, 1/s
+    # walls (friction coefficients; None disables the wall)
+    mu_base: float | None = 0.0
+    mu_back: float | None = None
+    mu_retaining: float | None = None
+    retaining_x: float = 0.0
+    retaining_h: float = 0.0
+    retaining_thickness: float = 0.0
+    mu_gate: float | None = None
+    gate_x: float = 0.0
+    mu_lateral: float | None = None
+    lateral_half_width: float = 0.0
+    pressure_bins: int = 0
+    # out-of-plane thickness in 2-D (particle volumes carry it; forces are in N)
+    thickness: float = 1.0
+    # verification only (2-D): grid velocity prescribed as a rigid rotation at rate
+    # rotation_rate (rad/s, about +y) around rotation_center (x, z); None = off
+    rotation_rate: float | None = None
+    rotation_center: tuple = (0.0, 0.0)
+
+
+class MpmSim:
+    def __init__(self, cfg: SimConfig, n_capacity: int):
+        if runtime.state() is None:
+            raise RuntimeError("call mpm.runtime.init() first")
+        self.cfg = cfg
+        dim = self.dim = int(cfg.dim)
+        if dim not in (2, 3):
+            raise ValueError(f"dim must be 2 or 3, got {dim}")
+        if len(cfg.lo) != dim or len(cfg.hi) != dim or len(cfg.gravity) != dim:
+            raise ValueError("lo, hi, gravity must have dim components")
+        self.mode = TRANSFERS[cfg.transfer]
+        self.fdt = runtime.np_float()
+        f = runtime.ti_float()
+        dx = cfg.dx
+        lo = np.asarray(cfg.lo, float)
+        hi = np.asarray(cfg.hi, float)
+        self.origin = lo - cfg.pad * dx
+        nn = np.ceil((hi - lo) / dx).astype(int) + 2 * cfg.pad + 1
+        self.nn = nn
+        self.n_nodes = int(np.prod(nn))
+        self.N = int(n_capacity)
+        N = max(self.N, 1)
+        self.lay = K.layout(dim)
+        self.P = ti.ndarray(f, (N, self.lay["n"]))
+        self.Gr = ti.ndarray(f, (self.n_nodes, K.n_grid_cols(dim)))
+        self.prm = ti.ndarray(f, K.N_PARAMS)
+        self.acc = ti.ndarray(f, K.N_ACC)
+        self.n_slabs = int(nn[0] // K.SLAB + 1)
+        self.Ibuf = ti.ndarray(ti.i32, 2 * (self.n_slabs + 1) + 2 * N)
+        self.acc.fill(0)
+        self.dt = 0.0
+        self.time = 0.0
+        self.steps = 0
+        self.mass_lost = 0.0
+        self.n_lost = 0
+        self.x0 = None
+        self.n_particles = 0
+        self.imp_time = 0.0
+        self.max_speed_interval = 0.0
+        self.set_params()
+
+    # ------------------------------------------------------------------ params
+    def set_params(self, **changes):
+        """Update config fields (e.g. gravity, damping, mu_gate=None) and push them."""
+        if changes:
+            self.cfg = dataclasses.replace(self.cfg, **changes)
+        c = self.cfg
+        dim = self.dim
+        p = np.zeros(K.N_PARAMS)
+        p[K.P_DT] = self.dt
+        p[K.P_DX] = c.dx
+        p[K.P_INV_DX] = 1.0 / c.dx
+        p[K.P_ORIGIN:K.P_ORIGIN + dim] = self.origin
+        p[K.P_GRAV:K.P_GRAV + dim] = c.gravity
+        Km, Gm = elastic_moduli(c.E, c.nu)
+        self.K_mod, self.G_mod = Km, Gm
+        p[K.P_K] = Km
+        p[K.P_G] = Gm
+        p[K.P_SPHI] = math.sin(c.phi)
+        p[K.P_SPSI] = math.sin(c.psi)
+        p[K.P_KC] = 2.0 * c.cohesion * math.cos(c.phi)
+        p[K.P_PAPEX] = c.cohesion / math.tan(c.phi) if c.phi > 0 else 0.0
+        p[K.P_PLASTIC] = 1.0 if c.plastic else 0.0
+        p[K.P_DAMP] = c.damping
+        p[K.P_FLIP] = c.flip_blend
+
+        def wall(on_idx, mu_idx, mu):
+            p[on_idx] = 0.0 if mu is None else 1.0
+            p[mu_idx] = 0.0 if mu is None else mu
+
+        wall(K.P_BASE_ON, K.P_MU_BASE, c.mu_base)
+        wall(K.P_BACK_ON, K.P_MU_BACK, c.mu_back)
+        wall(K.P_RET_ON, K.P_MU_RET, c.mu_retaining)
+        p[K.P_RET_X] = c.retaining_x
+        p[K.P_RET_H] = c.retaining_h
+        p[K.P_RET_T] = c.retaining_thickness
+        wall(K.P_GATE_ON, K.P_MU_GATE, c.mu_gate)
+        p[K.P_GATE_X] = c.gate_x
+        wall(K.P_LAT_ON, K.P_MU_LAT, c.mu_lateral)
+        p[K.P_LAT_HW] = c.lateral_half_width
+        if c.pressure_bins > MAX_BINS:
+            raise ValueError(f"at most {MAX_BINS} wall pressure bins, got {c.pressure_bins}")
+        p[K.P_NBINS] = c.pressure_bins
+        p[K.P_LO:K.P_LO + dim] = c.lo
+        p[K.P_HI:K.P_HI + dim] = c.hi
+        p[K.P_NN:K.P_NN + dim] = self.nn
+        p[K.P_NSLAB] = self.n_slabs
+        if c.rotation_rate is not None:
+            if dim != 2:
+                raise ValueError("prescribed rotation is implemented in 2-D only")
+            p[K.P_ROT_ON] = 1.0
+            p[K.P_ROT_W] = c.rotation_rate
+            p[K.P_ROT_CX], p[K.P_ROT_CZ] = c.rotation_center
+        self.prm.from_numpy(p.astype(self.fdt))
+
+    def set_dt(self, dt: float):
+        self.dt = float(dt)
+        self.set_params()
+
+    # --------------------------------------------------------------- particles
+    def set_particles(self, x, vol, v=None, sig=None, syy=None, mass=None, active=None):
+        """Load particles (positions (n, dim), volumes (n,) in m^3 including the 2-D
+        thickness). Mass defaults to density * volume. Remaining capacity is inactive."""
+        n = len(x)
+        if n > self.N:
+            raise ValueError(f"{n} particles exceed capacity {self.N}")
+        dim = self.dim
+        L = self.lay
+        P = np.zeros((max(self.N, 1), L["n"]))
+        x = np.asarray(x, float).reshape(n, dim)
+        self.x0 = x.copy()
+        P[:n, L["x"]:L["x"] + dim] = x
+        if v is not None:
+            P[:n, L["v"]:L["v"] + dim] = v
+        if sig is not None:
+            P[:n, L["sig"]:L["sig"] + dim * dim] = np.asarray(sig, float).reshape(n, dim * dim)
+        if syy is not None:
+            P[:n, L["syy"]] = syy
+        vol = np.broadcast_to(np.asarray(vol, float), (n,))
+        P[:n, L["vol"]] = vol
+        P[:n, L["mass"]] = self.cfg.density * vol if mass is None else mass
+        P[:n, L["active"]] = 1.0 if active is None else np.asarray(active, float)
+        self.P.from_numpy(P.astype(self.fdt))
+        self.n_particles = n
+
+    def get(self, name: str) -> np.ndarray:
+        """One particle quantity as NumPy: x, v (n, dim), C, sig (n, dim, dim), syy, vol,
+        mass (n,), active (n,) bool."""
+        n, dim, L = self.n_particles, self.dim, self.lay
+        P = self.P.to_numpy()[:n].astype(float)
+        return self._col(P, name)
+
+    def _col(self, P, name):
+        dim, L = self.dim, self.lay
+        o = L[name]
+        if name in ("x", "v"):
+            return P[:, o:o + dim].copy()
+        if name in ("C", "sig"):
+            return P[:, o:o + dim * dim].reshape(-1, dim, dim).copy()
+        if name == "active":
+            return P[:, o] != 0.0
+        return P[:, o].copy()
+
+    # -------------------------------------------------------------------- step
+    def reset_impulses(self):
+        a = self.acc.to_numpy()
+        a[: K.A_STATS] = 0.0
+        self.acc.from_numpy(a)
+        self.imp_time = 0.0
+        self.max_speed_interval = 0.0
+
+    def probe_wall_forces(self):
+        """Instantaneous wall forces (N_WALLS, 3) and retaining-wall pressure-bin forces of
+        the current state, from one step whose effect on the state is then undone."""
+        saved = self.export_state()
+        self.reset_impulses()
+        self.step(1)
+        F = self.wall_impulse() / self.dt
+        Pb = self.pressure_impulse() / self.dt
+        self.import_state(saved)
+        self.reset_impulses()
+        return F, Pb
+
+    def step(self, n: int = 1):
+        """n explicit steps (one fused kernel launch each). Statistics accumulate until
+        ``read_stats``; wall impulses until ``reset_impulses``."""
+        if self.dt <= 0:
+            raise RuntimeError("set_dt() first")
+        for _ in range(n):
+            K.step(self.dim, self.mode, self.P, self.Gr, self.prm, self.acc, self.Ibuf)
+        self.time += n * self.dt
+        self.steps += n
+        self.imp_time += n * self.dt
+
+    def read_acc(self) -> np.ndarray:
+        return self.acc.to_numpy().astype(float)
+
+    def read_stats(self) -> dict:
+        """Max particle speed, NaN count, plastic point-steps and lost mass since the last
+        call; resets those accumulators (not the wall impulses)."""
+        a = self.acc.to_numpy()
+        st = a[K.A_STATS:].astype(float).copy()
+        a[K.A_STATS:] = 0.0
+        self.acc.from_numpy(a)
+        self.mass_lost += float(st[K.S_MLOST])
+        self.n_lost += int(round(st[K.S_NLOST]))
+        self.max_speed_interval = max(self.max_speed_interval, float(st[K.S_VMAX]))
+        return {"vmax": float(st[K.S_VMAX]), "nan": int(st[K.S_NAN]),
+                "plastic": int(st[K.S_NPLASTIC]), "mass_lost": float(st[K.S_MLOST]),
+                "n_lost": int(round(st[K.S_NLOST]))}
+
+    # ------------------------------------------------------------------ export
+    def wall_impulse(self) -> np.ndarray:
+        """(N_WALLS, 3) impulse by the material on each wall since reset, N s."""
+        return self.read_acc()[K.A_WALL:K.A_WALL + N_WALLS * 3].reshape(N_WALLS, 3)
+
+    def pressure_impulse(self) -> np.ndarray:
+        return self.read_acc()[K.A_PRES:K.A_PRES + self.cfg.pressure_bins]
+
+    def export_state(self) -> dict:
+        """All evolving state as NumPy arrays (for checkpoints and tests)."""
+        n = self.n_particles
+        P = self.P.to_numpy()[:n].astype(float)
+        out = {k: self._col(P, k) for k in ("x", "v", "C", "sig", "syy", "vol", "mass", "active")}
+        out.update({"x0": None if self.x0 is None else self.x0.copy(), "time": self.time,
+                    "steps": self.steps, "mass_lost": self.mass_lost, "n_lost": self.n_lost,
+                    "dt": self.dt, "acc": self.read_acc(), "imp_time": self.imp_time})
+        return out
+
+    def import_state(self, s: dict):
+        self.set_particles(s["x"], s["vol"], v=s["v"], sig=s["sig"], syy=s["syy"],
+                           mass=s["mass"], active=s["active"])
+        P = self.P.to_numpy()
+        n = len(s["x"])
+        o = self.lay["C"]
+        P[:n, o:o + self.dim ** 2] = np.asarray(s["C"]).reshape(n, -1)
+        self.P.from_numpy(P)
+        if s.get("x0") is not None:
+            self.x0 = np.asarray(s["x0"])
+        self.time, self.steps = float(s["time"]), int(s["steps"])
+        self.mass_lost, self.n_lost = float(s["mass_lost"]), int(s["n_lost"])
+        if "acc" in s:
+            self.acc.from_numpy(np.asarray(s["acc"], self.fdt))
+            self.imp_time = float(s.get("imp_time", 0.0))
+        self.set_dt(s["dt"])
+
+    def stress3(self, sig=None, syy=None) -> np.ndarray:
+        """(n, 3, 3) Cauchy stress in the chute frame (2-D: y row/column = s_yy)."""
+        sig = self.get("sig") if sig is None else sig
+        if self.dim == 3:
+            return sig
+        syy = self.get("syy") if syy is None else syy
+        out = np.zeros((len(sig), 3, 3))
+        out[:, 0, 0] = sig[:, 0, 0]
+        out[:, 0, 2] = out[:, 2, 0] = sig[:, 0, 1]
+        out[:, 2, 2] = sig[:, 1, 1]
+        out[:, 1, 1] = syy
+        return out
+
+    def to3(self, a: np.ndarray) -> np.ndarray:
+        """(n, dim) -> (n, 3) chute frame vectors (2-D: y = 0)."""
+        if self.dim == 3:
+            return a
+        out = np.zeros((len(a), 3))
+        out[:, 0] = a[:, 0]
+        out[:, 2] = a[:, 1]
+        return out
+
+
+def fill_box(lo, hi, dx, ppc, thickness=1.0, dim=2):
+    """Regular lattice of material points filling the box [lo, hi]: ppc points per cell
+    per direction, at the Gauss-like positions (i + 0.5)/ppc within each cell.
+    Returns (x (n, dim), volume per point incl. 2-D thickness)."""
+    lo = np.asarray(lo, float)
+    hi = np.asarray(hi, float)
+    h = dx / ppc
+    counts = np.maximum(np.round((hi - lo) / h).astype(int), 1)
+    axes = [lo[d] + (np.arange(counts[d]) + 0.5) * (hi[d] - lo[d]) / counts[d] for d in range(dim)]
+    grid = np.meshgrid(*axes, indexing="ij")
+    x = np.stack([g.ravel() for g in grid], axis=1)
+    vol = float(np.prod((hi - lo) / counts)) * (thickness if dim == 2 else 1.0)
+    return x, vol
+
+
+def node_positions(sim) -> np.ndarray:
+    """(n_nodes, dim) positions of the grid nodes, in the flat order of the grid arrays."""
+    axes = [sim.origin[d] + sim.cfg.dx * np.arange(sim.nn[d]) for d in range(sim.dim)]
+    g = np.meshgrid(*axes, indexing="ij")
+    return np.stack([a.ravel() for a in g], axis=1)

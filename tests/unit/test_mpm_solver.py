@@ -1,0 +1,171 @@
+"""MPM solver plumbing: time-step refusal, result file contents, blow-up handling,
+runtime initialisation, checkpoint round trip. Small and short runs only."""
+import math
+
+import numpy as np
+import pytest
+
+from cases import load_case
+from cases.results import read_result
+from mpm import runtime
+
+
+@pytest.fixture(scope="module", autouse=True)
+def _ti():
+    runtime.init("cpu", "f64")
+
+
+def test_time_step_refuses_dt_above_cfl_bound():
+    from mpm.solver import time_step
+    dt, why, bound = time_step(0.01, 10.0, 0.0, 0.5)
+    assert dt == pytest.approx(0.5 * 0.01 / 10.0) and "P-wave" in why
+    assert time_step(0.01, 10.0, 0.0, 0.5, 1e-4)[0] == 1e-4
+    with pytest.raises(ValueError, match="exceeds the CFL bound"):
+        time_step(0.01, 10.0, 0.0, 0.5, 1e-3)
+    assert "particle speed" in time_step(0.01, 1.0, 5.0, 0.5)[1]
+
+
+def test_runtime_refuses_other_precision():
+    with pytest.raises(RuntimeError, match="already initialised"):
+        runtime.init("cpu", "f32")
+    assert runtime.init("cpu", "f64")["precision"] == "f64"
+
+
+SHORT = ["run.end_time_s=0.05", "numerics.mpm.cell_size_m=0.01", "output.snapshot_interval_s=0.025"]
+
+
+def test_short_chute_run_writes_valid_file(tmp_path):
+    from mpm.solver import run
+    case = load_case("chute_40:small", SHORT)
+    p = run(case, tmp_path / "r.h5")
+    r = read_result(p)
+    assert r.completed and r.solver == "mpm"
+    ts = r.timeseries
+    n_rows = int(round(0.05 / case.output.timeseries_interval_s)) + 1
+    assert len(ts["time_s"]) == n_rows and ts["time_s"][0] == 0.0
+    assert np.allclose(np.diff(ts["time_s"]), case.output.timeseries_interval_s)
+    assert [s.time_s for s in r.snapshots] == pytest.approx([0.0, 0.025, 0.05])
+    s0 = r.snapshots[0]
+    mass = s0["mass_kg"].sum()
+    rho = case.material.grain_density_kg_m3 * (1 - case.material.porosity)
+    g = case.geometry
+    assert mass == pytest.approx(rho * g.gate_x_m * g.sample_height_m * case.numerics.mpm.slice_width_m)
+    assert np.all(s0["position_m"][:, 1] == 0.0) and s0["stress_Pa"].shape[1:] == (3, 3)
+    # geostatic start: s_zz at the bottom ~ -rho g H
+    assert s0["stress_Pa"][:, 2, 2].min() == pytest.approx(-rho * 9.81 * g.sample_height_m, rel=0.05)
+    for s in r.snapshots:     # mass is conserved: points + what left the domain
+        k = [abs(t - s.time_s) < 1e-12 for t in ts["time_s"]].index(True)
+        assert s["mass_kg"].sum() + ts["mass_lost_kg"][k] == pytest.approx(mass, rel=1e-12)
+    # the front has moved down the chute, the material accelerates
+    assert ts["front_x_m"][-1] > ts["front_x_m"][0] + 0.005
+    assert ts["kinetic_energy_J"][-1] > 0
+    # no impact yet: the retaining wall is untouched; the base carries the load
+    assert np.all(ts["force_retaining_N"] == 0.0)
+    assert np.all(ts["force_base_normal_N"][1:] > 0)
+    assert r.attrs["dt_s"] > 0 and "CFL" in r.attrs["dt_reason"]
+    assert np.all(ts["max_cfl"][1:] <= case.numerics.mpm.cfl * (1 + 1e-9))
+    assert len(ts["wall_pressure_Pa"][0]) == case.output.wall_pressure_bins
+
+
+def test_blow_up_stops_run_and_marks_file_incomplete(tmp_path):
+    from mpm.solver import MpmBlowUp, run
+    case = load_case("chute_40:small", SHORT + ["numerics.mpm.max_speed_m_s=0.05"])
+    with pytest.raises(MpmBlowUp, match="exceeds numerics.mpm.max_speed_m_s"):
+        run(case, tmp_path / "b.h5")
+    assert not (tmp_path / "b.h5").exists()
+    r = read_result(tmp_path / "b.incomplete.h5", allow_incomplete=True)
+    assert not r.completed and "MpmBlowUp" in r.attrs["failure"]
+    assert len(r.timeseries["time_s"]) >= 1
+
+
+def test_explicit_dt_above_bound_is_an_error(tmp_path):
+    from mpm.solver import run
+    case = load_case("chute_40:small", SHORT + ["numerics.mpm.dt_s=0.01"])
+    with pytest.raises(ValueError, match="exceeds the CFL bound"):
+        run(case, tmp_path / "d.h5")
+
+
+def test_state_export_import_round_trip(tmp_path):
+    from mpm.solver import build, load_state, save_state
+    case = load_case("chute_40:small", SHORT)
+    sim, info = build(case)
+    sim.set_dt(1e-4)
+    sim.step(5)
+    save_state(sim, tmp_path / "s.npz", extra={"k": 1})
+    a = sim.export_state()
+    sim.step(5)
+    b = sim.export_state()
+    sim2, _ = build(case)
+    assert load_state(sim2, tmp_path / "s.npz") == {"k": 1}
+    sim2.step(5)
+    c = sim2.export_state()
+    for k in ("x", "v", "C", "sig", "syy", "vol"):
+        assert np.array_equal(b[k], c[k]), k     # bitwise: deterministic P2G ordering
+    assert c["steps"] == b["steps"] == a["steps"] + 5
+
+
+@pytest.mark.parametrize("lateral", ["smooth", "frictional"])
+def test_short_3d_slice_run(tmp_path, lateral):
+    """3-D slice: smooth lateral walls carry normal but no tangential force, frictional
+    ones drag against the flow (force on the wall along +x) with |F_t| <= mu_l |F_n|."""
+    from mpm.solver import run
+    case = load_case("chute_40:small", ["run.end_time_s=0.02", "numerics.mpm.cell_size_m=0.0125",
+                                        "numerics.mpm.dim=3", "output.snapshot_interval_s=0.02",
+                                        f"numerics.mpm.lateral_boundary={lateral}"])
+    r = read_result(run(case, tmp_path / "r3.h5"))
+    ts = r.timeseries
+    assert r.completed and len(ts["time_s"]) == 5
+    s0 = r.snapshots[0]
+    assert np.ptp(s0["position_m"][:, 1]) > 0          # points spread across the slice
+    assert r.channel_width_m == pytest.approx(case.numerics.mpm.slice_width_m)
+    fl, fr = ts["force_lateral_left_N"][1:], ts["force_lateral_right_N"][1:]
+    assert np.all(fl[:, 1] < 0) and np.all(fr[:, 1] > 0)   # pushed outwards
+    if lateral == "smooth":
+        assert np.abs(fl[:, [0, 2]]).max() <= 1e-9 * np.abs(fl[:, 1]).max()
+    else:
+        mu = case.material.friction_lateral
+        assert fl[-1, 0] > 0 and fr[-1, 0] > 0
+        assert np.all(np.hypot(fl[:, 0], fl[:, 2]) <= mu * np.abs(fl[:, 1]) * (1 + 1e-9))
+    rho = case.material.grain_density_kg_m3 * (1 - case.material.porosity)
+    g = case.geometry
+    assert s0["mass_kg"].sum() == pytest.approx(rho * g.gate_x_m * g.sample_height_m * case.numerics.mpm.slice_width_m)
+
+
+def test_velocity_release_starts_with_uniform_v0(tmp_path):
+    """release = velocity (the impact-block variant): every point starts at +x v0, so the
+    t = 0 kinetic energy is M v0^2 / 2 exactly."""
+    from mpm.solver import run
+    v0 = 1.5
+    case = load_case("chute_40:small", ["numerics.mpm.cell_size_m=0.01", "run.end_time_s=0.01",
+                                        "output.snapshot_interval_s=0.01", "preparation.release=velocity",
+                                        f"preparation.initial_velocity_m_s={v0}"])
+    r = read_result(run(case, tmp_path / "v.h5"))
+    s0 = r.snapshots[0]
+    M = s0["mass_kg"].sum()
+    assert r.timeseries["kinetic_energy_J"][0] == pytest.approx(0.5 * M * v0 ** 2, rel=1e-12)
+    assert np.allclose(s0["velocity_m_s"], [v0, 0.0, 0.0])
+    assert r.timeseries["front_x_m"][-1] > r.timeseries["front_x_m"][0] + 0.8 * v0 * 0.01
+
+
+def test_settle_preparation_reaches_gravity_stress(tmp_path):
+    """mpm_stress = settle: damped settling behind the gate from zero stress. At t = 0 the
+    points are at rest and the mean vertical stress of the bulk (above two cells) matches
+    -rho g (H - z0) within 5 %, and sigma_xx/sigma_zz = nu/(1-nu) (elastic: the sample
+    stays inside the phi = 53 deg yield surface) within 5 %."""
+    from cases.derived import k0_elastic
+    from mpm.solver import run
+    case = load_case("chute_40:small", ["numerics.mpm.cell_size_m=0.01", "run.end_time_s=0.01",
+                                        "output.snapshot_interval_s=0.01", "preparation.mpm_stress=settle"])
+    r = read_result(run(case, tmp_path / "s.h5"))
+    s0 = r.snapshots[0]
+    assert np.abs(s0["velocity_m_s"]).max() == 0.0
+    rho = case.material.grain_density_kg_m3 * (1 - case.material.porosity)
+    H, dx = case.geometry.sample_height_m, 0.01
+    z = s0["position_m"][:, 2]
+    bulk = (z > 2 * dx) & (z < H - 2 * dx)
+    szz, sxx = s0["stress_Pa"][bulk, 2, 2], s0["stress_Pa"][bulk, 0, 0]
+    # weight above each point: use the current height (the settling strain is ~1 %)
+    exact = -rho * 9.81 * (z.max() + dx / 4 - z[bulk])
+    assert abs(szz.mean() / exact.mean() - 1) <= 0.05
+    assert abs(np.mean(sxx / szz) / k0_elastic(case.continuum.poisson_ratio) - 1) <= 0.05
+    assert r.attrs["dt_s"] > 0
