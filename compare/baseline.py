@@ -1,0 +1,200 @@
+"""Regression baselines: stored metrics of the small chute runs and their tolerances.
+
+A baseline file ``tests/baselines/<case>__<solver>.json`` holds, for one case and
+solver, the nominal run's metrics (peak normal force on the retaining wall per
+unit width and its time, static force, arrival time, runout), the runs that
+measured the variability (DEM: other packing seeds; MPM: other grid spacings),
+their spread (sample standard deviation over nominal + variability runs) and
+the tolerance of each metric::
+
+    tolerance = max(TOL_MULTIPLE × spread, floor)
+
+with ``floor`` a small absolute value per metric (one output interval for
+times, 1 % of the nominal for forces and lengths), so that a metric that
+happens not to vary between seeds still gets a non-zero, stated tolerance.
+
+Baselines change only through ``granbench baseline update CASE --solver S
+--reason "…"``, which appends the reason and every old → new value to
+``tests/baselines/CHANGELOG.md``. ``granbench baseline check`` compares the
+current code's nominal run with the stored values.
+"""
+
+from __future__ import annotations
+
+import argparse
+import datetime as _dt
+import json
+import math
+import sys
+from pathlib import Path
+
+import numpy as np
+
+from cases.loader import load_case
+from cases.results import read_result
+from cases.runner import DEFAULT_RESULTS, Target, run_targets, source_version
+
+from .metrics import run_metrics
+
+ROOT = Path(__file__).resolve().parents[1]
+BASELINE_DIR = ROOT / "tests" / "baselines"
+CHANGELOG = BASELINE_DIR / "CHANGELOG.md"
+
+METRICS = {  # metric → (unit, floor rule)
+    "peak_kN_m": ("kN/m", "rel"),
+    "t_peak_s": ("s", "interval"),
+    "static_kN_m": ("kN/m", "rel"),
+    "arrival_s": ("s", "interval"),
+    "runout_m": ("m", "rel"),
+}
+TOL_MULTIPLE = 3.0
+REL_FLOOR = 0.01
+DEFAULT_SEEDS = (2, 3, 4)                   # DEM: packings other than the nominal seed
+DEFAULT_CELL_FACTORS = (0.8, 1.25)          # MPM: grid spacing × these
+
+
+def baseline_path(spec: str, solver: str) -> Path:
+    return BASELINE_DIR / f"{spec.replace(':', '__')}__{solver}.json"
+
+
+def variability_overrides(spec: str, solver: str, seeds=DEFAULT_SEEDS, cell_factors=DEFAULT_CELL_FACTORS):
+    """Override sets for the variability runs: packing seeds (DEM) or grid spacings (MPM)."""
+    case = load_case(spec)
+    if solver == "dem":
+        return [(f"run.seed={s}",) for s in seeds if s != case.run.seed]
+    dx = case.numerics.mpm.cell_size_m
+    return [(f"numerics.mpm.cell_size_m={dx * f:.6g}",) for f in cell_factors]
+
+
+def _floor(metric: str, nominal: float, interval: float) -> float:
+    rule = METRICS[metric][1]
+    if rule == "interval":
+        return interval
+    return REL_FLOOR * abs(nominal) if math.isfinite(nominal) else 0.0
+
+
+def summarise(nominal: dict, variations: list[dict], interval: float) -> dict:
+    """Per metric: nominal value, spread (sample std over all runs), tolerance."""
+    out = {}
+    for m, (unit, _) in METRICS.items():
+        vals = np.array([nominal.get(m, math.nan)] + [v.get(m, math.nan) for v in variations], float)
+        finite = vals[np.isfinite(vals)]
+        spread = float(np.std(finite, ddof=1)) if len(finite) > 1 else math.nan
+        floor = _floor(m, float(vals[0]), interval)
+        tol = max(TOL_MULTIPLE * spread, floor) if math.isfinite(spread) else floor
+        out[m] = {"value": float(vals[0]), "unit": unit, "spread": spread, "tolerance": tol,
+                  "runs": [float(v) for v in vals],
+                  "rule": f"max({TOL_MULTIPLE:g} × spread, floor {floor:.4g} {unit})"}
+    return out
+
+
+def compare_to_baseline(metrics: dict, baseline: dict) -> list[str]:
+    """Messages for every metric outside its tolerance (empty: all within)."""
+    bad = []
+    for m, b in baseline["metrics"].items():
+        v = metrics.get(m, math.nan)
+        ok = (math.isfinite(v) and math.isfinite(b["value"]) and abs(v - b["value"]) <= b["tolerance"]) \
+            or (not math.isfinite(v) and not math.isfinite(b["value"]))
+        if not ok:
+            bad.append(f"{baseline['case']} / {baseline['solver']}: {m} = {v:.5g} {b['unit']}, baseline "
+                       f"{b['value']:.5g} ± {b['tolerance']:.3g} {b['unit']} ({b['rule']}; "
+                       f"off by {v - b['value']:+.4g})")
+    return bad
+
+
+def load_baseline(spec: str, solver: str) -> dict:
+    p = baseline_path(spec, solver)
+    if not p.exists():
+        raise FileNotFoundError(f"no baseline for {spec} / {solver} ({p}); create one with "
+                                f"granbench baseline update {spec} --solver {solver} --reason '…'")
+    return json.loads(p.read_text())
+
+
+def _metrics_of(target: Target) -> dict:
+    return run_metrics(read_result(target.path))
+
+
+def measure(spec: str, solver: str, results_dir=DEFAULT_RESULTS, jobs: int = 2, quiet: bool = False,
+            seeds=DEFAULT_SEEDS, cell_factors=DEFAULT_CELL_FACTORS) -> dict:
+    """Run (or reuse) the nominal and variability targets; return the baseline record."""
+    nominal = Target(spec, solver, (), results_dir)
+    variations = [Target(spec, solver, ov, results_dir)
+                  for ov in variability_overrides(spec, solver, seeds, cell_factors)]
+    recs = run_targets([nominal, *variations], jobs=jobs, quiet=quiet)
+    failed = [r for r in recs if r["status"] not in ("done", "skipped")]
+    if failed:
+        raise RuntimeError("baseline runs failed: " + "; ".join(f"{r['target']}: {r['why']}" for r in failed))
+    case = nominal.case
+    res = read_result(nominal.path)
+    return {
+        "case": spec, "solver": solver, "case_hash": case.content_hash, "target_key": nominal.key,
+        "solver_version": res.attrs.get("solver_version", ""), "source_version": source_version(solver),
+        "git_commit": res.attrs.get("git_commit", ""), "dt_s": float(res.attrs["dt_s"]),
+        "date": _dt.date.today().isoformat(),
+        "variability": [list(v.overrides) for v in variations],
+        "tolerance_multiple": TOL_MULTIPLE,
+        "metrics": summarise(_metrics_of(nominal), [_metrics_of(v) for v in variations],
+                             case.output.timeseries_interval_s),
+    }
+
+
+def update(spec: str, solver: str, reason: str, **kw) -> dict:
+    """Measure and store a new baseline, logging the reason and old → new values."""
+    if not reason or not reason.strip():
+        raise ValueError("a baseline update needs --reason")
+    new = measure(spec, solver, **kw)
+    p = baseline_path(spec, solver)
+    old = json.loads(p.read_text()) if p.exists() else None
+    BASELINE_DIR.mkdir(parents=True, exist_ok=True)
+    p.write_text(json.dumps(new, indent=2, sort_keys=True) + "\n")
+    lines = [f"\n## {new['date']} — {spec} / {solver}\n", f"Reason: {reason.strip()}\n",
+             f"Case hash {new['case_hash']}, source {new['source_version']}, commit {new['git_commit']}\n\n",
+             "| metric | old | new | tolerance |\n|---|---|---|---|\n"]
+    for m, b in new["metrics"].items():
+        o = old["metrics"][m]["value"] if old and m in old.get("metrics", {}) else math.nan
+        lines.append(f"| {m} ({b['unit']}) | {o:.5g} | {b['value']:.5g} | ± {b['tolerance']:.3g} |\n")
+    if not CHANGELOG.exists():
+        CHANGELOG.write_text("# Baseline changelog\n\nEvery change of tests/baselines/*.json, with its reason.\n")
+    with open(CHANGELOG, "a") as f:
+        f.writelines(lines)
+    return new
+
+
+def main(argv=None) -> int:
+    ap = argparse.ArgumentParser(prog="granbench baseline", description=__doc__,
+                                 formatter_class=argparse.RawDescriptionHelpFormatter)
+    sub = ap.add_subparsers(dest="action", required=True)
+    for name, hlp in (("show", "print the stored baseline"), ("check", "run the nominal target and compare"),
+                      ("update", "re-measure and store (needs --reason)")):
+        p = sub.add_parser(name, help=hlp)
+        p.add_argument("case", nargs="+")
+        p.add_argument("--solver", choices=("dem", "mpm", "both"), default="both")
+        p.add_argument("--results", default=None, help="results folder")
+        p.add_argument("-j", "--jobs", type=int, default=2)
+        if name == "update":
+            p.add_argument("--reason", required=True, help="why the answer changed (goes in the changelog)")
+    a = ap.parse_args(argv)
+    solvers = ("dem", "mpm") if a.solver == "both" else (a.solver,)
+    results = Path(a.results) if a.results else DEFAULT_RESULTS
+    status = 0
+    for spec in a.case:
+        for s in solvers:
+            if a.action == "show":
+                print(json.dumps(load_baseline(spec, s), indent=2))
+            elif a.action == "update":
+                b = update(spec, s, a.reason, results_dir=results, jobs=a.jobs)
+                print(f"updated {baseline_path(spec, s)}")
+                for m, v in b["metrics"].items():
+                    print(f"  {m:<12} {v['value']:.5g} {v['unit']}  spread {v['spread']:.3g}  tol ± {v['tolerance']:.3g}")
+            else:
+                base = load_baseline(spec, s)
+                t = Target(spec, s, (), results)
+                run_targets([t], jobs=1, quiet=True)
+                bad = compare_to_baseline(_metrics_of(t), base)
+                print("\n".join(bad) if bad else f"ok {spec} / {s}: all metrics within tolerance")
+                status |= bool(bad)
+    return status
+
+
+if __name__ == "__main__":
+    sys.exit(main())

@@ -1,0 +1,46 @@
+"""``granbench export RESULT.h5 …``: write an XDMF description beside each
+result file so that ParaView opens its snapshots as a time series of points
+with their fields (no copy of the data: DataItems point into the .h5; only the
+Polyvertex connectivity 0…N−1 goes to a small sidecar RESULT.xdmf.h5; see
+compare/xdmf.py). Exit status: 0 written, 2 a file missing or unreadable."""
+
+from __future__ import annotations
+
+import argparse
+import sys
+from pathlib import Path
+
+
+def build_parser() -> argparse.ArgumentParser:
+    ap = argparse.ArgumentParser(
+        prog="granbench export", description=__doc__,
+        epilog="Open the written .xdmf in ParaView (Xdmf3 Reader); keep it in the folder of its .h5.")
+    ap.add_argument("results", nargs="+", metavar="RESULT.h5", help="result file(s) written by a solver run")
+    return ap
+
+
+def main(argv=None) -> int:
+    ap = build_parser()
+    a = ap.parse_args(argv)
+    from cases.results import ResultFormatError, read_result
+    from .xdmf import write_xdmf
+    status = 0
+    for p in map(Path, a.results):
+        if not p.exists():
+            print(f"error: {p}: no such file", file=sys.stderr)
+            status = 2
+            continue
+        try:
+            r = read_result(p, allow_incomplete=True)
+        except ResultFormatError as e:
+            print(f"error: {e}", file=sys.stderr)
+            status = 2
+            continue
+        out = write_xdmf(p)
+        note = "" if r.completed else " (run did not complete: partial snapshots)"
+        print(f"wrote {out} ({len(r.snapshots)} snapshots; connectivity in {out.with_suffix('.xdmf.h5').name}){note}")
+    return status
+
+
+if __name__ == "__main__":
+    sys.exit(main())

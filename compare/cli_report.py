@@ -1,0 +1,136 @@
+"""``granbench report CASE… [--solver dem|mpm|both] [-j N] [--out reports/]``
+
+Runs whatever runs are missing or stale (through the make-style runner, so
+finished results are reused), then builds per case a self-contained HTML page
+and a Markdown page with its PNG figures, plus an index page across cases.
+A solver whose run is missing or failed is named in the report, which is
+built from what exists. With --no-run nothing runs, and a stale result (case
+or solver source changed since) is shown with a plain warning.
+
+Layout: OUT/index.html, OUT/index.md, OUT/<case>/report.html (self-contained),
+OUT/<case>/report.md + fig_*.png, OUT/<case>/metrics.csv (tidy metrics).
+
+CASE is a library name or a path to a .toml, with an optional ``:variant``
+(e.g. ``chute_40:small``). Exit status: 0 report written (even if a run
+failed: the report says so), 2 bad input.
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import os
+import sys
+from pathlib import Path
+
+
+def build_parser() -> argparse.ArgumentParser:
+    ap = argparse.ArgumentParser(prog="granbench report", description=__doc__,
+                                 formatter_class=argparse.RawDescriptionHelpFormatter)
+    ap.add_argument("case", nargs="+", metavar="CASE", help="library case or .toml path, optionally :variant")
+    ap.add_argument("--solver", choices=("dem", "mpm", "both"), default="both",
+                    help="which solvers to run and show (default both)")
+    ap.add_argument("-j", "--jobs", type=int, default=1, help="runs in parallel (default 1)")
+    ap.add_argument("--out", default="reports", help="report folder (default reports/)")
+    ap.add_argument("--cutoff-hz", type=float, default=None,
+                    help="low-pass cut-off of the force filter, Hz (default 20; 0 = no filter)")
+    ap.add_argument("--results", default=None, help="results folder (default $GRANBENCH_RESULTS or ./results)")
+    ap.add_argument("--set", action="append", default=[], dest="overrides", metavar="KEY=VALUE",
+                    help="case override applied to every case (as in granbench run)")
+    ap.add_argument("--no-run", action="store_true", help="do not run anything; report on existing results only")
+    ap.add_argument("--timeout", type=float, default=None, help="seconds before a run is killed")
+    ap.add_argument("-q", "--quiet", action="store_true", help="no progress lines from the runs")
+    return ap
+
+
+def _results_dir(a) -> Path:
+    if a.results:
+        return Path(a.results)
+    from cases.runner import ROOT
+    return Path(os.environ.get("GRANBENCH_RESULTS", ROOT / "results"))
+
+
+def main(argv=None) -> int:
+    ap = build_parser()
+    a = ap.parse_args(argv)
+    if a.jobs < 1:
+        ap.error("-j/--jobs must be at least 1")
+    if a.cutoff_hz is not None and a.cutoff_hz < 0:
+        ap.error("--cutoff-hz must be ≥ 0 (0 = no filter)")
+    from cases.loader import CaseError
+    from cases.runner import Target, run_targets
+
+    from . import metrics, report
+    from .signals import DEFAULT_CUTOFF_HZ, FilterSpec
+
+    solvers = ("dem", "mpm") if a.solver == "both" else (a.solver,)
+    rdir = _results_dir(a)
+    try:
+        targets = {(spec, s): Target(spec, s, tuple(a.overrides), results_dir=rdir) for spec in a.case for s in solvers}
+        ov = f" [{', '.join(a.overrides)}]" if a.overrides else ""
+        labels = {spec: Target(spec, solvers[0], tuple(a.overrides), results_dir=rdir).case.label + ov
+                  for spec in a.case}
+    except CaseError as e:
+        print(f"error: {e}", file=sys.stderr)
+        return 2
+    records = {}
+    if not a.no_run:
+        todo = [t for t in targets.values() if t.state()[0] != "done"]
+        if todo:
+            print(f"running {len(todo)} missing/stale target(s) with {a.jobs} job(s) → {rdir}", flush=True)
+            try:
+                recs = run_targets(todo, jobs=a.jobs, timeout=a.timeout, quiet=a.quiet)
+            except KeyboardInterrupt:  # cases.runner.Interrupted: finished results are kept
+                print("interrupted: no report built; finished results are kept", file=sys.stderr)
+                return 130
+            for t, rec in zip(todo, recs):
+                records[(t.spec, t.solver)] = rec
+    cutoff = DEFAULT_CUTOFF_HZ if a.cutoff_hz is None else (None if a.cutoff_hz == 0 else a.cutoff_hz)
+    settings = metrics.Settings(filter=FilterSpec(cutoff))
+    out = Path(a.out)
+    crs = []
+    for spec in a.case:
+        paths, notes, warnings = {}, {}, {}
+        for s in solvers:
+            t = targets[(spec, s)]
+            state, why = t.state()
+            if state == "done":
+                paths[s] = t.path
+                continue
+            others = t.other_results() if hasattr(t, "other_results") else []
+            if state == "stale" and others and a.no_run:
+                paths[s] = others[0]
+                warnings[s] = (f"STALE result shown ({why}); it was not produced by the current case and "
+                               f"solver source. Run without --no-run to refresh it.")
+                continue
+            paths[s] = None
+            rec = records.get((spec, s))
+            if state == "failed" or (rec and rec.get("status") == "failed"):
+                detail = why
+                if t.failure_path.exists():
+                    try:
+                        fj = json.loads(t.failure_path.read_text())
+                        tail = [ln for ln in fj.get("log_tail", "").splitlines() if ln.strip()]
+                        detail = fj.get("error", why) + (f"; last log line: {tail[-1].strip()}" if tail else "") \
+                            + f" (log: {fj.get('log', t.log_path)})"
+                    except (OSError, ValueError):
+                        pass
+                notes[s] = ("failed", f"the run failed: {detail}")
+            elif a.no_run:
+                notes[s] = (state, f"{why} (not run: --no-run)")
+            else:
+                notes[s] = (state, why)
+        cr = report.case_report_from_paths(labels[spec], paths, notes, settings)
+        for s, w in warnings.items():
+            cr.entries[s].warning = w
+        page = report.build_case_report(cr, out)
+        missing = [f"{report.NAMES[s]} {e.status}" for s, e in cr.entries.items() if e.analysis is None]
+        print(f"report {labels[spec]}: {page}" + (f"  (without: {', '.join(missing)})" if missing else ""))
+        crs.append(cr)
+    idx = report.build_index(crs, out)
+    print(f"index: {idx.resolve()}")
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())

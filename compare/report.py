@@ -1,0 +1,750 @@
+"""Comparison reports: per case a self-contained HTML page (figures embedded as
+base64 PNG) and a Markdown page with the PNGs beside it, plus an index page.
+
+Layout under ``out`` (default reports/)::
+
+    index.html, index.md                    every case, its status and key numbers
+    <case_folder>/report.html               self-contained
+    <case_folder>/report.md + fig_*.png     Markdown with the figures beside it
+    <case_folder>/metrics.csv               the tidy metrics table
+
+A report is built from whatever results exist: a solver whose run is missing or
+failed is named as such at the top of the page (with the reason), and its
+curves are simply absent from the figures.
+"""
+
+from __future__ import annotations
+
+import base64
+import html
+import io
+import math
+import re
+from dataclasses import dataclass, field
+from pathlib import Path
+
+import matplotlib
+
+matplotlib.use("Agg")
+import matplotlib.pyplot as plt  # noqa: E402
+import numpy as np  # noqa: E402
+import pandas as pd  # noqa: E402
+
+from cases import derived  # noqa: E402
+
+from . import kinematics, metrics, references  # noqa: E402
+from . import formulas as FM  # noqa: E402
+
+COLORS = {"dem": "tab:blue", "mpm": "tab:red"}
+NAMES = {"dem": "DEM", "mpm": "MPM"}
+DPI = 90
+
+
+@dataclass
+class SolverEntry:
+    """What the report knows about one solver of one case."""
+
+    solver: str
+    analysis: metrics.RunAnalysis | None = None
+    status: str = "missing"         # done | missing | failed | stale | unreadable
+    note: str = ""                  # why it is not there (plain words)
+    path: str = ""
+    warning: str = ""               # shown beside a result that is there (e.g. stale)
+
+
+@dataclass
+class CaseReport:
+    label: str
+    entries: dict                    # solver → SolverEntry
+    settings: metrics.Settings
+    figures: dict = field(default_factory=dict)   # name → (png bytes, caption)
+    folder: Path | None = None
+
+    @property
+    def available(self):
+        return [e for e in self.entries.values() if e.analysis is not None]
+
+    @property
+    def case(self) -> dict | None:
+        a = self.available
+        return a[0].analysis.result.case if a else None
+
+
+def folder_name(label: str) -> str:
+    return re.sub(r"[^A-Za-z0-9_.-]+", "__", label)
+
+
+# ------------------------------------------------------------------ figures
+def _png(fig) -> bytes:
+    """PNG bytes of a figure, reduced to a 256-colour palette (about 3× smaller, so
+    the committed reports stay small; line plots lose nothing visible)."""
+    buf = io.BytesIO()
+    fig.savefig(buf, format="png", dpi=DPI, bbox_inches="tight")
+    plt.close(fig)
+    try:
+        from PIL import Image
+        im = Image.open(io.BytesIO(buf.getvalue())).convert("RGB")
+        out = io.BytesIO()
+        im.quantize(colors=256, method=Image.Quantize.MEDIANCUT, dither=Image.Dither.NONE).save(
+            out, format="PNG", optimize=True)
+        return out.getvalue()
+    except Exception:  # noqa: BLE001 — Pillow is a matplotlib dependency; fall back to the plain PNG
+        return buf.getvalue()
+
+
+def fig_force(cr: CaseReport) -> bytes:
+    fig, axes = plt.subplots(1, 2, figsize=(12, 4.4), gridspec_kw={"width_ratios": [3, 2]})
+    ax, ax2 = axes
+    st = cr.settings
+    meas = references.for_case(cr.case) if cr.case else None
+    for e in cr.available:
+        fa, c, n = e.analysis.force, COLORS[e.solver], NAMES[e.solver]
+        ax.plot(fa.t, fa.raw, color=c, lw=0.6, alpha=0.3, label=f"{n} raw")
+        ax.plot(fa.t, fa.filtered, color=c, lw=2.0, label=f"{n} filtered")
+        ax.plot([fa.t_peak], [fa.peak], "v", color=c, ms=8, label=f"{n} peak {fa.peak:.3g} kN/m at {fa.t_peak:.3f} s")
+        p = fa.plateau
+        ax.hlines(p.value, p.t_start, p.t_end, colors=c, linestyles=":", lw=2,
+                  label=f"{n} static {p.value:.3g} kN/m ({p.t_start:.2f}–{p.t_end:.2f} s)"
+                  + ("" if p.found else ", plateau not reached"))
+        d = e.analysis.design
+        if d is not None:
+            ax.axhspan(d.band_kN_m[0], d.band_kN_m[1], color=c, alpha=0.08,
+                       label=f"{n} design ½kρgh²cosθ + αρv²h, α {d.alpha_band[0]:g}–{d.alpha_band[1]:g}: "
+                             f"{d.band_kN_m[0]:.2g}–{d.band_kN_m[1]:.2g} kN/m")
+        if math.isfinite(fa.arrival):
+            ta = fa.arrival
+            ax2.plot(fa.t - ta, fa.filtered, color=c, lw=2, label=f"{n} (first contact {ta:.3f} s)")
+    tops = [e.analysis.force.peak for e in cr.available]
+    tops += [e.analysis.design.band_kN_m[1] for e in cr.available if e.analysis.design is not None]
+    tops += [meas.peak_kN_m] if meas is not None else []
+    top = 1.15 * max([t for t in tops if math.isfinite(t)] or [1.0])
+    raw_max = max((float(np.nanmax(e.analysis.force.raw)) for e in cr.available), default=0.0)
+    clipped = raw_max > top
+    lo = min(0.0, min((float(np.nanmin(e.analysis.force.filtered)) for e in cr.available), default=0.0))
+    ax.set_ylim(lo - 0.02 * top, top)
+    if meas is not None:
+        for a in (ax, ax2):
+            a.axhline(meas.peak_kN_m, color="k", ls="--", lw=1.2,
+                      label=meas.label() if a is ax else None)
+    ax.set_xlabel("time since release t (s)")
+    ax.set_ylabel("wall normal force (kN/m)")
+    ax.set_title(f"{cr.label}: wall force per unit width" + (f" (raw clipped; raw max {raw_max:.3g} kN/m)"
+                 if clipped else "") + "\n" + (cr.available[0].analysis.force.settings["filter"]
+                                               if cr.available else st.filter.describe()), fontsize=10)
+    ax.legend(fontsize=7, loc="upper center", bbox_to_anchor=(0.5, -0.2), ncol=2)
+    ax.grid(alpha=0.3)
+    ax2.set_xlabel("time since first contact t − t_contact (s)")
+    ax2.set_ylabel("filtered normal force (kN/m)")
+    ax2.set_title(f"aligned at first contact ({st.arrival_fraction:g} × peak)", fontsize=10)
+    ax2.legend(fontsize=7, loc="upper right")
+    ax2.grid(alpha=0.3)
+    fig.tight_layout()
+    return _png(fig)
+
+
+def _pressure_rows(r, t0: float, t1: float):
+    ts = r.timeseries
+    if "wall_pressure_Pa" not in ts or r.wall_pressure_edges_m is None:
+        return None
+    t = ts["time_s"]
+    sel = (t >= t0) & (t <= t1)
+    if not sel.any():
+        sel = np.abs(t - 0.5 * (t0 + t1)) == np.min(np.abs(t - 0.5 * (t0 + t1)))
+    return ts["wall_pressure_Pa"][sel].mean(axis=0)
+
+
+def fig_pressure(cr: CaseReport) -> bytes | None:
+    fig, axes = plt.subplots(1, 2, figsize=(10, 4.4), sharey=True)
+    any_data = False
+    dt_avg = 0.02
+    for e in cr.available:
+        r, fa = e.analysis.result, e.analysis.force
+        edges = r.wall_pressure_edges_m
+        pk = _pressure_rows(r, fa.t_peak - dt_avg / 2, fa.t_peak + dt_avg / 2)
+        rest = _pressure_rows(r, fa.plateau.t_start, fa.plateau.t_end)
+        if pk is None:
+            continue
+        any_data = True
+        c, n = COLORS[e.solver], NAMES[e.solver]
+        for ax, p, what in ((axes[0], pk, f"t = {fa.t_peak:.3f} s ± {dt_avg / 2:g} s"),
+                            (axes[1], rest, f"mean {fa.plateau.t_start:.2f}–{fa.plateau.t_end:.2f} s")):
+            ax.stairs(p / 1e3, edges, orientation="horizontal", color=c, lw=2, baseline=None,
+                      label=f"{n} ({what}); ∫p dz = {np.sum(p * np.diff(edges)) / 1e3:.3g} kN/m")
+    if not any_data:
+        plt.close(fig)
+        return None
+    case = cr.case
+    th = math.radians(case["geometry"]["inclination_deg"])
+    rho = kinematics.bulk_density(case)
+    for e in cr.available:
+        h = e.analysis.metrics.get("deadzone_height_m", math.nan)
+        if math.isfinite(h) and h > 0:
+            z = np.linspace(0, h, 20)
+            axes[1].plot(rho * derived.G * np.cos(th) * (h - z) / 1e3, z, color=COLORS[e.solver], ls=":", lw=1.2,
+                         label=f"{NAMES[e.solver]} hydrostatic k=1 over dead-zone height {h:.3g} m")
+    axes[0].set_title("at the peak force", fontsize=10)
+    axes[1].set_title("at rest (plateau window)", fontsize=10)
+    for ax in axes:
+        ax.set_xlabel("normal pressure on the retaining wall (kPa)")
+        ax.legend(fontsize=7)
+        ax.grid(alpha=0.3)
+        ax.set_xlim(left=0)
+    axes[0].set_ylabel("height above the base z (m)")
+    fig.suptitle(f"{cr.label}: wall pressure distribution (interval-mean pressure per height bin)", fontsize=10)
+    fig.tight_layout()
+    return _png(fig)
+
+
+def snapshot_times(cr: CaseReport, n: int = 5) -> list[float]:
+    """Times shown side by side: release, half-way to contact, contact, peak, end (snapshot times)."""
+    av = cr.available
+    if not av:
+        return []
+    times = np.array([s.time_s for s in av[0].analysis.result.snapshots])
+    if len(times) == 0:
+        return []
+    arr = [e.analysis.force.arrival for e in av if math.isfinite(e.analysis.force.arrival)]
+    pk = [e.analysis.force.t_peak for e in av]
+    ta = float(np.mean(arr)) if arr else times[-1] / 3
+    want = [0.0, ta / 2, ta, float(np.mean(pk)) + 0.1, times[-1]]
+    out = []
+    for w in want[:n]:
+        t = float(times[np.argmin(np.abs(times - w))])
+        if t not in out:
+            out.append(t)
+    return out
+
+
+def _snap_at(r, t):
+    if not r.snapshots:
+        return None
+    times = np.array([s.time_s for s in r.snapshots])
+    k = int(np.argmin(np.abs(times - t)))
+    return r.snapshots[k] if abs(times[k] - t) <= 0.5 * (np.median(np.diff(times)) if len(times) > 1 else 1) \
+        else None
+
+
+def fig_snapshots(cr: CaseReport) -> bytes | None:
+    times = snapshot_times(cr)
+    solvers = [s for s in ("dem", "mpm") if s in cr.entries]
+    if not times:
+        return None
+    case = cr.case
+    g = case["geometry"]
+    vmax = 0.0
+    for e in cr.available:
+        for t in times:
+            s = _snap_at(e.analysis.result, t)
+            if s is not None:
+                vmax = max(vmax, float(np.percentile(np.linalg.norm(s["velocity_m_s"], axis=1), 99)))
+    vmax = vmax or 1.0
+    x1 = g["chute_length_m"]
+    ztop = max(g["sample_height_m"] * 1.5, (g.get("wall_height_m") or 0) * 1.2)
+    fig, axes = plt.subplots(len(times), len(solvers), figsize=(6.0 * len(solvers), 1.5 + 1.35 * len(times)),
+                             squeeze=False, sharex=True, sharey=True)
+    sc = None
+    for j, sv in enumerate(solvers):
+        e = cr.entries[sv]
+        for i, t in enumerate(times):
+            ax = axes[i, j]
+            if g.get("retaining_wall"):
+                ax.plot([g["wall_x_m"]] * 2, [0, g["wall_height_m"]], color="k", lw=3)
+            ax.axhline(0, color="0.3", lw=1)
+            if e.analysis is None:
+                ax.text(0.5, 0.5, f"{NAMES[sv]}: {e.status}", transform=ax.transAxes, ha="center", va="center",
+                        color="0.4")
+            else:
+                s = _snap_at(e.analysis.result, t)
+                if s is None:
+                    ax.text(0.5, 0.5, f"no {NAMES[sv]} snapshot at {t:.2f} s", transform=ax.transAxes,
+                            ha="center", va="center", color="0.4")
+                else:
+                    p = s["position_m"]
+                    sp = np.linalg.norm(s["velocity_m_s"], axis=1)
+                    o = np.argsort(p[:, 1])  # draw back to front across the width
+                    size = 4 if len(p) > 3000 else 7
+                    sc = ax.scatter(p[o, 0], p[o, 2], c=sp[o], s=size, cmap="viridis", vmin=0, vmax=vmax,
+                                    linewidths=0)
+            ax.set_aspect("equal")
+            ax.set_xlim(0, x1)
+            ax.set_ylim(-0.01, ztop)
+            if i == 0:
+                ax.set_title(NAMES[sv] + ("" if e.analysis else f" ({e.status})"), fontsize=10)
+            ax.text(0.01, 0.88, f"t = {t:.2f} s", transform=ax.transAxes, fontsize=8)
+            if i == len(times) - 1:
+                ax.set_xlabel("x along the chute (m)")
+            if j == 0:
+                ax.set_ylabel("z (m)")
+    if sc is not None:
+        cb = fig.colorbar(sc, ax=axes, shrink=0.6, pad=0.02)
+        cb.set_label("speed |v| (m/s)")
+    fig.suptitle(f"{cr.label}: points coloured by speed (side view, all points across the width)", fontsize=10)
+    return _png(fig)
+
+
+def fig_profiles(cr: CaseReport) -> bytes | None:
+    solvers = [e for e in cr.available if e.analysis.result.snapshots]
+    if not solvers:
+        return None
+    case = cr.case
+    g = case["geometry"]
+    grid = kinematics.case_grid(case)
+    fig, axes = plt.subplots(len(solvers), 1, figsize=(10, 2.6 * len(solvers) + 0.6), sharex=True, squeeze=False)
+    tmax = max(e.analysis.result.snapshots[-1].time_s for e in solvers) or 1.0
+    cmap = plt.get_cmap("plasma")
+    for ax, e in zip(axes[:, 0], solvers):
+        r = e.analysis.result
+        prof = kinematics.profiles(r, grid)
+        times = sorted(prof.time_s.unique())
+        step = max(1, len(times) // 10)
+        for t in times[::step] + ([times[-1]] if (len(times) - 1) % step else []):
+            d = prof[prof.time_s == t]
+            ax.plot(d.x_m, d.surface_m, color=cmap(0.85 * t / tmax), lw=1.4, label=f"{t:.2f} s")
+        if g.get("retaining_wall"):
+            ax.plot([g["wall_x_m"]] * 2, [0, g["wall_height_m"]], color="k", lw=3)
+        ax.set_ylabel("free surface h (m)")
+        ax.set_title(f"{NAMES[e.solver]}: free-surface profile h(x, t) (width-averaged, "
+                     f"{kinematics.SURFACE_QUANTILE:g}-quantile of z / {kinematics.SURFACE_QUANTILE:g}, "
+                     f"bins {grid.dx[0] * 1e3:.3g} mm; bins under d50/4 of material empty)", fontsize=9)
+        ax.grid(alpha=0.3)
+        ax.legend(fontsize=6, ncol=1, loc="upper left", bbox_to_anchor=(1.005, 1.0), title="time", title_fontsize=7)
+        ax.set_ylim(bottom=0)
+    axes[-1, 0].set_xlabel("x along the chute (m)")
+    fig.tight_layout()
+    return _png(fig)
+
+
+def fig_deadzone(cr: CaseReport) -> bytes | None:
+    av = [e for e in cr.available if not e.analysis.deadzone.empty]
+    if not av:
+        return None
+    fig = plt.figure(figsize=(12, 6.4))
+    gs = fig.add_gridspec(2, 3)
+    axl, axh, axa = (fig.add_subplot(gs[0, k]) for k in range(3))
+    for e in av:
+        d, c, n = e.analysis.deadzone, COLORS[e.solver], NAMES[e.solver]
+        axl.plot(d.time_s, d.length_m, color=c, lw=2, label=n)
+        axh.plot(d.time_s, d.height_m, color=c, lw=2, label=n)
+        axa.plot(d.time_s, d.area_m2 * 1e4, color=c, lw=2, label=n)
+    for ax, yl in ((axl, "length along the base (m)"), (axh, "height at the wall (m)"),
+                   (axa, "area (cm², per unit width)")):
+        ax.set_xlabel("time since release t (s)")
+        ax.set_ylabel(yl)
+        ax.grid(alpha=0.3)
+        ax.legend(fontsize=8)
+    sub = gs[1, :].subgridspec(1, 2)
+    by = {e.solver: e for e in av}
+    for k, sv in enumerate(("dem", "mpm")):
+        ax = fig.add_subplot(sub[0, k])
+        e = by.get(sv)
+        if e is None:
+            ent = cr.entries.get(sv)
+            ax.text(0.5, 0.5, f"{NAMES[sv]}: {ent.status if ent else 'not requested'}", transform=ax.transAxes,
+                    ha="center", va="center", color="0.4")
+            ax.set_axis_off()
+            continue
+        zones = e.analysis.deadzones
+        times = np.array([z.time_s for z in zones])
+        t_show = e.analysis.force.t_peak + 0.1
+        zb = zones[int(np.argmin(np.abs(times - t_show)))]
+        spd = np.ma.masked_invalid(zb.speed)
+        vmax = max(0.5, float(np.nanmax(zb.speed))) if np.isfinite(zb.speed).any() else 0.5
+        im = ax.pcolormesh(zb.x_edges, zb.z_edges, spd, cmap="viridis", vmin=0, vmax=vmax)
+        xc, zc = 0.5 * (zb.x_edges[1:] + zb.x_edges[:-1]), 0.5 * (zb.z_edges[1:] + zb.z_edges[:-1])
+        ta = e.analysis.force.arrival
+        later = [z for z in zones if z.mask.any() and (not math.isfinite(ta) or z.time_s >= ta)]
+        pick = later[:: max(1, len(later) // 5)] + ([later[-1]] if later and (len(later) - 1) % max(1, len(later) // 5) else [])
+        cmap = plt.get_cmap("cool")
+        tmax = times[-1] or 1.0
+        occ = np.isfinite(zb.speed).any(axis=1)
+        if occ.any():
+            ztop = zb.z_edges[int(np.nonzero(occ)[0][-1]) + 1]
+            ax.set_ylim(0, max(0.1, 1.5 * ztop))
+        for z in pick:
+            ax.contour(xc, zc, z.mask.astype(float), levels=[0.5], colors=[cmap(z.time_s / tmax)], linewidths=1.5)
+            ax.plot([], [], color=cmap(z.time_s / tmax), label=f"{z.time_s:.2f} s: L {z.length_m:.2f}, H {z.height_m:.2f} m")
+        if pick:
+            ax.legend(fontsize=6, loc="upper left", title="dead-zone outline", title_fontsize=6)
+        ax.set_aspect("equal", adjustable="box")
+        ax.set_xlabel("x along the chute (m)")
+        ax.set_ylabel("z (m)")
+        ax.set_title(f"{NAMES[e.solver]}: time-averaged speed at t = {zb.time_s:.2f} s (peak + 0.1 s);\n"
+                     "dead-zone outlines at later times", fontsize=8)
+        cb = fig.colorbar(im, ax=ax, shrink=0.8)
+        cb.set_label("time-avg. speed (m/s)")
+    fig.suptitle(f"{cr.label}: dead zone — {av[0].analysis.deadzone_settings.describe()}", fontsize=10)
+    fig.tight_layout()
+    return _png(fig)
+
+
+FIGURES = (
+    ("force", fig_force, "Normal force on the retaining wall per unit width: raw (faint) and filtered (bold), "
+     "peak (▼), static plateau (dotted, window shown), experiment maximum (dashed) and the design-formula band "
+     "(shaded, per solver, from its own impact depth and speed); right: aligned at first contact."),
+    ("pressure", fig_pressure, "Pressure on the retaining wall per height bin at the peak force and at rest, "
+     "with the hydrostatic pressure of a deposit as high as the dead zone (k = 1) for orientation."),
+    ("snapshots", fig_snapshots, "Side view of all points (DEM particles, MPM material points) at the same "
+     "times, coloured by speed on one colour scale."),
+    ("profiles", fig_profiles, "Free-surface profiles h(x, t) over time (colour = time)."),
+    ("deadzone", fig_deadzone, "Dead zone over time (length along the base, height at the wall, area); below, the "
+     "time-averaged speed field shortly after the peak with the dead-zone outlines at later times (empty cells white)."),
+)
+
+
+# ------------------------------------------------------------------ tables
+def _fmt(v) -> str:
+    if isinstance(v, (bool, np.bool_)):
+        return "yes" if v else "no"
+    if isinstance(v, (float, np.floating)):
+        if not math.isfinite(v):
+            return "—"
+        return f"{v:.4g}"
+    if v is None or (isinstance(v, str) and not v):
+        return "—"
+    return str(v)
+
+
+METRIC_ROWS = [
+    ("peak_kN_m", "peak force (filtered)"), ("t_peak_s", "time of peak"), ("peak_raw_kN_m", "peak force (raw)"),
+    ("static_kN_m", "static force (plateau mean)"), ("plateau_start_s", "plateau from"),
+    ("plateau_end_s", "plateau to"), ("plateau_found", "plateau reached"),
+    ("dynamic_static_ratio", "dynamic / static"), ("arrival_s", "first contact (arrival)"),
+    ("impulse_kNs_m", "impulse, whole record"), ("impulse_impact_kNs_m", "impulse, contact → plateau"),
+    ("impact_snapshot_s", "impact state from snapshot at"), ("impact_depth_m", "flow depth before impact h (window mean)"),
+    ("impact_depth_max_m", "largest depth in the window"),
+    ("impact_speed_m_s", "mean speed before impact v"), ("front_speed_m_s", "front speed before impact"),
+    ("froude", "Froude number v/√(g h cosθ)"),
+    ("hydrostatic_kN_m", "design: hydrostatic ½kρgh²cosθ"), ("hydrodynamic_kN_m", "design: hydrodynamic αρv²h"),
+    ("combined_kN_m", "design: sum (k, α defaults)"), ("combined_band_lo_kN_m", "design band, α low"),
+    ("combined_band_hi_kN_m", "design band, α high"), ("measured_peak_kN_m", "experiment: measured maximum"),
+    ("peak_over_measured", "peak / experiment maximum"), ("peak_over_combined", "peak / design sum (defaults)"),
+    ("runout_m", "front at the end (99 % of mass behind)"), ("deposit_tail_m", "deposit tail at the end (1 %)"),
+    ("deadzone_length_m", "dead zone length (end)"), ("deadzone_height_m", "dead zone height at wall (end)"),
+    ("deadzone_area_m2", "dead zone area (end)"), ("static_formula_kN_m", "hydrostatic over dead-zone height"),
+    ("mass_lost_kg", "mass lost over the chute end"),
+    ("balance_x", "end (last 20 %): Σ wall F_x / (M g sinθ), 1 at rest"),
+    ("balance_z", "end (last 20 %): Σ wall F_z / (−M g cosθ), 1 at rest"),
+    ("base_friction_mobilised", "end (last 20 %): base F_x / (μb · base normal)"),
+]
+
+
+REL_DIFF_ROWS = set(metrics.DISCREPANCY_METRICS) | {"peak_raw_kN_m", "dynamic_static_ratio", "froude",
+                                                    "impulse_impact_kNs_m", "front_speed_m_s", "combined_kN_m"}
+
+
+def metrics_frame(cr: CaseReport) -> pd.DataFrame:
+    rows = []
+    for key, name in METRIC_ROWS:
+        row = {"quantity": name, "unit": metrics.UNITS.get(key, "")}
+        for s in ("dem", "mpm"):
+            e = cr.entries.get(s)
+            row[NAMES[s]] = _fmt(e.analysis.metrics.get(key, math.nan)) if e and e.analysis else "—"
+        a, b = (cr.entries.get(s) for s in ("dem", "mpm"))
+        if a and b and a.analysis and b.analysis and key in REL_DIFF_ROWS:
+            row["(MPM − DEM)/|DEM|"] = _fmt(metrics.rel_diff(b.analysis.metrics.get(key), a.analysis.metrics.get(key)))
+        else:
+            row["(MPM − DEM)/|DEM|"] = "—"
+        rows.append(row)
+    return pd.DataFrame(rows)
+
+
+def provenance_frame(cr: CaseReport) -> pd.DataFrame:
+    keys = [("file", lambda r, m: Path(m["path"]).name), ("solver version", lambda r, m: r.attrs.get("solver_version")),
+            ("git commit", lambda r, m: r.attrs.get("git_commit")), ("case hash", lambda r, m: r.attrs.get("case_hash")),
+            ("target key", lambda r, m: r.attrs.get("target_key", "—")),
+            ("dt (s)", lambda r, m: r.attrs.get("dt_s")), ("dt set by", lambda r, m: r.attrs.get("dt_reason")),
+            ("steps", lambda r, m: r.attrs.get("steps")), ("wall time (s)", lambda r, m: r.attrs.get("wall_seconds")),
+            ("throughput (steps/s)", lambda r, m: m.get("steps_per_s")),
+            ("points × steps / s", lambda r, m: m["points"] * m["steps_per_s"] if m.get("points") else math.nan),
+            ("points (DEM particles / MPM points)", lambda r, m: m.get("points")),
+            ("model channel width (m)", lambda r, m: r.channel_width_m),
+            ("started", lambda r, m: r.attrs.get("start_time")), ("completed", lambda r, m: r.completed),
+            ("numerics used", lambda r, m: ", ".join(f"{k}={v}" for k, v in sorted(r.numerics.items()))[:300]),
+            ("force filter", lambda r, m: m.get("filter")),
+            ("plateau detection", lambda r, m: f"band ±max({cr.settings.plateau_rel_tol:g}·static, "
+             f"{cr.settings.plateau_abs_tol:g}·peak, 3σ), min {cr.settings.min_plateau_s:g} s"),
+            ("arrival", lambda r, m: f"{cr.settings.arrival_fraction:g} × peak, on the filtered force"),
+            ("dead zone", lambda r, m: m.get("deadzone_settings")),
+            ("design coefficients", lambda r, m: f"k = {cr.settings.k:g}, α = {cr.settings.alpha:g}, "
+             f"band α {cr.settings.alpha_band[0]:g}–{cr.settings.alpha_band[1]:g}")]
+    rows = []
+    for name, f in keys:
+        row = {"item": name}
+        for s in ("dem", "mpm"):
+            e = cr.entries.get(s)
+            if e and e.analysis:
+                try:
+                    row[NAMES[s]] = _fmt(f(e.analysis.result, e.analysis.metrics))
+                except Exception:  # noqa: BLE001 — a provenance cell never breaks a report
+                    row[NAMES[s]] = "—"
+            else:
+                row[NAMES[s]] = "—"
+        rows.append(row)
+    return pd.DataFrame(rows)
+
+
+def case_frame(case: dict) -> pd.DataFrame:
+    g, m, c, k = case["geometry"], case["material"], case["contact"], case["continuum"]
+    rho = m["grain_density_kg_m3"] * (1 - m["porosity"])
+    th = math.radians(g["inclination_deg"])
+    vol = g["gate_x_m"] * g["chute_width_m"] * g["sample_height_m"]
+    rows = [
+        ("inclination θ", g["inclination_deg"], "°"), ("sample (length × width × height)",
+         f"{g['gate_x_m']:g} × {g['chute_width_m']:g} × {g['sample_height_m']:g}", "m"),
+        ("gate-to-wall travel", (g["wall_x_m"] - g["gate_x_m"]) if g.get("wall_x_m") else None, "m"),
+        ("retaining wall height", g.get("wall_height_m"), "m"), ("chute length", g["chute_length_m"], "m"),
+        ("grain density ρs", m["grain_density_kg_m3"], "kg/m³"), ("porosity n", m["porosity"], "1"),
+        ("bulk density ρs(1−n)", rho, "kg/m³"), ("sample mass", rho * vol, "kg"),
+        ("d50 (d_min – d_max)", f"{m['d50_m'] * 1e3:g} ({m['d_min_m'] * 1e3:g} – {m['d_max_m'] * 1e3:g})", "mm"),
+        ("friction base / lateral / wall", f"{m['friction_base']:g} / {m['friction_lateral']:g} / "
+         f"{m['friction_wall']:g}", "1"),
+        ("DEM kn, ks, damping ratio, φ", f"{c['kn_N_m']:g} N/m, {c['ks_N_m']:g} N/m, {c['damping_ratio']:g}, "
+         f"{c['friction_angle_deg']:g}°", ""),
+        ("MPM E, ν, φ, ψ, c", f"{k['youngs_modulus_Pa']:g} Pa, {k['poisson_ratio']:g}, {k['friction_angle_deg']:g}°, "
+         f"{k['dilatancy_angle_deg']:g}°, {k['cohesion_Pa']:g} Pa", ""),
+        ("sliding acceleration g(sinθ − μb cosθ)", derived.sliding_acceleration(th, m["friction_base"]), "m/s²"),
+        ("K0 = 1 − sin φ; Rankine Ka", f"{derived.k0_jaky(math.radians(k['friction_angle_deg'])):.3g}; "
+         f"{derived.rankine_ka(math.radians(k['friction_angle_deg'])):.3g}", "1"),
+        ("simulated time", case["run"]["end_time_s"], "s"),
+    ]
+    return pd.DataFrame([{"quantity": a, "value": _fmt(b), "unit": u} for a, b, u in rows])
+
+
+def discrepancy_frame(cr: CaseReport) -> pd.DataFrame | None:
+    a, b = cr.entries.get("dem"), cr.entries.get("mpm")
+    if not (a and b and a.analysis and b.analysis):
+        return None
+    d = metrics.discrepancy(a.analysis, b.analysis)
+    return d.map(_fmt) if hasattr(d, "map") else d.applymap(_fmt)
+
+
+# ------------------------------------------------------------------ pages
+def _md_table(df: pd.DataFrame) -> str:
+    cols = list(df.columns)
+    esc = lambda s: str(s).replace("|", "\\|").replace("\n", " ")  # noqa: E731
+    lines = ["| " + " | ".join(esc(c) for c in cols) + " |", "|" + "---|" * len(cols)]
+    for _, r in df.iterrows():
+        lines.append("| " + " | ".join(esc(r[c]) for c in cols) + " |")
+    return "\n".join(lines)
+
+
+def _html_table(df: pd.DataFrame) -> str:
+    return df.to_html(index=False, escape=True, border=0, classes="t")
+
+
+CSS = """body{font-family:system-ui,sans-serif;max-width:1200px;margin:2em auto;padding:0 1em;color:#222}
+table.t{border-collapse:collapse;font-size:13px;margin:0.5em 0 1.5em}
+table.t td,table.t th{border-bottom:1px solid #ddd;padding:3px 8px;text-align:left}
+img{max-width:100%;border:1px solid #eee} .warn{background:#fff3cd;padding:0.6em 1em;border-left:4px solid #e0a800}
+.ok{background:#e8f5e9;padding:0.4em 1em;border-left:4px solid #43a047} figcaption{font-size:13px;color:#555}"""
+
+
+def _status_lines(cr: CaseReport) -> list[tuple[str, bool]]:
+    out = []
+    for s in ("dem", "mpm"):
+        e = cr.entries.get(s)
+        if e is None:
+            continue
+        if e.analysis is not None:
+            out.append((f"{NAMES[s]}: result {Path(e.path).name}", True))
+            if e.warning:
+                out.append((f"{NAMES[s]}: {e.warning}", False))
+        else:
+            out.append((f"{NAMES[s]}: {e.status} — {e.note or 'no result file'}. "
+                        f"Its curves and columns are absent from this report.", False))
+    return out
+
+
+def _notes(cr: CaseReport) -> list[str]:
+    notes = []
+    case = cr.case
+    if case is None:
+        return notes
+    meas = references.for_case(case)
+    if meas is not None:
+        notes.append(f"Experiment: {meas.quantity} = {meas.peak_kN_m:g} kN/m; source: {meas.source}; "
+                     f"originally {meas.original}; uncertainty {meas.uncertainty}."
+                     + ("" if meas.applies else f" This is a reduced variant ({case.get('variant')}): the measured "
+                        "value belongs to the full-size test and is drawn for orientation only, not as a target."))
+    rec = case.get("reference", {}).get("reconstructed") or []
+    if rec:
+        notes.append("Reconstructed (not given by the source): " + "; ".join(rec) + ".")
+    for e in cr.available:
+        if e.analysis.result.extra.get("synthetic"):
+            notes.append(f"{NAMES[e.solver]} result is SYNTHETIC (compare/synthetic.py), not a solver run.")
+    notes.append("Forces are per unit channel width, each model's force divided by its own width "
+                 + ", ".join(f"{NAMES[e.solver]} {e.analysis.result.channel_width_m:g} m" for e in cr.available) + ".")
+    g = case["geometry"]
+    if g.get("retaining_wall"):
+        notes.append(f"Impact state for the design formulas: the last snapshot at or before first contact, over "
+                     f"the approach window x ∈ [{g['wall_x_m'] - g['gate_x_m']:.3g}, {g['wall_x_m']:.3g}] m "
+                     "(one sample length upstream of the wall): h = mean free-surface height of the occupied bins, "
+                     "v = mass-weighted mean v_x; ρ = the case's bulk density.")
+    notes.append("Design formulas: " + "; ".join(FM.SOURCES.values()) + " — literature pointers, not checked "
+                 "against the texts (not held by the project).")
+    return notes
+
+
+def headline(cr: CaseReport) -> str:
+    """One sentence with the key numbers of the case."""
+    parts = []
+    for e in cr.available:
+        m = e.analysis.metrics
+        txt = (f"{NAMES[e.solver]} peak {m['peak_kN_m']:.3g} kN/m at {m['t_peak_s']:.3f} s, static "
+               f"{m['static_kN_m']:.3g} kN/m" + ("" if m.get("plateau_found") else " (plateau not reached)")
+               + f", first contact {m['arrival_s']:.3f} s")
+        if math.isfinite(m.get("combined_band_lo_kN_m", math.nan)):
+            txt += (f", design ½kρgh²cosθ + αρv²h {m['combined_band_lo_kN_m']:.3g}–{m['combined_band_hi_kN_m']:.3g}"
+                    f" kN/m (h {m['impact_depth_m']:.3g} m, v {m['impact_speed_m_s']:.3g} m/s, Fr {m['froude']:.3g})")
+        parts.append(txt)
+    meas = references.for_case(cr.case) if cr.case else None
+    if meas is not None:
+        parts.append(f"experiment maximum {meas.peak_kN_m:g} kN/m" + ("" if meas.applies else " (full-size test)"))
+    return ("Normal force on the retaining wall per unit width (filtered): " + "; ".join(parts) + ".") if parts else ""
+
+
+def build_case_report(cr: CaseReport, out_dir: Path) -> Path:
+    """Render figures and write report.html / report.md / fig_*.png / metrics.csv."""
+    folder = Path(out_dir) / folder_name(cr.label)
+    folder.mkdir(parents=True, exist_ok=True)
+    for old in folder.glob("fig_*.png"):
+        old.unlink()
+    cr.folder = folder
+    figs = []
+    if cr.available:
+        for name, fn, caption in FIGURES:
+            try:
+                png = fn(cr)
+            except Exception as e:  # noqa: BLE001 — one broken figure must not lose the report
+                plt.close("all")
+                figs.append((name, None, f"figure '{name}' could not be drawn: {type(e).__name__}: {e}"))
+                continue
+            if png is not None:
+                (folder / f"fig_{name}.png").write_bytes(png)
+                figs.append((name, png, caption))
+    title = f"granbench report — {cr.label}"
+    status = _status_lines(cr)
+    notes = _notes(cr)
+    tables = []
+    if cr.case:
+        tables.append(("Case summary", case_frame(cr.case)))
+    if cr.available:
+        tables.append(("Metrics", metrics_frame(cr)))
+        d = discrepancy_frame(cr)
+        if d is not None:
+            tables.append(("DEM vs MPM discrepancy", d))
+        tables.append(("Provenance", provenance_frame(cr)))
+        tidy = []
+        for e in cr.available:
+            for k, v in e.analysis.metrics.items():
+                tidy.append({"case": cr.label, "solver": e.solver, "metric": k, "value": v,
+                             "unit": metrics.UNITS.get(k, "")})
+        pd.DataFrame(tidy).to_csv(folder / "metrics.csv", index=False)
+    desc = cr.case.get("description", "") if cr.case else ""
+    # ---- HTML
+    h = [f"<!DOCTYPE html><html><head><meta charset='utf-8'><title>{html.escape(title)}</title>"
+         f"<style>{CSS}</style></head><body>", f"<h1>{html.escape(title)}</h1>", f"<p>{html.escape(desc)}</p>"]
+    for line, ok in status:
+        h.append(f"<p class='{'ok' if ok else 'warn'}'>{html.escape(line)}</p>")
+    hl = headline(cr)
+    if hl:
+        h.append(f"<p><b>{html.escape(hl)}</b></p>")
+    if notes:
+        h.append("<ul>" + "".join(f"<li>{html.escape(n)}</li>" for n in notes) + "</ul>")
+    order = ["Case summary"]
+    for name, df in tables:
+        if name in order:
+            h.append(f"<h2>{name}</h2>{_html_table(df)}")
+    for name, png, caption in figs:
+        if png is None:
+            h.append(f"<p class='warn'>{html.escape(caption)}</p>")
+            continue
+        b64 = base64.b64encode(png).decode()
+        h.append(f"<figure><img alt='{name}' src='data:image/png;base64,{b64}'>"
+                 f"<figcaption>{html.escape(caption)}</figcaption></figure>")
+    for name, df in tables:
+        if name not in order:
+            h.append(f"<h2>{name}</h2>{_html_table(df)}")
+    h.append("<p><small>Generated by compare/report.py from the result files named in the provenance table. "
+             "Metrics as CSV: metrics.csv.</small></p></body></html>")
+    (folder / "report.html").write_text("\n".join(h), encoding="utf-8")
+    # ---- Markdown
+    md = [f"# {title}", "", desc, ""]
+    for line, ok in status:
+        md.append(("" if ok else "**") + line + ("" if ok else "**"))
+        md.append("")
+    if hl:
+        md += [f"**{hl}**", ""]
+    md += [f"- {n}" for n in notes] + [""]
+    for name, df in tables:
+        if name in order:
+            md += [f"## {name}", "", _md_table(df), ""]
+    for name, png, caption in figs:
+        if png is None:
+            md += [f"**{caption}**", ""]
+        else:
+            md += [f"![{name}](fig_{name}.png)", "", f"*{caption}*", ""]
+    for name, df in tables:
+        if name not in order:
+            md += [f"## {name}", "", _md_table(df), ""]
+    (folder / "report.md").write_text("\n".join(md), encoding="utf-8")
+    cr.figures = {n: (p, c) for n, p, c in figs}
+    return folder / "report.html"
+
+
+def build_index(reports: list[CaseReport], out_dir: Path) -> Path:
+    """index.html + index.md across cases: status and key numbers per solver."""
+    out_dir = Path(out_dir)
+    out_dir.mkdir(parents=True, exist_ok=True)
+    rows = []
+    for cr in reports:
+        row = {"case": cr.label}
+        meas = references.for_case(cr.case) if cr.case else None
+        for s in ("dem", "mpm"):
+            e = cr.entries.get(s)
+            if e is None:
+                row[f"{NAMES[s]} peak (kN/m)"] = row[f"{NAMES[s]} static (kN/m)"] = "not requested"
+            elif e.analysis is None:
+                row[f"{NAMES[s]} peak (kN/m)"] = e.status
+                row[f"{NAMES[s]} static (kN/m)"] = "—"
+            else:
+                mark = " (stale)" if e.warning else ""
+                row[f"{NAMES[s]} peak (kN/m)"] = _fmt(e.analysis.metrics["peak_kN_m"]) + mark
+                row[f"{NAMES[s]} static (kN/m)"] = _fmt(e.analysis.metrics["static_kN_m"]) + mark
+        row["experiment max (kN/m)"] = (_fmt(meas.peak_kN_m) + ("" if meas.applies else " (full size)")) \
+            if meas else "—"
+        rows.append(row)
+    df = pd.DataFrame(rows)
+    links_h = "".join(f"<li><a href='{folder_name(cr.label)}/report.html'>{html.escape(cr.label)}</a> "
+                      f"(<a href='{folder_name(cr.label)}/report.md'>Markdown</a>)</li>" for cr in reports)
+    (out_dir / "index.html").write_text(
+        f"<!DOCTYPE html><html><head><meta charset='utf-8'><title>granbench reports</title><style>{CSS}</style>"
+        f"</head><body><h1>granbench comparison reports</h1><ul>{links_h}</ul>{_html_table(df)}"
+        "<p><small>Peak = maximum of the filtered normal force on the retaining wall per unit width; static = "
+        "its plateau mean. Experiment values belong to the full-size tests.</small></p></body></html>",
+        encoding="utf-8")
+    links_m = "\n".join(f"- [{cr.label}]({folder_name(cr.label)}/report.md)" for cr in reports)
+    (out_dir / "index.md").write_text(f"# granbench comparison reports\n\n{links_m}\n\n{_md_table(df)}\n",
+                                      encoding="utf-8")
+    return out_dir / "index.html"
+
+
+def case_report_from_paths(label: str, paths: dict, notes: dict | None = None,
+                           settings: metrics.Settings | None = None) -> CaseReport:
+    """A CaseReport from {solver: result path or None}; unreadable files become a plain note."""
+    from cases.results import IncompleteResultError, ResultFormatError, read_result
+    settings = settings or metrics.Settings()
+    notes = notes or {}
+    entries = {}
+    for s, p in paths.items():
+        if p is None:
+            entries[s] = SolverEntry(s, None, notes.get(s, ("missing", ""))[0], notes.get(s, ("", "no result"))[1])
+            continue
+        try:
+            r = read_result(p)
+            entries[s] = SolverEntry(s, metrics.analyse_run(r, settings), "done", "", str(p))
+        except IncompleteResultError as e:
+            entries[s] = SolverEntry(s, None, "failed", str(e), str(p))
+        except (ResultFormatError, OSError, KeyError, ValueError) as e:
+            entries[s] = SolverEntry(s, None, "unreadable", f"{type(e).__name__}: {e}", str(p))
+    return CaseReport(label, entries, settings)

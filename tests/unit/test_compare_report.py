@@ -1,0 +1,162 @@
+"""Report built from two synthetic result files (DEM + MPM): HTML with embedded
+PNGs, Markdown with PNGs beside it, an index; and the `granbench report` CLI on
+prepared results, including a failed and a missing solver."""
+
+import json
+import re
+
+import h5py
+import pytest
+
+from cases.runner import Target
+from compare import cli_report, report
+from compare.metrics import metrics_table, wide
+from compare.synthetic import write_synthetic
+
+
+@pytest.fixture(scope="module")
+def pair(tmp_path_factory):
+    d = tmp_path_factory.mktemp("res")
+    pd_, td = write_synthetic(d / "dem-a.h5", "dem", seed=1)
+    pm_, tm = write_synthetic(d / "mpm-a.h5", "mpm", seed=2, accel_m_s2=2.5, peak_part_kN_m=0.9, static_kN_m=0.2)
+    return pd_, pm_, td, tm
+
+
+def test_report_from_two_synthetic_files(tmp_path, pair):
+    pd_, pm_, td, tm = pair
+    cr = report.case_report_from_paths("chute_40:small", {"dem": pd_, "mpm": pm_})
+    page = report.build_case_report(cr, tmp_path)
+    idx = report.build_index([cr], tmp_path)
+    folder = tmp_path / "chute_40__small"
+    assert page == folder / "report.html" and idx == tmp_path / "index.html"
+    pngs = sorted(p.name for p in folder.glob("fig_*.png"))
+    assert pngs == ["fig_deadzone.png", "fig_force.png", "fig_pressure.png", "fig_profiles.png",
+                    "fig_snapshots.png"]
+    for p in folder.glob("fig_*.png"):
+        assert p.read_bytes()[:8] == b"\x89PNG\r\n\x1a\n" and p.stat().st_size > 10_000
+    h = page.read_text()
+    assert len(re.findall(r"<img [^>]*src='data:image/png;base64,", h)) == 5
+    assert "src='fig_" not in h  # self-contained: no external image
+    for needle in ("Metrics", "Provenance", "DEM vs MPM discrepancy", "Case summary", "cut-off 20 Hz",
+                   "SYNTHETIC", "orientation only", "synthetic-dem-1", "synthetic-mpm-1"):
+        assert needle in h, needle
+    md = (folder / "report.md").read_text()
+    for n in pngs:
+        assert f"]({n})" in md
+    assert (folder / "metrics.csv").exists()
+    ih = idx.read_text()
+    assert "chute_40__small/report.html" in ih and (tmp_path / "index.md").exists()
+    # the metrics recover the synthetic truth (arrival within a sample pair, static within 5 %)
+    m = {e.solver: e.analysis.metrics for e in cr.available}
+    assert m["dem"]["arrival_s"] == pytest.approx(td["t_arrival"], abs=0.011)
+    assert m["mpm"]["arrival_s"] == pytest.approx(tm["t_arrival"], abs=0.011)
+    assert m["dem"]["static_kN_m"] == pytest.approx(0.25, rel=0.05)
+    assert m["mpm"]["static_kN_m"] == pytest.approx(0.20, rel=0.05)
+
+
+def test_report_says_plainly_when_a_solver_is_missing(tmp_path, pair):
+    pd_, _, _, _ = pair
+    cr = report.case_report_from_paths("chute_40:small", {"dem": pd_, "mpm": None},
+                                       {"mpm": ("failed", "the run failed: worker exited with status 3")})
+    page = report.build_case_report(cr, tmp_path)
+    h = page.read_text()
+    assert "MPM: failed — the run failed: worker exited with status 3" in h
+    assert "absent from this report" in h
+    assert (tmp_path / "chute_40__small" / "fig_force.png").exists()
+    report.build_index([cr], tmp_path)
+    assert "failed" in (tmp_path / "index.html").read_text()
+
+
+def test_tidy_metrics_table(pair):
+    pd_, pm_, _, _ = pair
+    t = metrics_table([pd_, pm_, pd_.with_name("nope.h5")])
+    assert {"case", "solver", "path", "metric", "value", "unit"} <= set(t.columns)
+    assert (t[t.metric == "peak_kN_m"].unit == "kN/m").all()
+    assert (t.metric == "error").sum() == 1
+    w = wide(t)
+    assert sorted(w.solver) == ["dem", "mpm"] and "static_kN_m" in w.columns
+
+
+def _place(target, solver, **kw):
+    p, _ = write_synthetic(target.path, solver, **kw)
+    with h5py.File(p, "a") as f:
+        f.attrs["target_key"] = target.key
+    return p
+
+
+def test_cli_report_on_prepared_results(tmp_path, capsys):
+    rdir, out = tmp_path / "results", tmp_path / "reports"
+    dem = Target("chute_40:small", "dem", results_dir=rdir)
+    mpm = Target("chute_40:small", "mpm", results_dir=rdir)
+    _place(dem, "dem", seed=3)
+    mpm.folder.mkdir(parents=True, exist_ok=True)
+    mpm.failure_path.write_text(json.dumps({"error": "worker exited with status 3", "log": str(mpm.log_path),
+                                            "log_tail": "error: the mpm run stopped: speed 60 m/s"}))
+    rc = cli_report.main(["chute_40:small", "--results", str(rdir), "--out", str(out), "--no-run",
+                          "--cutoff-hz", "15"])
+    o = capsys.readouterr().out
+    assert rc == 0 and "index:" in o and "without: MPM failed" in o
+    h = (out / "chute_40__small" / "report.html").read_text()
+    assert "MPM: failed" in h and "speed 60 m/s" in h and "cut-off 15 Hz" in h
+    assert (out / "index.html").exists()
+
+
+def test_cli_report_bad_arguments(capsys):
+    with pytest.raises(SystemExit) as e:
+        cli_report.main([])
+    assert e.value.code == 2
+    with pytest.raises(SystemExit):
+        cli_report.main(["chute_40:small", "--solver", "fem"])
+    assert "invalid choice" in capsys.readouterr().err
+    assert cli_report.main(["no_such_case", "--no-run"]) == 2
+    assert "not a library case" in capsys.readouterr().err
+    with pytest.raises(SystemExit):
+        cli_report.main(["chute_40:small", "-j", "0"])
+
+
+def test_granbench_cli_delegates(capsys):
+    from cases.cli import main
+    with pytest.raises(SystemExit) as e:
+        main(["report", "--help"])
+    assert e.value.code == 0 and "granbench report" in capsys.readouterr().out
+
+
+def test_aligned_forces_on_a_common_time_base(pair):
+    from cases.results import read_result
+    from compare.metrics import aligned_forces, analyse_run, discrepancy
+    pd_, pm_, td, tm = pair
+    a, b = analyse_run(read_result(pd_)), analyse_run(read_result(pm_))
+    df = aligned_forces([a, b], by="contact", dt=0.01)
+    g = {s: d for s, d in df.groupby("solver")}
+    assert set(g) == {"dem", "mpm"}
+    import numpy as np
+    np.testing.assert_allclose(g["dem"].time_s.to_numpy(), g["mpm"].time_s.to_numpy())
+    # at t − t_contact = 0 both filtered forces are near 5 % of their peaks
+    for s, ra in (("dem", a), ("mpm", b)):
+        d = g[s]
+        f0 = float(np.interp(0.0, d.time_s, d.filtered_kN_m))
+        assert f0 == pytest.approx(0.05 * ra.force.peak, abs=0.05 * ra.force.peak)
+    dis = discrepancy(a, b)
+    row = dis[dis.metric == "peak_kN_m"].iloc[0]
+    assert row["(MPM − DEM)/|DEM|"] == pytest.approx((b.force.peak - a.force.peak) / a.force.peak)
+
+
+def test_cli_report_runs_missing_targets_and_survives_a_failed_one(tmp_path, monkeypatch, capsys):
+    # the runner's fake solver (tests/fakes) stands in for DEM; MPM is a module that raises at once
+    monkeypatch.setenv("GRANBENCH_SOLVER_MODULE_DEM", "tests.fakes.fake_solver")
+    mod = tmp_path / "pp"
+    mod.mkdir()
+    (mod / "gb_crashing_solver.py").write_text(
+        "def run(case, out_path, progress=None):\n    raise RuntimeError('deliberate crash for the report test')\n")
+    monkeypatch.setenv("PYTHONPATH", str(mod))
+    monkeypatch.setenv("GRANBENCH_SOLVER_MODULE_MPM", "gb_crashing_solver")
+    import tests.fakes.fake_solver as fs
+    rdir, out = tmp_path / "results", tmp_path / "reports"
+    rc = cli_report.main(["chute_40:small", "--results", str(rdir), "--out", str(out), "-q", "--timeout", "120"])
+    o = capsys.readouterr().out
+    assert rc == 0, o
+    assert "without: MPM failed" in o
+    h = (out / "chute_40__small" / "report.html").read_text()
+    assert "DEM: result dem-" in h and "MPM: failed" in h and "deliberate crash" in h
+    assert fs.VERSION in h       # the fake solver's version in the provenance table
+    assert (out / "chute_40__small" / "fig_force.png").exists()
