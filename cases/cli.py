@@ -222,7 +222,7 @@ def build_parser() -> argparse.ArgumentParser:
     return ap
 
 
-DELEGATED = {"report": "compare.cli_report", "export": "compare.cli_export", "sweep": "cases.sweep",
+DELEGATED = {"report": "compare.cli_report", "export": "compare.cli_export", "sweep": "compare.cli_sweep",
              "baseline": "compare.baseline"}
 
 

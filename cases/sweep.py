@@ -18,10 +18,10 @@ At the end a sweep table (printed, and CSV) and a figure (PNG: peak force vs
 the first grid parameter, one line per solver and combination of the other
 parameters) are written to ``--out`` (default ``<results>/sweeps``).
 
-The table's measures are computed here by :func:`point_metrics` from the result
-files, with the simple definitions documented on each function, until
-``compare.metrics`` offers the project's reference implementations (cases must
-not import compare — DESIGN.md §1; the report of a sweep should then switch).
+The table's measures are compare's (``compare.metrics.run_metrics``: filtered
+peak and its time, static force over the detected plateau, arrival, runout,
+dead-zone length and area); ``granbench sweep`` enters through
+``compare.cli_sweep``, which hands that function to :func:`main`.
 """
 
 from __future__ import annotations
@@ -38,7 +38,6 @@ import textwrap
 from dataclasses import dataclass
 from pathlib import Path
 
-import h5py
 import numpy as np
 
 from .loader import CaseError, load_case
@@ -126,85 +125,19 @@ def validate(spec: str, points) -> list[str]:
 
 
 # ------------------------------------------------------------------ metrics
-DEAD_ZONE_SPEED_M_S = 0.05     # a point slower than this in the last snapshot counts as "dead"
-ARRIVAL_FRACTION = 0.05        # arrival = first time the normal wall force exceeds 5 % of its peak
-STATIC_FRACTION = 0.10         # static force = mean over the last 10 % of the run
-
-
-def peak_force(t, fn_per_width):
-    """(peak of the normal retaining-wall force per unit width, its time). Raw interval means, no filter."""
-    if len(fn_per_width) == 0:
-        return math.nan, math.nan
-    i = int(np.argmax(fn_per_width))
-    return float(fn_per_width[i]), float(t[i])
-
-
-def static_force(t, fn_per_width, fraction=STATIC_FRACTION):
-    """Mean normal wall force per unit width over the last ``fraction`` of the run's duration."""
-    if len(t) == 0:
-        return math.nan
-    t0, t1 = float(t[0]), float(t[-1])
-    sel = t >= t1 - fraction * (t1 - t0)
-    return float(np.mean(fn_per_width[sel]))
-
-
-def arrival_time(t, fn_per_width, fraction=ARRIVAL_FRACTION):
-    """First time the normal wall force exceeds ``fraction`` of its peak (NaN if it never loads)."""
-    if len(t) == 0:
-        return math.nan
-    peak = float(np.max(fn_per_width))
-    if not peak > 0:
-        return math.nan
-    hit = np.nonzero(fn_per_width > fraction * peak)[0]
-    return float(t[hit[0]]) if len(hit) else math.nan
-
-
-def dead_zone(x, v, mass, wall_x, reach, width, speed=DEAD_ZONE_SPEED_M_S):
-    """Dead zone in one snapshot: the points slower than ``speed`` within ``reach`` upstream of the
-    wall (x ∈ [wall_x − reach, wall_x]). Returns (length = wall_x − their smallest x, m; their mass
-    per unit width, kg/m). A simple stand-in for compare's time-averaged definition (DESIGN.md §5)."""
-    if wall_x is None or x is None or len(x) == 0:
-        return math.nan, math.nan
-    s = np.linalg.norm(v, axis=1)
-    sel = (s < speed) & (x[:, 0] <= wall_x + 1e-9) & (x[:, 0] >= wall_x - reach)
-    if not sel.any():
-        return 0.0, 0.0
-    return float(wall_x - x[sel, 0].min()), float(mass[sel].sum() / width)
-
-
-def point_metrics(path) -> dict:
-    """The sweep table's measures of one result file (forces per unit width of the model's own channel)."""
-    with h5py.File(path, "r") as f:
-        ts = f["timeseries"]
-        t = ts["time_s"][()]
-        width = float(f.attrs["channel_width_m"])
-        fn = ts["force_retaining_normal_N"][()] / width / 1e3 if "force_retaining_normal_N" in ts else np.zeros_like(t)
-        front = ts["front_x_m"][()] if "front_x_m" in ts else np.array([math.nan])
-        case = json.loads(f["provenance"].attrs["case_json"])
-        snaps = sorted(f["snapshots"]) if "snapshots" in f else []
-        if snaps:
-            g = f["snapshots"][snaps[-1]]
-            x, v, m = g["position_m"][()], g["velocity_m_s"][()], g["mass_kg"][()]
-        else:
-            x = v = m = None
-    geo = case["geometry"]
-    wall_x = geo.get("wall_x_m") if geo.get("retaining_wall") else None
-    pk, tpk = peak_force(t, fn)
-    dz_len, dz_mass = dead_zone(x, v, m, wall_x, (wall_x - geo["gate_x_m"]) / 2 if wall_x else 0.0, width)
-    return {"peak_force_kN_m": pk, "t_peak_s": tpk, "static_force_kN_m": static_force(t, fn),
-            "arrival_time_s": arrival_time(t, fn), "front_max_m": float(np.nanmax(front)),
-            "dead_zone_length_m": dz_len, "dead_zone_mass_kg_m": dz_mass}
-
+# The measures come from compare (one implementation of every derived measure,
+# DESIGN.md §5): cases may not import compare, so `granbench sweep` runs through
+# compare.cli_sweep, which passes compare's metrics function in as `metrics_fn`
+# (a callable path -> dict with the keys of METRICS).
 
 HEADERS = {"peak_force_kN_m": "peak kN/m", "t_peak_s": "t_peak s", "static_force_kN_m": "static kN/m",
-           "arrival_time_s": "arrival s", "front_max_m": "front m", "dead_zone_length_m": "dead-zone m",
-           "dead_zone_mass_kg_m": "dead-zone kg/m"}
-METRICS = ("peak_force_kN_m", "t_peak_s", "static_force_kN_m", "arrival_time_s", "front_max_m",
-           "dead_zone_length_m", "dead_zone_mass_kg_m")
+           "arrival_time_s": "arrival s", "front_max_m": "runout m", "dead_zone_length_m": "dead-zone L m",
+           "dead_zone_area_m2": "dead-zone A m²"}
+METRICS = tuple(HEADERS)
 
 
 # ------------------------------------------------------------------ table + figure
-def table_rows(points, solvers, targets, recs=None) -> list[dict]:
+def table_rows(points, solvers, targets, recs=None, metrics_fn=None) -> list[dict]:
     """One row per (point, solver): grid values, state, measures (NaN where there is no result).
 
     With the run's records, a target this sweep finished or found up to date is read from the
@@ -227,7 +160,7 @@ def table_rows(points, solvers, targets, recs=None) -> list[dict]:
             row.update(solver=s, state=state)
             if state.startswith("done"):
                 try:
-                    row.update(point_metrics(path))
+                    row.update(metrics_fn(path))
                 except (OSError, KeyError, ValueError) as e:
                     row.update({m: math.nan for m in METRICS}, state=f"unreadable ({e})")
             else:
@@ -334,7 +267,10 @@ def build_parser() -> argparse.ArgumentParser:
     return ap
 
 
-def main(argv=None) -> int:
+def main(argv=None, metrics_fn=None) -> int:
+    """The sweep command; ``metrics_fn(path) -> dict`` (keys of METRICS) fills the table."""
+    if metrics_fn is None:
+        raise TypeError("cases.sweep.main needs metrics_fn; run it as `granbench sweep` (compare.cli_sweep)")
     from .runner import Interrupted, Target, _slug, default_results, run_targets
 
     a = build_parser().parse_args(argv)
@@ -389,7 +325,7 @@ def main(argv=None) -> int:
         print("sweep interrupted: no table written; rerun the same command to continue", file=sys.stderr)
         return 130
 
-    rows = table_rows(points, solvers, targets, recs)
+    rows = table_rows(points, solvers, targets, recs, metrics_fn)
     tag = hashlib.sha256(json.dumps([a.case, grid, a.overrides, solvers]).encode()).hexdigest()[:8]
     out = Path(a.out) if a.out else results / "sweeps"
     stem = f"{_slug(base.label)}-{'-'.join(k.split('.')[-1] for k in keys)}-{tag}"

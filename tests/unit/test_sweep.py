@@ -117,21 +117,6 @@ def test_sweep_runs_end_to_end_with_a_failing_point(tmp_path, monkeypatch):
     assert "3 done, 6 skipped" in p.stdout            # 2 dem + 1 (shared) mpm at 45°; 6 unique up to date
 
 
-def test_metric_functions():
-    t = np.linspace(0, 1, 101)
-    f = np.where(t < 0.2, 0.0, np.where(t < 0.3, 10.0 * (t - 0.2) / 0.1, 4.0))
-    f[30] = 10.0
-    pk, tpk = sweep.peak_force(t, f)
-    assert pk == 10.0 and tpk == pytest.approx(0.3)
-    assert sweep.static_force(t, f) == pytest.approx(4.0)             # mean over t ∈ [0.9, 1]
-    assert sweep.arrival_time(t, f) == pytest.approx(0.21)            # first > 0.5 kN/m
-    assert math.isnan(sweep.arrival_time(t, np.zeros_like(t)))
-    x = np.array([[0.60, 0, 0], [0.62, 0, 0], [0.50, 0, 0], [0.64, 0, 0]])
-    v = np.array([[0.01, 0, 0], [0, 0, 0], [0, 0, 0], [1.0, 0, 0]])
-    length, mass = sweep.dead_zone(x, v, np.ones(4), wall_x=0.65, reach=0.1, width=0.5)
-    assert length == pytest.approx(0.05) and mass == pytest.approx(4.0)  # 2 slow points in reach, /0.5 m
-
-
 def test_sweep_help_via_the_cli():
     p = cli("sweep", "--help")
     assert p.returncode == 0 and "--grid" in p.stdout and "--dry-run" in p.stdout and "--scheduler" in p.stdout

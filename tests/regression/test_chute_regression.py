@@ -1,0 +1,130 @@
+"""Regression tier: the small chute and impact-block runs of both solvers.
+
+The six nominal targets run once per session through the make-style runner
+(into ``.cache/regression-results`` or ``$GRANBENCH_REGRESSION_RESULTS``, so an
+unchanged solver is not rerun locally). Each metric must stay within the
+tolerance stored in ``tests/baselines/<case>__<solver>.json``: a multiple of
+the spread measured over DEM packing seeds / MPM grid spacings (see
+compare/baseline.py). A failure names the metric, the baseline, the value and
+the tolerance.
+"""
+
+from __future__ import annotations
+
+import math
+import os
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+from cases import load_case
+from cases.derived import G
+from cases.results import read_result
+from cases.runner import Target, run_targets
+from compare.baseline import compare_to_baseline, load_baseline
+from compare.metrics import run_metrics
+
+ROOT = Path(__file__).resolve().parents[2]
+SPECS = ("chute_30:small", "chute_40:small", "impact_block:small")
+SOLVERS = ("dem", "mpm")
+RESULTS = Path(os.environ.get("GRANBENCH_REGRESSION_RESULTS", ROOT / ".cache" / "regression-results"))
+
+
+@pytest.fixture(scope="session")
+def nominal():
+    """(spec, solver) → Target, all run (or found up to date) before the first test."""
+    targets = {(s, v): Target(s, v, (), RESULTS) for s in SPECS for v in SOLVERS}
+    recs = run_targets(list(targets.values()), jobs=2, quiet=True, timeout=900)
+    failed = [f"{r['target']}: {r['why']}\n{r.get('log_tail', '')}" for r in recs if r["status"] == "failed"]
+    assert not failed, "regression runs failed:\n" + "\n".join(failed)
+    return targets
+
+
+@pytest.mark.parametrize("solver", SOLVERS)
+@pytest.mark.parametrize("spec", SPECS)
+def test_metrics_match_baseline(nominal, spec, solver):
+    base = load_baseline(spec, solver)
+    metrics = run_metrics(read_result(nominal[(spec, solver)].path))
+    bad = compare_to_baseline(metrics, base)
+    assert not bad, "\n".join(bad)
+
+
+def _at_rest(spec, solver, nominal):
+    case = load_case(spec)
+    r = read_result(nominal[(spec, solver)].path)
+    m = run_metrics(r)
+    assert m["plateau_found"], f"{spec}/{solver}: no static plateau detected"
+    sel = r.time_s >= m["plateau_start_s"]
+    mean = {k: r.timeseries[k][sel].mean(axis=0) for k in r.timeseries if k.startswith("force_")}
+    mass = float(np.sum(r.snapshots[-1]["mass_kg"]))
+    return case, r, m, mean, mass
+
+
+@pytest.mark.parametrize("solver", SOLVERS)
+@pytest.mark.parametrize("spec", ("chute_30:small", "chute_40:small"))
+def test_deposit_at_rest_balances_its_weight(nominal, spec, solver):
+    """At rest, the forces of the deposit on all walls add up to its weight.
+
+    Σ_walls F = m g (sin θ, 0, −cos θ) with F = force by the grains on the wall,
+    i.e. F_x = m g sin θ and F_z = −m g cos θ over the plateau window. 3 %:
+    the plateau still carries a small elastic ripple (MPM) and rattlers (DEM);
+    its mean over ≥ 0.2 s is well inside that in the runs we measured.
+    """
+    case, r, m, mean, mass = _at_rest(spec, solver, nominal)
+    total = sum(mean[f"force_{w}_N"] for w in ("base", "lateral_left", "lateral_right", "retaining"))
+    th = case.geometry.inclination_rad
+    assert total[0] == pytest.approx(mass * G * math.sin(th), rel=0.03)
+    assert total[2] == pytest.approx(-mass * G * math.cos(th), rel=0.03)
+
+
+@pytest.mark.parametrize("solver", SOLVERS)
+@pytest.mark.parametrize("spec", ("chute_30:small", "chute_40:small"))
+def test_static_force_within_friction_bounds(nominal, spec, solver):
+    """The static wall force lies within what Coulomb friction on the base allows.
+
+    x-balance of the deposit (mass m, everything against the wall: both
+    inclinations exceed atan μ_b = 25°): F_wall = m g sin θ + T_base + T_lat,
+    with T the x-force by the grains on base and side walls, and Coulomb
+    |T_base| ≤ μ_b N_base. The issue states m g (sin θ − μ_b cos θ) ≤ F_wall ≤
+    m g sin θ, which assumes the base friction acts against down-slope motion.
+    After the impact the compressed deposit relaxes up-slope and the base
+    friction then acts down-slope (T_base < 0 on the grains' side), so the
+    rigorous band is m g (sin θ ∓ μ_b cos θ) corrected by the side-wall drag;
+    we assert that band and the Coulomb limit of the base, and report which
+    side of m g sin θ each solver lands on in the closing note.
+    """
+    case, r, m, mean, mass = _at_rest(spec, solver, nominal)
+    th, mu = case.geometry.inclination_rad, case.material.friction_base
+    f_wall = float(mean["force_retaining_normal_N"])
+    t_lat = float(mean["force_lateral_left_N"][0] + mean["force_lateral_right_N"][0])
+    n_base, t_base = float(mean["force_base_normal_N"]), float(mean["force_base_tangential_N"])
+    assert abs(t_base) <= 1.03 * mu * n_base, f"base friction {t_base:.3f} N beyond μ_b N = {mu * n_base:.3f} N"
+    lo = mass * G * (math.sin(th) - mu * math.cos(th)) - abs(t_lat)
+    hi = mass * G * (math.sin(th) + mu * math.cos(th)) + abs(t_lat)
+    assert 0.97 * lo <= f_wall <= 1.03 * hi, (
+        f"{spec}/{solver}: static wall force {f_wall:.3f} N outside [{lo:.3f}, {hi:.3f}] N (m = {mass:.3f} kg)")
+
+
+@pytest.mark.parametrize("solver", SOLVERS)
+@pytest.mark.parametrize("spec", SPECS)
+def test_mass_conserved_or_recorded(nominal, spec, solver):
+    """Mass in the domain + recorded lost mass = initial mass (round-off: 1e-9 relative)."""
+    r = read_result(nominal[(spec, solver)].path)
+    m0 = float(np.sum(r.snapshots[0]["mass_kg"]))
+    for s in r.snapshots:
+        lost = float(np.interp(s.time_s, r.time_s, r.timeseries["mass_lost_kg"]))
+        assert float(np.sum(s["mass_kg"])) + lost == pytest.approx(m0, rel=1e-9), f"at t = {s.time_s} s"
+
+
+@pytest.mark.parametrize("solver", SOLVERS)
+@pytest.mark.parametrize("spec", ("chute_30:small", "chute_40:small"))
+def test_wall_force_zero_before_arrival(nominal, spec, solver):
+    """No force on the retaining wall while the front is more than one cell / d_max away."""
+    case = load_case(spec)
+    r = read_result(nominal[(spec, solver)].path)
+    gap = max(case.material.d_max_m, 2 * case.numerics.mpm.cell_size_m)
+    before = r.timeseries["front_x_m"] < case.geometry.wall_x_m - gap
+    assert before.sum() > 10, "the front reached the wall at once: test is vacuous"
+    f = r.timeseries["force_retaining_N"][before]
+    assert np.all(f == 0.0), f"max |F| before arrival {np.abs(f).max():.3g} N"

@@ -1,0 +1,43 @@
+"""Runs are deterministic for a fixed seed and thread count: two runs, identical data.
+
+Each solver runs a short chute_40:small (0.6 s: release, flow and first impact)
+twice into separate folders; every time-series column and every snapshot field
+must be bitwise equal. Only bookkeeping attributes (clock times, wall seconds)
+may differ.
+"""
+
+import h5py
+import numpy as np
+import pytest
+
+from cases.runner import Target, run_targets
+
+VOLATILE = {"start_time", "end_time", "wall_seconds", "git_commit"}
+OVERRIDES = ("run.end_time_s=0.6",)
+
+
+def _datasets(path):
+    out = {}
+    with h5py.File(path, "r") as f:
+        attrs = {k: f.attrs[k] for k in f.attrs if k not in VOLATILE}
+
+        def visit(name, obj):
+            if isinstance(obj, h5py.Dataset):
+                out[name] = obj[()]
+        f.visititems(visit)
+    return attrs, out
+
+
+@pytest.mark.parametrize("solver", ["dem", "mpm"])
+def test_two_runs_identical(tmp_path, solver):
+    a = Target("chute_40:small", solver, OVERRIDES, tmp_path / "a")
+    b = Target("chute_40:small", solver, OVERRIDES, tmp_path / "b")
+    recs = run_targets([a, b], jobs=1, quiet=True, timeout=600)
+    assert all(r["status"] == "done" for r in recs), recs
+    attrs_a, da = _datasets(a.path)
+    attrs_b, db = _datasets(b.path)
+    assert attrs_a == attrs_b
+    assert da.keys() == db.keys() and len(da) > 10
+    for k in da:
+        np.testing.assert_array_equal(da[k], db[k], err_msg=k)
+    assert np.abs(da["timeseries/force_retaining_N"]).max() > 0, "no impact in the window: comparison too weak"
