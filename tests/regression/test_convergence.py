@@ -1,0 +1,47 @@
+"""Convergence: MPM against grid spacing, DEM against the time step.
+
+MPM: chute_40:small at dx = 6.25, 5 and 4 mm (the baseline's resolution set).
+The peak and static wall forces must converge: the change from 5 → 4 mm is
+smaller than from 6.25 → 5 mm (a first-order-or-better method on a refined
+grid), and the finest two agree within 10 % (the plateau ripple is ~5 %).
+
+DEM: impact_block:small at dt_safety 0.05 (t_c/20) and 0.025 (t_c/40). With
+the same packing, halving dt changes the filtered peak force by less than 5 %
+and the static force by less than 3 %: at t_c/20 the integration error of a
+single contact's restitution is ~1e-3 (tests/verification), and the impact is
+a dense, multi-contact event whose peak is set by many such collisions.
+"""
+
+import os
+from pathlib import Path
+
+import pytest
+
+from cases.results import read_result
+from cases.runner import Target, run_targets
+from compare.metrics import run_metrics
+
+ROOT = Path(__file__).resolve().parents[2]
+RESULTS = Path(os.environ.get("GRANBENCH_REGRESSION_RESULTS", ROOT / ".cache" / "regression-results"))
+
+
+def _metrics(spec, solver, override_sets):
+    targets = [Target(spec, solver, ov, RESULTS) for ov in override_sets]
+    recs = run_targets(targets, jobs=2, quiet=True, timeout=900)
+    assert all(r["status"] in ("done", "skipped") for r in recs), recs
+    return [run_metrics(read_result(t.path)) for t in targets]
+
+
+def test_mpm_grid_convergence():
+    coarse, mid, fine = _metrics("chute_40:small", "mpm", [("numerics.mpm.cell_size_m=0.00625",), (),
+                                                           ("numerics.mpm.cell_size_m=0.004",)])
+    for key in ("peak_kN_m", "static_kN_m"):
+        d1, d2 = abs(mid[key] - coarse[key]), abs(fine[key] - mid[key])
+        assert d2 < d1 or d2 < 0.02 * abs(fine[key]), f"{key}: |Δ| 6.25→5 mm {d1:.4g}, 5→4 mm {d2:.4g} kN/m"
+        assert fine[key] == pytest.approx(mid[key], rel=0.10), key
+
+
+def test_dem_time_step_convergence():
+    base, half = _metrics("impact_block:small", "dem", [(), ("numerics.dem.dt_safety=0.025",)])
+    assert half["peak_kN_m"] == pytest.approx(base["peak_kN_m"], rel=0.05)
+    assert half["static_kN_m"] == pytest.approx(base["static_kN_m"], rel=0.03)
