@@ -1,6 +1,7 @@
 """MPM solver: Mohr-Coulomb elastic-perfectly plastic material points on Taichi grids.
 
-Entry point: ``mpm.solver.run(case, out_path, progress=None) -> Path``.
+Entry point: ``mpm.solver.run(case, out_path, progress=None, checkpoint_path=None,
+checkpoint_interval_s=None, resume=False) -> Path`` (the runner's checkpoint protocol).
 
 Modules
   runtime         the one ``ti.init`` (arch, precision, threads), idempotent
@@ -20,9 +21,20 @@ Method choices (also written into each result file's numerics):
   - Hughes-Winget objective stress rotation; linear elasticity (E, nu); Mohr-Coulomb
     yield (phi, c), non-associated potential (psi), closed-form plane / edge / apex
     returns in principal space, tension cut-off at the apex for c = 0;
+  - disconnected (dilute) points, c = 0: a point at zero stress whose volume exceeds
+    m / rho (grains apart, looser than the case's bulk density) carries no stress until
+    compressed back to V <= m / rho (cf. Dunatunga & Kamrin 2015). Without it a separated,
+    inflated point (V/V0 ~ 50 after the impact_block rebound) re-stressed with a force
+    V sigma, i.e. a wave speed c_p sqrt(V rho / m), and the c_p-based CFL step diverged;
+  - the grid update loop is serial so that wall-impulse sums are in node order:
+    repeated and checkpoint-resumed runs are bitwise equal;
   - walls as grid-node Coulomb contact: base, back wall (x = 0), retaining wall (a plate
     two cells thick), gate (preparation only), lateral walls of a 3-D slice (smooth or
     frictional); a 2-D slice is plane strain and its lateral force is -sum(s_yy V)/w;
   - dt = cfl dx / (c_p + |v|max), adaptive per output interval, an explicit dt above the
     bound is an error.
+
+Checkpoints: ``run`` follows the runner's protocol (cases/runner.py); ``save_state`` /
+``load_state`` carry the point arrays, accumulators, time, steps and dt, the loop adds its
+interval counter, speed estimate, dt history and output schedule.
 """

@@ -34,6 +34,7 @@ P_DT, P_DX, P_INV_DX = 0, 1, 2
 P_ORIGIN = 3          # 3 slots (dim used)
 P_GRAV = 6            # 3 slots (dim used)
 P_K, P_G, P_SPHI, P_SPSI, P_KC, P_PAPEX, P_PLASTIC, P_DAMP, P_FLIP = range(9, 18)
+P_RHO = 18            # bulk density of the continuum (reference of the point volume ratio)
 P_BASE_ON, P_MU_BASE = 20, 21
 P_BACK_ON, P_MU_BACK = 22, 23
 P_RET_ON, P_RET_X, P_RET_H, P_RET_T, P_MU_RET = 24, 25, 26, 27, 28
@@ -297,6 +298,10 @@ def _grid_update(dim: ti.template(), mode: ti.template(), G: ti.template(),
     ny = 1
     if ti.static(dim == 3):
         ny = nnv[1]
+    # serial: the wall impulses are summed into acc in node order, so that a run and
+    # the same run resumed from a checkpoint (or repeated) give bitwise equal wall forces
+    # (parallel atomic adds sum in a thread-dependent order)
+    ti.loop_config(serialize=True)
     for n in range(G.shape[0]):
         m = G[n, 0]
         if m > 0.0:
@@ -362,6 +367,7 @@ def _g2p(dim: ti.template(), mode: ti.template(), P: ti.template(), G: ti.templa
     papex = prm[P_PAPEX]
     plastic = ti.cast(prm[P_PLASTIC], ti.i32)
     blend = prm[P_FLIP]
+    rho0 = prm[P_RHO]
     nnv = _nn(prm, dim)
     for p in range(P.shape[0]):
         if P[p, L["active"]] != 0.0:
@@ -399,19 +405,38 @@ def _g2p(dim: ti.template(), mode: ti.template(), P: ti.template(), G: ti.templa
                 vp = blend * (_ld_vec(P, p, L["v"], dim) + dv) + (1.0 - blend) * new_v
             xn = xp + dt * new_v
             kind = 0
+            F = ti.Matrix.identity(float, dim) + dt * new_C
+            vol_new = P[p, L["vol"]] * F.determinant()
+            # Disconnected (dilute) points: a cohesionless point whose stress is exactly
+            # zero (at the tension cut-off apex) and whose volume exceeds its mass over the
+            # bulk density (J = V rho / m > 1: grains apart, looser than the packing the
+            # continuum describes) carries no stress until it is compressed back to J <= 1.
+            # Without this, a point that has separated and expanded (J >> 1) builds stress
+            # from the first compressive strain increment, with a force V sigma that is J
+            # times that of a packed point of the same mass: its wave speed is c_p sqrt(J)
+            # and the CFL step set from c_p is unstable (impact_block blew up this way).
+            sig_old = _ld_mat(P, p, L["sig"], dim)
+            syy_old = 0.0
             if ti.static(dim == 2):
-                s2, sy, kind = stress_update_ps(_ld_mat(P, p, L["sig"], dim), P[p, L["syy"]],
+                syy_old = P[p, L["syy"]]
+            dilute = 0
+            if plastic != 0 and kc == 0.0 and vol_new * rho0 > P[p, L["mass"]]:
+                if sig_old.norm_sqr() == 0.0 and syy_old == 0.0:
+                    dilute = 1
+            if dilute != 0:
+                kind = 3
+            elif ti.static(dim == 2):
+                s2, sy, kind = stress_update_ps(sig_old, syy_old,
                                                 new_C, dt, K, Gm, sphi, spsi, kc, papex, plastic)
                 _st_mat(P, p, L["sig"], dim, s2)
                 P[p, L["syy"]] = sy
             else:
-                s3, kind = stress_update_3d(_ld_mat(P, p, L["sig"], dim), new_C, dt, K, Gm,
+                s3, kind = stress_update_3d(sig_old, new_C, dt, K, Gm,
                                             sphi, spsi, kc, papex, plastic)
                 _st_mat(P, p, L["sig"], dim, s3)
             if kind != 0:
                 acc[A_STATS + S_NPLASTIC] += 1.0
-            F = ti.Matrix.identity(float, dim) + dt * new_C
-            P[p, L["vol"]] *= F.determinant()
+            P[p, L["vol"]] = vol_new
             _st_vec(P, p, L["v"], dim, vp)
             _st_mat(P, p, L["C"], dim, new_C)
             _st_vec(P, p, L["x"], dim, xn)

@@ -130,6 +130,7 @@ class MpmSim:
         p[K.P_PLASTIC] = 1.0 if c.plastic else 0.0
         p[K.P_DAMP] = c.damping
         p[K.P_FLIP] = c.flip_blend
+        p[K.P_RHO] = c.density
 
         def wall(on_idx, mu_idx, mu):
             p[on_idx] = 0.0 if mu is None else 1.0

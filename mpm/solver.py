@@ -1,6 +1,7 @@
 """MPM solver entry point: a case in, one result file out.
 
-``run(case, out_path, progress=None) -> Path``
+``run(case, out_path, progress=None, checkpoint_path=None, checkpoint_interval_s=None,
+resume=False) -> Path`` (checkpoint protocol of cases/runner.py)
 
 Orchestration (plain Python around the kernels of ``mpm.kernels``):
 
@@ -39,6 +40,7 @@ import numpy as np
 
 from cases import derived
 from cases.results import OutputSchedule, ResultWriter
+from cases.worker import Checkpoints
 
 from mpm import runtime
 from mpm.boundary import BASE, LAT_LEFT, LAT_RIGHT, RETAINING
@@ -207,14 +209,25 @@ def _lateral_plane_strain(s, width):
     return np.array([0.0, f, 0.0]), np.array([0.0, -f, 0.0])
 
 
-def run(case, out_path, progress=None) -> Path:
-    """Run the MPM solver on a case; write the result file; return its path."""
+def run(case, out_path, progress=None, checkpoint_path=None, checkpoint_interval_s=None,
+        resume=False) -> Path:
+    """Run the MPM solver on a case; write the result file; return its path.
+
+    Checkpoints follow the runner's protocol (cases/runner.py, ``cases.worker.Checkpoints``):
+    with ``checkpoint_path`` the full state (``save_state``: points, accumulators, time,
+    steps, dt; plus the loop's interval counter, speed estimate, dt history and output
+    schedule) is saved after an output row at most every ``checkpoint_interval_s`` wall
+    seconds; ``resume=True`` continues from the last one, skipping preparation, and
+    writes a result whose datasets are bitwise equal to an uninterrupted run's."""
     n = case.numerics.mpm
     runtime.init(n.arch, n.precision, n.threads or None)
-    t_wall0 = time.time()
     sim, info = build(case)
     dim, dx, cp, width = sim.dim, n.cell_size_m, info["c_p"], info["width"]
-    prep = prepare(sim, case, info)
+    ck = Checkpoints(checkpoint_path, checkpoint_interval_s) if checkpoint_path else None
+    got = ck.resume(out_path) if (ck is not None and resume) else None
+    # resumed: the state (stresses, velocities) comes from the checkpoint, so the
+    # (possibly long) settling is not redone; release() only sets the released params
+    prep = prepare(sim, case, info) if got is None else None
     release(sim, case)
     v0 = case.preparation.initial_velocity_m_s if case.preparation.release == "velocity" else 0.0
     dt, dt_reason, bound = time_step(dx, cp, v0, n.cfl, n.dt_s)
@@ -234,10 +247,17 @@ def run(case, out_path, progress=None) -> Path:
     end = case.run.end_time_s
     sched = OutputSchedule(interval, case.output.snapshot_interval_s, end)
     ids = np.arange(sim.n_particles)
-    writer = ResultWriter(out_path, case=case, solver="mpm", solver_version=SOLVER_VERSION,
-                          numerics=numerics, dt=dt, dt_reason=dt_reason, channel_width_m=width,
-                          wall_pressure_edges_m=edges)
-    dts = []
+    if got is not None:
+        state_file, writer = got
+        extra = load_state(sim, state_file)
+        sched.restore(extra["schedule"])
+        k, vmax_prev, dts = int(extra["k"]), float(extra["vmax_prev"]), [float(x) for x in extra["dts"]]
+        dt = sim.dt
+    else:
+        writer = ResultWriter(out_path, case=case, solver="mpm", solver_version=SOLVER_VERSION,
+                              numerics=numerics, dt=dt, dt_reason=dt_reason, channel_width_m=width,
+                              wall_pressure_edges_m=edges)
+        dts = []
     with writer as w:
         def row(t, F, P, max_cfl):
             s = sim.export_state()
@@ -262,15 +282,16 @@ def run(case, out_path, progress=None) -> Path:
                              mass_kg=s["mass"][act], volume_m3=s["vol"][act],
                              stress_Pa=sim.stress3(s["sig"][act], s["syy"][act]), id=ids[act])
 
-        # t = 0: instantaneous wall forces from one probe step (state restored after it)
-        sim.set_dt(dt)
-        F0, P0 = sim.probe_wall_forces()
-        sim.read_stats()
-        s0 = row(0.0, F0, P0, dt * cp / dx)
-        sched.due(0.0)
-        snapshot(0.0, s0)
-        vmax_prev = v0
-        k = 0
+        if got is None:
+            # t = 0: instantaneous wall forces from one probe step (state restored after it)
+            sim.set_dt(dt)
+            F0, P0 = sim.probe_wall_forces()
+            sim.read_stats()
+            s0 = row(0.0, F0, P0, dt * cp / dx)
+            sched.due(0.0)
+            snapshot(0.0, s0)
+            vmax_prev = v0
+            k = 0
         last_prog = time.time()
         t_loop = time.time()
         while sim.time < end - 1e-9 * interval:
@@ -315,11 +336,15 @@ def run(case, out_path, progress=None) -> Path:
             if snap_due:
                 snapshot(sim.time, s)
             w.set_steps(sim.steps)
+            if ck is not None:
+                # after the interval's row and snapshot: impulses and stats just reset
+                ck.maybe_save(w, lambda path: save_state(sim, path, extra={
+                    "schedule": sched.state(), "k": k, "vmax_prev": vmax_prev, "dts": dts}), sim.time)
         if progress is not None:
             progress(sim.time, end, sim.steps, sim.steps / max(time.time() - t_loop, 1e-9))
         attrs = {"dt_min_s": float(min(dts)) if dts else dt, "dt_max_s": float(max(dts)) if dts else dt,
                  "points": info["n_points"], "points_lost": sim.n_lost,
-                 "mass_lost_kg": sim.mass_lost, "run_wall_s": time.time() - t_wall0,
+                 "mass_lost_kg": sim.mass_lost,   # wall time: the writer's wall_seconds
                  "taichi_threads": runtime.state()["threads"]}
         path = w.close(completed=True, steps=sim.steps, attrs=attrs)
     return path

@@ -169,3 +169,115 @@ def test_settle_preparation_reaches_gravity_stress(tmp_path):
     assert abs(szz.mean() / exact.mean() - 1) <= 0.05
     assert abs(np.mean(sxx / szz) / k0_elastic(case.continuum.poisson_ratio) - 1) <= 0.05
     assert r.attrs["dt_s"] > 0
+
+
+def _h5_datasets(path):
+    """{name: array} of every dataset in a result file (time series, snapshots, provenance)."""
+    import h5py
+    out = {}
+    with h5py.File(path, "r") as f:
+        f.visititems(lambda name, o: out.__setitem__(name, o[()]) if isinstance(o, h5py.Dataset) else None)
+    return out
+
+
+def _children(pid):
+    try:
+        with open(f"/proc/{pid}/task/{pid}/children") as f:
+            return [int(c) for c in f.read().split()]
+    except OSError:
+        return []
+
+
+def test_sigkill_mid_run_then_resume_is_bitwise_equal(tmp_path):
+    """Checkpoint protocol (cases/runner.py): an impact_block run (wall contact, dilute
+    points, adaptive dt) is checkpointed every 0.2 s of wall time, its worker is killed
+    with SIGKILL mid-way, `granbench run` resumes it, and every dataset of the result
+    equals an uninterrupted run's bit for bit (the prerequisite, deterministic P2G and
+    wall-impulse sums, is what makes this possible on several threads)."""
+    import os
+    import signal
+    from cases.runner import Target, run_target, run_targets
+    from cases.worker import Checkpoints
+    from tests.fakes.util import popen_cli, wait_for
+    spec, sets = "impact_block:small", ["run.end_time_s=0.3"]
+    ref = Target(spec, "mpm", overrides=sets, results_dir=tmp_path / "ref")
+    assert run_target(ref)["status"] == "done"
+
+    t = Target(spec, "mpm", overrides=sets, results_dir=tmp_path / "res")
+    assert t.key == ref.key
+    p = popen_cli("run", spec, "--solver", "mpm", "--results", t.results_dir, "--set", sets[0],
+                  "--checkpoint-interval", "0.2")
+    ck = Checkpoints(t.checkpoint_path, key=t.key)
+    wait_for(lambda: (m := Checkpoints(t.checkpoint_path, key=t.key).meta()) and m["generation"] >= 2,
+             timeout=60, what="a few mpm checkpoints")
+    workers = _children(p.pid)
+    assert workers, "no worker process under the runner"
+    for w in workers:
+        os.kill(w, signal.SIGKILL)
+    os.kill(p.pid, signal.SIGKILL)
+    p.communicate(timeout=30)
+    m = ck.meta()
+    assert 0 < m["sim_t"] < 0.3, m          # killed mid-way, not after the end
+    assert not t.path.exists()
+
+    rec = run_targets([t], quiet=True)[0]
+    assert rec["status"] == "done", rec
+    assert "resuming from checkpoint" in t.log_path.read_text()
+    a, b = _h5_datasets(t.path), _h5_datasets(ref.path)
+    assert sorted(a) == sorted(b) and len(a) > 20
+    for name in a:
+        assert np.array_equal(a[name], b[name]), f"dataset {name} differs after resume"
+    ra, rb = read_result(t.path), read_result(ref.path)
+    assert ra.completed and ra.attrs["steps"] == rb.attrs["steps"]
+    assert ra.attrs["dt_min_s"] == rb.attrs["dt_min_s"] and ra.attrs["dt_max_s"] == rb.attrs["dt_max_s"]
+    assert not list(t.folder.glob("*.ckpt*"))
+
+
+def test_impact_block_does_not_blow_up(tmp_path):
+    """Regression: impact_block:small (2 m/s block hitting the wall) blew up at t = 0.206 s
+    (0.13 s at 4 mm cells). Points that separate after the impact go stress-free at the
+    c = 0 apex and keep expanding (V/V0 reached 55); when such a point was compressed
+    again it built stress from the first increment with a force V sigma J times that of a
+    packed point of its mass, i.e. a wave speed c_p sqrt(J), and the CFL step set from
+    c_p diverged. Now a dilute point carries no stress until it is back at the bulk
+    density. Checks: the run passes the old blow-up time; volumes stay positive; the
+    impact peak is the elastic (water-hammer) load rho c_p v h within a factor 2 (a
+    plastic block with c_p = 6.6 m/s hit at 2.1 m/s: strain v/c_p ~ 0.3); the block
+    comes to rest (KE < 5 % of the launch value)."""
+    from cases import derived
+    from mpm.solver import run
+    case = load_case("impact_block:small", ["run.end_time_s=0.25", "output.snapshot_interval_s=0.125"])
+    r = read_result(run(case, tmp_path / "i.h5"))
+    ts = r.timeseries
+    assert r.completed and ts["time_s"][-1] == pytest.approx(0.25)
+    assert all(s["volume_m3"].min() > 0 for s in r.snapshots)
+    assert ts["mass_lost_kg"][-1] == 0.0
+    c, m, g = case.continuum, case.material, case.geometry
+    rho = derived.bulk_density(m.grain_density_kg_m3, m.porosity)
+    cp = derived.p_wave_speed(derived.constrained_modulus(c.youngs_modulus_Pa, c.poisson_ratio), rho)
+    a = derived.sliding_acceleration(g.inclination_rad, m.friction_base)
+    v_hit = math.sqrt(case.preparation.initial_velocity_m_s ** 2 + 2 * a * (g.wall_x_m - g.gate_x_m))
+    water_hammer = rho * cp * v_hit * g.sample_height_m          # N/m
+    peak = ts["force_retaining_normal_N"].max() / r.channel_width_m
+    assert 0.5 * water_hammer < peak < 2.0 * water_hammer, (peak, water_hammer)
+    assert ts["kinetic_energy_J"][-1] < 0.05 * ts["kinetic_energy_J"][0]
+
+
+def test_dilute_point_carries_no_stress_until_recompacted():
+    """The disconnection rule itself (mpm.kernels._g2p): a cohesionless point with zero
+    stress and V > m / rho stays stress-free under compression; a packed one (V = m / rho)
+    builds compressive stress from the same motion."""
+    from mpm.sim import MpmSim, SimConfig
+    cfg = SimConfig(dim=2, dx=0.01, lo=(0.0, 0.0), hi=(0.2, 0.2), gravity=(0.0, 0.0), density=1000.0,
+                    E=1e5, nu=0.25, phi=math.radians(30), cohesion=0.0, mu_base=None)
+    for J, stressed in ((8.0, False), (1.0, True)):
+        sim = MpmSim(cfg, 2)
+        x = np.array([[0.1, 0.1], [0.11, 0.1]])
+        m = 1000.0 * 0.005 ** 2
+        sim.set_particles(x, vol=J * 0.005 ** 2, v=np.array([[0.5, 0.0], [-0.5, 0.0]]), mass=np.full(2, m))
+        sim.set_dt(1e-4)
+        sim.step(3)
+        sig = sim.get("sig")
+        assert (np.abs(sig).max() > 0) == stressed, (J, sig)
+        if stressed:
+            assert np.all(np.trace(sig, axis1=1, axis2=2) < 0)
