@@ -1,0 +1,304 @@
+"""Contact law and force kernels (pure numba, explicit arrays and scalars).
+
+Contact law (linear spring-dashpot with a Coulomb slider, Cundall & Strack 1979):
+
+* normal: ``F_n = k_n δ + c_n δ̇`` with ``c_n = 2β√(m_eff k_n)``, clamped at zero
+  (no tension). The contact therefore *ends when the force returns to zero*,
+  before the overlap vanishes; the restitution is ``cases.derived.restitution_clamped``
+  (β = 0.3 → 0.450), not ``exp(−πβ/√(1−β²))`` (0.372).
+* tangential: incremental spring ``ξ`` (the contact's history), rotated into the
+  current tangent plane every step (projection, magnitude kept), incremented by
+  ``v_t dt``; trial force ``F_t = −k_s ξ − c_t v_t`` with ``c_t = 2β√(m_eff k_s)``;
+  if ``|F_t| > μ F_n`` the force is scaled to the cap and the stored spring is
+  rescaled to carry the cap alone: ``ξ = −F_t / k_s``. When the (clamped) normal
+  force is zero the history is reset.
+* torques from the tangential force at the contact point ``r n``.
+* walls use the same law with ``m_eff = m`` and the wall's own μ.
+
+Pair forces are computed once per pair (prange over pairs, each pair writes its
+own slot) and gathered per particle over a fixed CSR list (prange over particle
+chunks): no atomics, no races, results independent of the thread count.
+"""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+from numba import njit, prange
+
+
+@njit(cache=True, inline="always")
+def contact_law(delta, nx, ny, nz, vx, vy, vz, hx, hy, hz, meff, kn, ks, beta, mu, dt):
+    """One contact: force on particle i and the updated tangential spring.
+
+    ``n`` is the unit normal from i towards the other body, ``v`` the velocity of
+    i's contact point relative to the other body's, ``h`` the stored tangential
+    spring (displacement, m). Returns ``(fx, fy, fz, hx, hy, hz, fn)``.
+    """
+    vn = vx * nx + vy * ny + vz * nz          # > 0: approaching
+    cn = 2.0 * beta * math.sqrt(meff * kn)
+    fn = kn * delta + cn * vn
+    if fn <= 0.0:
+        return 0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0
+    vtx = vx - vn * nx
+    vty = vy - vn * ny
+    vtz = vz - vn * nz
+    # rotate the stored spring into the current tangent plane, keep its length
+    h2 = hx * hx + hy * hy + hz * hz
+    if h2 > 0.0:
+        hn = hx * nx + hy * ny + hz * nz
+        hx -= hn * nx
+        hy -= hn * ny
+        hz -= hn * nz
+        p2 = hx * hx + hy * hy + hz * hz
+        if p2 > 0.0:
+            s = math.sqrt(h2 / p2)
+            hx *= s
+            hy *= s
+            hz *= s
+    hx += vtx * dt
+    hy += vty * dt
+    hz += vtz * dt
+    ct = 2.0 * beta * math.sqrt(meff * ks)
+    ftx = -ks * hx - ct * vtx
+    fty = -ks * hy - ct * vty
+    ftz = -ks * hz - ct * vtz
+    ft2 = ftx * ftx + fty * fty + ftz * ftz
+    cap = mu * fn
+    if ft2 > cap * cap:
+        s = cap / math.sqrt(ft2)
+        ftx *= s
+        fty *= s
+        ftz *= s
+        if ks > 0.0:
+            hx = -ftx / ks
+            hy = -fty / ks
+            hz = -ftz / ks
+    return ftx - fn * nx, fty - fn * ny, ftz - fn * nz, hx, hy, hz, fn
+
+
+@njit(cache=True, parallel=True)
+def pair_forces(pos, vel, omega, radius, mass, pair_i, pair_j, hist, pforce, ptorque,
+                kn, ks, beta, mu, dt, chunk_ovl):
+    """Force of every listed pair (prange over pairs; each pair writes its own slot).
+
+    ``pforce[p]`` is the force on ``pair_i[p]`` (the force on ``pair_j[p]`` is its
+    negative); ``ptorque[p] = n × F_t`` so that the torque on i is ``r_i·ptorque``
+    and on j ``r_j·ptorque``. ``hist`` is updated in place (zeroed out of contact).
+    ``chunk_ovl[c]`` receives the largest overlap / smaller diameter of pair chunk c.
+    """
+    npair = pair_i.shape[0]
+    nchunk = chunk_ovl.shape[0]
+    csize = (npair + nchunk - 1) // nchunk
+    for c in prange(nchunk):
+        chunk_ovl[c] = 0.0
+        for p in range(c * csize, min(npair, (c + 1) * csize)):
+            i = pair_i[p]
+            j = pair_j[p]
+            dx = pos[j, 0] - pos[i, 0]
+            dy = pos[j, 1] - pos[i, 1]
+            dz = pos[j, 2] - pos[i, 2]
+            ri = radius[i]
+            rj = radius[j]
+            rs = ri + rj
+            d2 = dx * dx + dy * dy + dz * dz
+            if d2 >= rs * rs or d2 == 0.0:
+                hist[p, 0] = 0.0
+                hist[p, 1] = 0.0
+                hist[p, 2] = 0.0
+                pforce[p, 0] = 0.0
+                pforce[p, 1] = 0.0
+                pforce[p, 2] = 0.0
+                ptorque[p, 0] = 0.0
+                ptorque[p, 1] = 0.0
+                ptorque[p, 2] = 0.0
+                continue
+            dist = math.sqrt(d2)
+            delta = rs - dist
+            nx = dx / dist
+            ny = dy / dist
+            nz = dz / dist
+            # relative velocity of i's contact point with respect to j's
+            wx = ri * omega[i, 0] + rj * omega[j, 0]
+            wy = ri * omega[i, 1] + rj * omega[j, 1]
+            wz = ri * omega[i, 2] + rj * omega[j, 2]
+            vx = vel[i, 0] - vel[j, 0] + (wy * nz - wz * ny)
+            vy = vel[i, 1] - vel[j, 1] + (wz * nx - wx * nz)
+            vz = vel[i, 2] - vel[j, 2] + (wx * ny - wy * nx)
+            mi = mass[i]
+            mj = mass[j]
+            meff = mi * mj / (mi + mj)
+            fx, fy, fz, hx, hy, hz, fn = contact_law(delta, nx, ny, nz, vx, vy, vz,
+                                                     hist[p, 0], hist[p, 1], hist[p, 2],
+                                                     meff, kn, ks, beta, mu, dt)
+            hist[p, 0] = hx
+            hist[p, 1] = hy
+            hist[p, 2] = hz
+            pforce[p, 0] = fx
+            pforce[p, 1] = fy
+            pforce[p, 2] = fz
+            # n × F (= n × F_t since the normal part is parallel to n)
+            ptorque[p, 0] = ny * fz - nz * fy
+            ptorque[p, 1] = nz * fx - nx * fz
+            ptorque[p, 2] = nx * fy - ny * fx
+            o = delta / (2.0 * min(ri, rj))
+            if o > chunk_ovl[c]:
+                chunk_ovl[c] = o
+
+
+@njit(cache=True, parallel=True)
+def gather_walls(pos, vel, omega, radius, mass, active, force, torque,
+                 gstart, gidx, pair_i, pforce, ptorque,
+                 w_point, w_normal, w_u, w_v, w_lim, w_mu, w_active, whist,
+                 kn, ks, beta, gravity, dt_hist, nchunk, wall_acc, acc_weight,
+                 pwall, nbins, p_acc, wall_ovl,
+                 inv_mass, inv_inertia, dt, mode, pos_build, chunk_disp):
+    """Total force and torque per particle: pairs (gathered), walls, gravity.
+
+    prange over ``nchunk`` fixed particle chunks; chunk c adds ``acc_weight ×``
+    (force BY its grains ON wall w) into ``wall_acc[c, w]`` and the normal force on
+    wall ``pwall`` binned along the wall's v axis into ``p_acc[c, :]``; the caller
+    sums the chunks (fixed order: deterministic whatever the thread count).
+    Walls: plane point ``w_point``, unit normal ``w_normal`` into the domain,
+    in-plane axes ``w_u``, ``w_v`` with limits ``w_lim = (umin, umax, vmin, vmax)``
+    (±inf for an unbounded plane). A particle contacts a wall when its centre is on
+    the domain side at a distance s < r and its projection lies in the panel.
+    ``wall_ovl[c]`` receives the chunk's largest wall overlap / diameter.
+
+    Integration fused in (pair forces are already stored and wall forces depend on
+    particle i alone, so updating i right after its force is race-free):
+    ``mode`` 0: forces only; 1: second half kick (v += ½dt F/m, ω += ½dt T/I);
+    2: that half kick, the next step's half kick and its drift in one go
+    (v += dt F/m, x += dt v), with ``chunk_disp[c]`` ← largest |x − x_build|.
+    """
+    n = pos.shape[0]
+    nw = w_point.shape[0]
+    csize = (n + nchunk - 1) // nchunk
+    for c in prange(nchunk):
+        wall_ovl[c] = 0.0
+        dmax2 = 0.0
+        i0 = c * csize
+        i1 = min(n, i0 + csize)
+        for i in range(i0, i1):
+            if not active[i]:
+                force[i, 0] = 0.0
+                force[i, 1] = 0.0
+                force[i, 2] = 0.0
+                torque[i, 0] = 0.0
+                torque[i, 1] = 0.0
+                torque[i, 2] = 0.0
+                continue
+            ri = radius[i]
+            mi = mass[i]
+            fx = mi * gravity[0]
+            fy = mi * gravity[1]
+            fz = mi * gravity[2]
+            tx = 0.0
+            ty = 0.0
+            tz = 0.0
+            for k in range(gstart[i], gstart[i + 1]):
+                p = gidx[k]
+                if pair_i[p] == i:
+                    fx += pforce[p, 0]
+                    fy += pforce[p, 1]
+                    fz += pforce[p, 2]
+                else:
+                    fx -= pforce[p, 0]
+                    fy -= pforce[p, 1]
+                    fz -= pforce[p, 2]
+                tx += ri * ptorque[p, 0]
+                ty += ri * ptorque[p, 1]
+                tz += ri * ptorque[p, 2]
+            for w in range(nw):
+                if not w_active[w]:
+                    continue
+                rx = pos[i, 0] - w_point[w, 0]
+                ry = pos[i, 1] - w_point[w, 1]
+                rz = pos[i, 2] - w_point[w, 2]
+                s = rx * w_normal[w, 0] + ry * w_normal[w, 1] + rz * w_normal[w, 2]
+                inside = s > 0.0 and s < ri
+                a = 0.0
+                b = 0.0
+                if inside:
+                    a = rx * w_u[w, 0] + ry * w_u[w, 1] + rz * w_u[w, 2]
+                    b = rx * w_v[w, 0] + ry * w_v[w, 1] + rz * w_v[w, 2]
+                    inside = a >= w_lim[w, 0] and a <= w_lim[w, 1] and b >= w_lim[w, 2] and b <= w_lim[w, 3]
+                if not inside:
+                    whist[i, w, 0] = 0.0
+                    whist[i, w, 1] = 0.0
+                    whist[i, w, 2] = 0.0
+                    continue
+                delta = ri - s
+                nx = -w_normal[w, 0]
+                ny = -w_normal[w, 1]
+                nz = -w_normal[w, 2]
+                wx = ri * omega[i, 0]
+                wy = ri * omega[i, 1]
+                wz = ri * omega[i, 2]
+                vx = vel[i, 0] + (wy * nz - wz * ny)
+                vy = vel[i, 1] + (wz * nx - wx * nz)
+                vz = vel[i, 2] + (wx * ny - wy * nx)
+                cfx, cfy, cfz, hx, hy, hz, fn = contact_law(delta, nx, ny, nz, vx, vy, vz,
+                                                            whist[i, w, 0], whist[i, w, 1], whist[i, w, 2],
+                                                            mi, kn, ks, beta, w_mu[w], dt_hist)
+                whist[i, w, 0] = hx
+                whist[i, w, 1] = hy
+                whist[i, w, 2] = hz
+                fx += cfx
+                fy += cfy
+                fz += cfz
+                tx += ri * (ny * cfz - nz * cfy)
+                ty += ri * (nz * cfx - nx * cfz)
+                tz += ri * (nx * cfy - ny * cfx)
+                wall_acc[c, w, 0] -= acc_weight * cfx
+                wall_acc[c, w, 1] -= acc_weight * cfy
+                wall_acc[c, w, 2] -= acc_weight * cfz
+                if w == pwall and nbins > 0:
+                    # contact point height along v, binned over [vmin, vmax]
+                    bc = b - s * (w_normal[w, 0] * w_v[w, 0] + w_normal[w, 1] * w_v[w, 1]
+                                  + w_normal[w, 2] * w_v[w, 2])
+                    k = int((bc - w_lim[w, 2]) / (w_lim[w, 3] - w_lim[w, 2]) * nbins)
+                    if k < 0:
+                        k = 0
+                    if k >= nbins:
+                        k = nbins - 1
+                    p_acc[c, k] += acc_weight * fn
+                o = delta / (2.0 * ri)
+                if o > wall_ovl[c]:
+                    wall_ovl[c] = o
+            force[i, 0] = fx
+            force[i, 1] = fy
+            force[i, 2] = fz
+            torque[i, 0] = tx
+            torque[i, 1] = ty
+            torque[i, 2] = tz
+            if mode == 1:
+                a = 0.5 * dt * inv_mass[i]
+                b = 0.5 * dt * inv_inertia[i]
+                vel[i, 0] += a * fx
+                vel[i, 1] += a * fy
+                vel[i, 2] += a * fz
+                omega[i, 0] += b * tx
+                omega[i, 1] += b * ty
+                omega[i, 2] += b * tz
+            elif mode == 2:
+                a = dt * inv_mass[i]
+                b = dt * inv_inertia[i]
+                vel[i, 0] += a * fx
+                vel[i, 1] += a * fy
+                vel[i, 2] += a * fz
+                omega[i, 0] += b * tx
+                omega[i, 1] += b * ty
+                omega[i, 2] += b * tz
+                pos[i, 0] += dt * vel[i, 0]
+                pos[i, 1] += dt * vel[i, 1]
+                pos[i, 2] += dt * vel[i, 2]
+                ex = pos[i, 0] - pos_build[i, 0]
+                ey = pos[i, 1] - pos_build[i, 1]
+                ez = pos[i, 2] - pos_build[i, 2]
+                e2 = ex * ex + ey * ey + ez * ez
+                if e2 > dmax2:
+                    dmax2 = e2
+        if mode == 2:
+            chunk_disp[c] = math.sqrt(dmax2)

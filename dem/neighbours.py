@@ -1,0 +1,210 @@
+"""Neighbour search: cell list → Verlet pair list with a skin, and its slow twin.
+
+A pair (i < j) is listed when ``|x_i − x_j| < r_i + r_j + skin``; the list is
+rebuilt when the largest displacement since the last build exceeds ``skin / 2``
+(then no pair can have closed the skin gap unseen). Pairs are stored by i in CSR
+form (``pstart``), j ascending within each i, so the tangential history can be
+carried over to a new list by pair key (i, j). A second CSR (``gstart``,
+``gidx``) lists, for every particle, the pairs it belongs to, for the race-free
+per-particle force gather.
+"""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+from numba import njit, prange
+
+
+@njit(cache=True)
+def _cell_sort(pos, active, lo, h, nx, ny, nz):
+    n = pos.shape[0]
+    ncell = nx * ny * nz
+    cell_of = np.empty(n, np.int64)
+    counts = np.zeros(ncell + 1, np.int64)
+    for i in range(n):
+        if not active[i]:
+            cell_of[i] = -1
+            continue
+        cx = min(nx - 1, max(0, int((pos[i, 0] - lo[0]) / h)))
+        cy = min(ny - 1, max(0, int((pos[i, 1] - lo[1]) / h)))
+        cz = min(nz - 1, max(0, int((pos[i, 2] - lo[2]) / h)))
+        c = (cz * ny + cy) * nx + cx
+        cell_of[i] = c
+        counts[c + 1] += 1
+    for c in range(ncell):
+        counts[c + 1] += counts[c]
+    cell_start = counts
+    cursor = cell_start[:-1].copy()
+    cell_pid = np.empty(cell_start[ncell], np.int64)
+    for i in range(n):
+        c = cell_of[i]
+        if c >= 0:
+            cell_pid[cursor[c]] = i
+            cursor[c] += 1
+    return cell_of, cell_start, cell_pid
+
+
+@njit(cache=True, parallel=True)
+def _scan(pos, radius, skin, cell_of, cell_start, cell_pid, nx, ny, nz, pstart, pair_j, fill):
+    """Count (fill=False) or write (fill=True) the pairs of every particle i."""
+    n = pos.shape[0]
+    counts = np.zeros(n, np.int64)
+    for i in prange(n):
+        c = cell_of[i]
+        if c < 0:
+            continue
+        cx = c % nx
+        cy = (c // nx) % ny
+        cz = c // (nx * ny)
+        k = 0
+        if fill:
+            k = pstart[i]
+        m = 0
+        for dz in range(-1, 2):
+            z = cz + dz
+            if z < 0 or z >= nz:
+                continue
+            for dy in range(-1, 2):
+                y = cy + dy
+                if y < 0 or y >= ny:
+                    continue
+                for dx in range(-1, 2):
+                    x = cx + dx
+                    if x < 0 or x >= nx:
+                        continue
+                    cc = (z * ny + y) * nx + x
+                    for q in range(cell_start[cc], cell_start[cc + 1]):
+                        j = cell_pid[q]
+                        if j <= i:
+                            continue
+                        ex = pos[j, 0] - pos[i, 0]
+                        ey = pos[j, 1] - pos[i, 1]
+                        ez = pos[j, 2] - pos[i, 2]
+                        cut = radius[i] + radius[j] + skin
+                        if ex * ex + ey * ey + ez * ez < cut * cut:
+                            if fill:
+                                pair_j[k + m] = j
+                            m += 1
+        counts[i] = m
+        if fill:
+            # insertion sort of i's partners: j ascending (pair key order)
+            for a in range(k + 1, k + m):
+                v = pair_j[a]
+                b = a - 1
+                while b >= k and pair_j[b] > v:
+                    pair_j[b + 1] = pair_j[b]
+                    b -= 1
+                pair_j[b + 1] = v
+    return counts
+
+
+@njit(cache=True)
+def _gather_csr(n, pstart, pair_i, pair_j):
+    npair = pair_i.shape[0]
+    gstart = np.zeros(n + 1, np.int64)
+    for p in range(npair):
+        gstart[pair_i[p] + 1] += 1
+        gstart[pair_j[p] + 1] += 1
+    for i in range(n):
+        gstart[i + 1] += gstart[i]
+    cursor = gstart[:-1].copy()
+    gidx = np.empty(2 * npair, np.int32)
+    for p in range(npair):
+        i = pair_i[p]
+        j = pair_j[p]
+        gidx[cursor[i]] = p
+        cursor[i] += 1
+        gidx[cursor[j]] = p
+        cursor[j] += 1
+    return gstart, gidx
+
+
+@njit(cache=True, parallel=True)
+def carry_history(old_pstart, old_pair_j, old_hist, pstart, pair_j, hist):
+    """Copy the tangential history of pairs present in both lists (key (i, j))."""
+    n = pstart.shape[0] - 1
+    for i in prange(n):
+        a0 = old_pstart[i]
+        a1 = old_pstart[i + 1]
+        for p in range(pstart[i], pstart[i + 1]):
+            j = pair_j[p]
+            lo = a0
+            hi = a1
+            while lo < hi:                      # binary search, old j ascending
+                mid = (lo + hi) // 2
+                if old_pair_j[mid] < j:
+                    lo = mid + 1
+                else:
+                    hi = mid
+            if lo < a1 and old_pair_j[lo] == j:
+                hist[p, 0] = old_hist[lo, 0]
+                hist[p, 1] = old_hist[lo, 1]
+                hist[p, 2] = old_hist[lo, 2]
+            else:
+                hist[p, 0] = 0.0
+                hist[p, 1] = 0.0
+                hist[p, 2] = 0.0
+
+
+def build_pairs(pos, radius, active, skin, max_cells=None):
+    """Verlet pair list of the active particles.
+
+    Returns ``(pstart, pair_i, pair_j, gstart, gidx)``: int64 CSR offsets by i,
+    int32 pair indices (i < j, sorted by (i, j)), and the per-particle pair CSR.
+    """
+    n = pos.shape[0]
+    act = active.astype(np.bool_)
+    if not act.any():
+        z = np.zeros(n + 1, np.int64)
+        e = np.zeros(0, np.int32)
+        return z, e, e.copy(), z.copy(), e.copy()
+    p = pos[act]
+    lo = p.min(axis=0) - 1e-9
+    hi = p.max(axis=0) + 1e-9
+    h = 2.0 * float(radius[act].max()) + skin
+    # cap the number of cells (a stray particle far away must not explode memory)
+    max_cells = max_cells or max(64, 8 * int(act.sum()))
+    while True:
+        dims = np.maximum(1, np.floor((hi - lo) / h).astype(np.int64))
+        if int(np.prod(dims)) <= max_cells:
+            break
+        h *= 1.5
+    nx, ny, nz = (int(d) for d in dims)
+    # cells of width h ≥ cut-off; the last cell along each axis absorbs the remainder
+    cell_of, cell_start, cell_pid = _cell_sort(pos, act, lo, h, nx, ny, nz)
+    dummy_start = np.zeros(n + 1, np.int64)
+    dummy_j = np.zeros(0, np.int32)
+    counts = _scan(pos, radius, skin, cell_of, cell_start, cell_pid, nx, ny, nz, dummy_start, dummy_j, False)
+    pstart = np.zeros(n + 1, np.int64)
+    np.cumsum(counts, out=pstart[1:])
+    npair = int(pstart[-1])
+    pair_j = np.empty(npair, np.int32)
+    _scan(pos, radius, skin, cell_of, cell_start, cell_pid, nx, ny, nz, pstart, pair_j, True)
+    pair_i = np.repeat(np.arange(n, dtype=np.int32), counts)
+    gstart, gidx = _gather_csr(n, pstart, pair_i, pair_j)
+    return pstart, pair_i, pair_j, gstart, gidx
+
+
+def brute_force_pairs(pos, radius, active, skin):
+    """Slow twin: every active pair (i < j) with |x_i − x_j| < r_i + r_j + skin, as a set."""
+    idx = np.flatnonzero(np.asarray(active, bool))
+    out = set()
+    for a in range(len(idx)):
+        i = idx[a]
+        d = np.sqrt(((pos[idx[a + 1:]] - pos[i]) ** 2).sum(axis=1))
+        cut = radius[i] + radius[idx[a + 1:]] + skin
+        for j in idx[a + 1:][d < cut]:
+            out.add((int(i), int(j)))
+    return out
+
+
+def max_displacement(pos, pos_build, active):
+    """Largest displacement of an active particle since the last build, m."""
+    if pos.shape[0] == 0:
+        return 0.0
+    d = pos - pos_build
+    d2 = np.einsum("ij,ij->i", d, d)
+    d2 = d2[np.asarray(active, bool)]
+    return float(math.sqrt(d2.max())) if d2.size else 0.0

@@ -1,0 +1,62 @@
+"""Compiled step driver: runs many velocity-Verlet steps without returning to Python.
+
+Per step two parallel regions: the pair forces, then the per-particle gather
+(walls, gravity) fused with the kick and the next drift (see
+:func:`dem.contact.gather_walls`). The driver returns to Python when the
+neighbour list must be rebuilt (largest displacement > skin/2), when an overlap
+exceeds the bound, or when all steps are done.
+"""
+
+from __future__ import annotations
+
+from numba import njit
+
+from .contact import gather_walls, pair_forces
+from .integrate import kick_drift
+
+DONE, NEED_REBUILD, OVERLAP = 0, 1, 2
+
+
+@njit(cache=True)
+def advance(nsteps, drifted, pos, vel, omega, force, torque, radius, mass, inv_mass, inv_inertia, active,
+            pos_build, pair_i, pair_j, hist, pforce, ptorque, gstart, gidx,
+            w_point, w_normal, w_u, w_v, w_lim, w_mu, w_active, whist,
+            kn, ks, beta, mu, gravity, dt, half_skin, nchunk, wall_acc, p_acc, pwall, nbins,
+            chunk_disp, chunk_ovl, wall_ovl, ovl_bound):
+    """Advance up to ``nsteps`` steps.
+
+    ``drifted``: the first half kick and drift of the current step are already
+    done (a previous call stopped for a rebuild). Returns ``(steps_completed,
+    status, max_overlap)``; with status NEED_REBUILD the next step is drifted and
+    awaits its forces: rebuild, then call again with ``drifted=True``. With DONE
+    velocities are at full steps and forces current.
+    """
+    if not drifted:
+        kick_drift(pos, vel, omega, force, torque, inv_mass, inv_inertia, active, dt, pos_build, chunk_disp)
+    omax = 0.0
+    for k in range(nsteps):
+        dmax = 0.0
+        for c in range(chunk_disp.shape[0]):
+            if chunk_disp[c] > dmax or chunk_disp[c] != chunk_disp[c]:
+                dmax = chunk_disp[c]
+        if not dmax <= half_skin:
+            return k, NEED_REBUILD, omax
+        if pair_i.shape[0] > 0:
+            pair_forces(pos, vel, omega, radius, mass, pair_i, pair_j, hist, pforce, ptorque,
+                        kn, ks, beta, mu, dt, chunk_ovl)
+            for c in range(chunk_ovl.shape[0]):
+                if chunk_ovl[c] > omax:
+                    omax = chunk_ovl[c]
+        mode = 2 if k < nsteps - 1 else 1
+        gather_walls(pos, vel, omega, radius, mass, active, force, torque,
+                     gstart, gidx, pair_i, pforce, ptorque,
+                     w_point, w_normal, w_u, w_v, w_lim, w_mu, w_active, whist,
+                     kn, ks, beta, gravity, dt, nchunk, wall_acc, dt,
+                     pwall, nbins, p_acc, wall_ovl,
+                     inv_mass, inv_inertia, dt, mode, pos_build, chunk_disp)
+        for c in range(wall_ovl.shape[0]):
+            if wall_ovl[c] > omax:
+                omax = wall_ovl[c]
+        if omax > ovl_bound:
+            return k + 1, OVERLAP, omax
+    return nsteps, DONE, omax

@@ -1,0 +1,369 @@
+"""A DEM system: the time-loop state (a dict of numpy arrays + scalars) and the
+plain-Python step loop around the numba kernels.
+
+Used by the solver (dem.solver), the packing preparation, the benchmark and the
+tests. Everything the loop needs to continue lives in ``System.state`` (arrays)
+and ``System.scalars``, so that a checkpoint is a dump of both
+(:func:`dem.solver.save_state`).
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass, field
+
+import numpy as np
+
+from . import contact, integrate, neighbours, stepper
+
+
+@dataclass
+class Wall:
+    """A plane (or a rectangular panel) wall in the chute frame.
+
+    ``normal`` points into the domain (the side the grains are on). ``u``/``v``
+    are in-plane axes, with the panel limits along them (±inf: unbounded).
+    """
+
+    name: str
+    point: tuple
+    normal: tuple
+    friction: float
+    u: tuple | None = None
+    v: tuple | None = None
+    umin: float = -math.inf
+    umax: float = math.inf
+    vmin: float = -math.inf
+    vmax: float = math.inf
+    active: bool = True
+
+    def axes(self):
+        n = np.asarray(self.normal, float)
+        n = n / np.linalg.norm(n)
+        if self.u is not None and self.v is not None:
+            return n, np.asarray(self.u, float), np.asarray(self.v, float)
+        a = np.array([1.0, 0.0, 0.0]) if abs(n[0]) < 0.9 else np.array([0.0, 1.0, 0.0])
+        u = np.cross(n, a)
+        u /= np.linalg.norm(u)
+        v = np.cross(n, u)
+        return n, u, v
+
+
+def box_walls(lo, hi, friction_base, friction_side, top=False):
+    """Base z = lo[2] and four side walls of an axis-aligned box (planes)."""
+    lo = np.asarray(lo, float)
+    hi = np.asarray(hi, float)
+    w = [Wall("base", (0, 0, lo[2]), (0, 0, 1), friction_base),
+         Wall("x-", (lo[0], 0, 0), (1, 0, 0), friction_side),
+         Wall("x+", (hi[0], 0, 0), (-1, 0, 0), friction_side),
+         Wall("y-", (0, lo[1], 0), (0, 1, 0), friction_side),
+         Wall("y+", (0, hi[1], 0), (0, -1, 0), friction_side)]
+    if top:
+        w.append(Wall("top", (0, 0, hi[2]), (0, 0, -1), friction_side))
+    return w
+
+
+class DemBlowUp(RuntimeError):
+    """The integration produced NaN, an overlap beyond the bound or an absurd speed."""
+
+
+@dataclass
+class Health:
+    max_overlap_fraction: float = 0.2
+    max_speed: float = 100.0
+
+
+class System:
+    """Spheres + walls + contact parameters, stepped with velocity Verlet."""
+
+    def __init__(self, pos, radius, *, density, kn, ks, beta, mu, walls, gravity, dt, skin,
+                 vel=None, omega=None, lock_rotation=False, pressure_wall=None, nbins=0,
+                 bounds=None, nchunk=None, health=None, rolling_friction=0.0, fixed=None, history=None):
+        if rolling_friction:
+            raise NotImplementedError("rolling resistance is not implemented (contact.rolling_friction must be 0)")
+        pos = np.ascontiguousarray(pos, dtype=np.float64)
+        n = pos.shape[0]
+        radius = np.ascontiguousarray(radius, dtype=np.float64)
+        mass = density * 4.0 / 3.0 * math.pi * radius ** 3
+        inertia = 0.4 * mass * radius ** 2
+        inv_mass = 1.0 / mass
+        inv_inertia = np.zeros(n) if lock_rotation else 1.0 / inertia
+        if fixed is not None:
+            # immovable grains: infinite mass in the contact law (m_eff = m of the other)
+            fixed = np.asarray(fixed, bool)
+            mass = np.where(fixed, 1e250, mass)
+            inv_mass = np.where(fixed, 0.0, inv_mass)
+            inv_inertia = np.where(fixed, 0.0, inv_inertia)
+        self.walls = list(walls)
+        nw = len(self.walls)
+        nchunk = int(nchunk or max(1, min(256, n // 64)))
+        self.nchunk = nchunk
+        self.state = dict(
+            pos=pos,
+            vel=np.zeros((n, 3)) if vel is None else np.ascontiguousarray(vel, dtype=np.float64).copy(),
+            omega=np.zeros((n, 3)) if omega is None else np.ascontiguousarray(omega, dtype=np.float64).copy(),
+            force=np.zeros((n, 3)),
+            torque=np.zeros((n, 3)),
+            radius=radius,
+            mass=mass,
+            inv_mass=inv_mass,
+            inv_inertia=inv_inertia,
+            active=np.ones(n, np.bool_),
+            pos_build=pos.copy(),
+            whist=np.zeros((n, nw, 3)),
+            # pair list + history (key: (pair_i, pair_j))
+            pstart=np.zeros(n + 1, np.int64),
+            pair_i=np.zeros(0, np.int32),
+            pair_j=np.zeros(0, np.int32),
+            hist=np.zeros((0, 3)),
+            gravity=np.asarray(gravity, float).copy(),
+            w_active=np.array([w.active for w in self.walls], np.bool_),
+            wall_acc=np.zeros((nchunk, nw, 3)),
+            p_acc=np.zeros((nchunk, max(1, nbins))),
+        )
+        self.scalars = dict(time=0.0, steps=0, rebuilds=0, acc_time=0.0, max_overlap=0.0,
+                            lost_mass=0.0, lost_count=0)
+        self.kn, self.ks, self.beta, self.mu = float(kn), float(ks), float(beta), float(mu)
+        self.dt = float(dt)
+        self.skin = float(skin)
+        self.density = float(density)
+        self.nbins = int(nbins)
+        self.pwall = -1 if pressure_wall is None else int(pressure_wall)
+        self.bounds = bounds
+        self.health = health or Health()
+        self._set_wall_arrays()
+        self._pforce = np.zeros((0, 3))
+        self._ptorque = np.zeros((0, 3))
+        self._gstart = np.zeros(n + 1, np.int64)
+        self._gidx = np.zeros(0, np.int32)
+        self._chunk_disp = np.zeros(nchunk)
+        self._chunk_ovl = np.zeros(nchunk)
+        self._wall_ovl = np.zeros(nchunk)
+        self.rebuild()
+        if history is not None:
+            # contact springs of a previous system with the same particles and walls
+            h_pstart, h_pair_j, h_hist, h_whist = history
+            neighbours.carry_history(np.asarray(h_pstart, np.int64), np.asarray(h_pair_j, np.int32),
+                                     np.asarray(h_hist, float), self.state["pstart"], self.state["pair_j"],
+                                     self.state["hist"])
+            self.state["whist"][:] = h_whist
+        self.compute_forces(dt_hist=0.0, acc_weight=0.0)
+
+    def history(self):
+        """(pstart, pair_j, hist, whist): the contact springs, to hand to a new System."""
+        s = self.state
+        return s["pstart"].copy(), s["pair_j"].copy(), s["hist"].copy(), s["whist"].copy()
+
+    def rebuild_gather(self):
+        """Recreate the per-particle gather lists from the stored pair list (after a restore)."""
+        s = self.state
+        self._gstart, self._gidx = neighbours._gather_csr(self.n, s["pstart"], s["pair_i"], s["pair_j"])
+        npair = s["pair_i"].shape[0]
+        self._pforce = np.zeros((npair, 3))
+        self._ptorque = np.zeros((npair, 3))
+
+    # ------------------------------------------------------------ set-up
+    def _set_wall_arrays(self):
+        nw = len(self.walls)
+        self.w_point = np.zeros((nw, 3))
+        self.w_normal = np.zeros((nw, 3))
+        self.w_u = np.zeros((nw, 3))
+        self.w_v = np.zeros((nw, 3))
+        self.w_lim = np.zeros((nw, 4))
+        self.w_mu = np.zeros(nw)
+        for k, w in enumerate(self.walls):
+            n, u, v = w.axes()
+            self.w_point[k] = w.point
+            self.w_normal[k] = n
+            self.w_u[k] = u
+            self.w_v[k] = v
+            self.w_lim[k] = (w.umin, w.umax, w.vmin, w.vmax)
+            self.w_mu[k] = w.friction
+
+    def wall_index(self, name):
+        return [w.name for w in self.walls].index(name)
+
+    def set_wall_active(self, name, flag):
+        k = self.wall_index(name)
+        self.state["w_active"][k] = bool(flag)
+        if not flag:
+            self.state["whist"][:, k, :] = 0.0
+
+    # ------------------------------------------------------------ views
+    @property
+    def n(self):
+        return self.state["pos"].shape[0]
+
+    @property
+    def time(self):
+        return self.scalars["time"]
+
+    @property
+    def steps(self):
+        return self.scalars["steps"]
+
+    def kinetic_energy(self):
+        s = self.state
+        a = s["active"] & (s["inv_mass"] > 0)
+        kt = 0.5 * float(np.sum(s["mass"][a] * np.einsum("ij,ij->i", s["vel"][a], s["vel"][a])))
+        with np.errstate(divide="ignore"):
+            inertia = np.where(s["inv_inertia"] > 0, 1.0 / np.where(s["inv_inertia"] > 0, s["inv_inertia"], 1.0), 0.0)
+        kr = 0.5 * float(np.sum(inertia[a] * np.einsum("ij,ij->i", s["omega"][a], s["omega"][a])))
+        return kt, kr
+
+    def active_mass(self):
+        """Mass of the active, movable grains, kg."""
+        s = self.state
+        a = s["active"] & (s["inv_mass"] > 0)
+        return float(s["mass"][a].sum())
+
+    def contacts_per_particle(self):
+        """Mean number of particle-particle contacts per active particle (2 × contacts / N)."""
+        s = self.state
+        i, j = s["pair_i"], s["pair_j"]
+        d = s["pos"][j] - s["pos"][i]
+        touching = np.einsum("ij,ij->i", d, d) < (s["radius"][i] + s["radius"][j]) ** 2
+        na = max(1, int(s["active"].sum()))
+        return 2.0 * float(touching.sum()) / na
+
+    def nbytes(self):
+        """Bytes held by the loop state (arrays), for the memory-per-particle figure."""
+        arrays = list(self.state.values()) + [self._pforce, self._ptorque, self._gstart, self._gidx]
+        return int(sum(a.nbytes for a in arrays if isinstance(a, np.ndarray)))
+
+    # ------------------------------------------------------------ neighbours
+    def remove_outside(self):
+        """Deactivate particles outside ``bounds = (lo, hi)``; their mass is counted lost."""
+        if self.bounds is None:
+            return 0
+        s = self.state
+        lo, hi = self.bounds
+        p = s["pos"]
+        out = s["active"] & (np.any(p < lo, axis=1) | np.any(p > hi, axis=1) | ~np.isfinite(p).all(axis=1))
+        k = int(out.sum())
+        if k:
+            self.scalars["lost_mass"] += float(s["mass"][out].sum())
+            self.scalars["lost_count"] += k
+            s["active"][out] = False
+            s["vel"][out] = 0.0
+            s["omega"][out] = 0.0
+            s["force"][out] = 0.0
+            s["torque"][out] = 0.0
+            s["whist"][out] = 0.0
+        return k
+
+    def rebuild(self):
+        s = self.state
+        self.remove_outside()
+        if not np.isfinite(s["pos"][s["active"]]).all():
+            raise DemBlowUp(f"non-finite particle position at t = {self.time:.6g} s (step {self.steps})")
+        pstart, pair_i, pair_j, gstart, gidx = neighbours.build_pairs(s["pos"], s["radius"], s["active"], self.skin)
+        hist = np.zeros((pair_i.shape[0], 3))
+        if s["hist"].shape[0]:
+            neighbours.carry_history(s["pstart"], s["pair_j"], s["hist"], pstart, pair_j, hist)
+        s.update(pstart=pstart, pair_i=pair_i, pair_j=pair_j, hist=hist)
+        self._gstart, self._gidx = gstart, gidx
+        npair = pair_i.shape[0]
+        if self._pforce.shape[0] != npair:
+            self._pforce = np.zeros((npair, 3))
+            self._ptorque = np.zeros((npair, 3))
+        s["pos_build"][:] = s["pos"]
+        self._chunk_disp[:] = 0.0
+        self.scalars["rebuilds"] += 1
+
+    # ------------------------------------------------------------ forces
+    def compute_forces(self, dt_hist, acc_weight):
+        s = self.state
+        ovl_p = 0.0
+        if s["pair_i"].shape[0]:
+            contact.pair_forces(s["pos"], s["vel"], s["omega"], s["radius"], s["mass"],
+                                s["pair_i"], s["pair_j"], s["hist"], self._pforce, self._ptorque,
+                                self.kn, self.ks, self.beta, self.mu, dt_hist, self._chunk_ovl)
+            ovl_p = self._chunk_ovl.max()
+        contact.gather_walls(s["pos"], s["vel"], s["omega"], s["radius"], s["mass"], s["active"],
+                             s["force"], s["torque"], self._gstart, self._gidx, s["pair_i"],
+                             self._pforce, self._ptorque,
+                             self.w_point, self.w_normal, self.w_u, self.w_v, self.w_lim, self.w_mu,
+                             s["w_active"], s["whist"], self.kn, self.ks, self.beta, s["gravity"],
+                             dt_hist, self.nchunk, s["wall_acc"], acc_weight,
+                             self.pwall, self.nbins, s["p_acc"], self._wall_ovl,
+                             s["inv_mass"], s["inv_inertia"], self.dt, 0, s["pos_build"], self._chunk_disp)
+        o = max(ovl_p, self._wall_ovl.max())
+        if o > self.scalars["max_overlap"]:
+            self.scalars["max_overlap"] = float(o)
+        return o
+
+    # ------------------------------------------------------------ stepping
+    def step(self, nsteps=1):
+        """Advance ``nsteps`` velocity-Verlet steps (compiled driver, dem.stepper)."""
+        s = self.state
+        remaining = int(nsteps)
+        drifted = False
+        while remaining > 0:
+            done, status, o = stepper.advance(
+                remaining, drifted, s["pos"], s["vel"], s["omega"], s["force"], s["torque"], s["radius"],
+                s["mass"], s["inv_mass"], s["inv_inertia"], s["active"], s["pos_build"],
+                s["pair_i"], s["pair_j"], s["hist"], self._pforce, self._ptorque, self._gstart, self._gidx,
+                self.w_point, self.w_normal, self.w_u, self.w_v, self.w_lim, self.w_mu, s["w_active"], s["whist"],
+                self.kn, self.ks, self.beta, self.mu, s["gravity"], self.dt, 0.5 * self.skin, self.nchunk,
+                s["wall_acc"], s["p_acc"], self.pwall, self.nbins,
+                self._chunk_disp, self._chunk_ovl, self._wall_ovl, self.health.max_overlap_fraction)
+            remaining -= done
+            self.scalars["steps"] += done
+            self.scalars["time"] += done * self.dt
+            self.scalars["acc_time"] += done * self.dt
+            if o > self.scalars["max_overlap"]:
+                self.scalars["max_overlap"] = float(o)
+            if status == stepper.OVERLAP:
+                raise DemBlowUp(f"overlap/d = {o:.3g} exceeds max_overlap_fraction = "
+                                f"{self.health.max_overlap_fraction:g} at t = {self.time:.6g} s "
+                                f"(step {self.steps}); dt too large or stiffness too low?")
+            if status == stepper.NEED_REBUILD:
+                self.rebuild()
+                drifted = True
+
+    def step_python(self, nsteps=1):
+        """The same steps, driven from Python kernel by kernel (reference for tests)."""
+        s = self.state
+        dt = self.dt
+        for _ in range(int(nsteps)):
+            integrate.kick_drift(s["pos"], s["vel"], s["omega"], s["force"], s["torque"],
+                                 s["inv_mass"], s["inv_inertia"], s["active"], dt, s["pos_build"],
+                                 self._chunk_disp)
+            if not self._chunk_disp.max() <= 0.5 * self.skin:
+                self.rebuild()
+            o = self.compute_forces(dt, dt)
+            integrate.kick(s["vel"], s["omega"], s["force"], s["torque"], s["inv_mass"], s["inv_inertia"],
+                           s["active"], dt, self.nchunk)
+            self.scalars["steps"] += 1
+            self.scalars["time"] += dt
+            self.scalars["acc_time"] += dt
+            if o > self.health.max_overlap_fraction:
+                raise DemBlowUp(f"overlap/d = {o:.3g} exceeds max_overlap_fraction at t = {self.time:.6g} s")
+
+    def check_health(self):
+        """NaN and speed checks (call every output): raises DemBlowUp."""
+        s = self.state
+        a = s["active"]
+        v = s["vel"][a]
+        if not (np.isfinite(v).all() and np.isfinite(s["pos"][a]).all() and np.isfinite(s["omega"][a]).all()):
+            raise DemBlowUp(f"NaN/inf in the particle state at t = {self.time:.6g} s (step {self.steps})")
+        if v.size:
+            vmax = float(np.sqrt(np.einsum("ij,ij->i", v, v).max()))
+            if vmax > self.health.max_speed:
+                raise DemBlowUp(f"particle speed {vmax:.3g} m/s exceeds {self.health.max_speed:g} m/s "
+                                f"at t = {self.time:.6g} s (step {self.steps})")
+
+    def take_wall_impulse(self):
+        """(impulse per wall (nw, 3) N·s, normal impulse per pressure bin (nbins,) N·s,
+        accumulation time s, max overlap/d) since the last call; resets the accumulators."""
+        s = self.state
+        imp = s["wall_acc"].sum(axis=0)
+        pimp = s["p_acc"].sum(axis=0)[: self.nbins]
+        t = self.scalars["acc_time"]
+        o = self.scalars["max_overlap"]
+        s["wall_acc"][:] = 0.0
+        s["p_acc"][:] = 0.0
+        self.scalars["acc_time"] = 0.0
+        self.scalars["max_overlap"] = 0.0
+        return imp, pimp, t, o
