@@ -22,7 +22,7 @@ test: install
 
 # Full-size validation runs (opt-in, long).
 validation: install
-	$(BIN)/python -m pytest -q -m validation tests/validation
+	$(BIN)/python -m pytest -q -s -m validation tests/validation
 
 # The main job: the small chute cases with both solvers, then their report.
 demo: install

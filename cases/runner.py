@@ -523,8 +523,27 @@ def _describe_exit(rc: int, timed_out: bool, timeout) -> str:
     return f"worker crashed, exit status {rc}"
 
 
+def worker_env(threads: int | None = None) -> dict:
+    """Environment of a worker process; ``threads`` caps its solver threads.
+
+    With ``-j N`` on C cores each worker gets C // N threads (numba's
+    NUMBA_NUM_THREADS for DEM, GRANBENCH_MPM_THREADS for Taichi), so N parallel
+    runs do not oversubscribe the cores: an OpenMP barrier waiting on a
+    descheduled thread slows a DEM step many times over. A value the user set
+    in the environment is kept. Threads do not enter the target key: the DEM
+    result is bitwise the same for any thread count; each file records the
+    threads it used.
+    """
+    env = dict(os.environ, PYTHONPATH=str(ROOT) + os.pathsep + os.environ.get("PYTHONPATH", ""))
+    if threads:
+        env.setdefault("NUMBA_NUM_THREADS", str(threads))
+        env.setdefault("GRANBENCH_MPM_THREADS", str(threads))
+    return env
+
+
 def run_target(target: Target, *, force: bool = False, timeout: float | None = None, on_line=None,
-               checkpoint_interval: float | None = None, expected_key: str | None = None) -> dict:
+               checkpoint_interval: float | None = None, expected_key: str | None = None,
+               threads: int | None = None) -> dict:
     """Run one target in a worker process unless it is up to date.
 
     Returns a record {target, status, why, path, seconds[, log_tail, exit_status]}, status one of
@@ -567,7 +586,7 @@ def run_target(target: Target, *, force: bool = False, timeout: float | None = N
                "--stamp-json", json.dumps(target.stamp())]
         for o in target.overrides:
             cmd += ["--set", o]
-        env = dict(os.environ, PYTHONPATH=str(ROOT) + os.pathsep + os.environ.get("PYTHONPATH", ""))
+        env = worker_env(threads)
         path.parent.mkdir(parents=True, exist_ok=True)
         with open(log_path, "w") as log:
             log.write(f"# {target.name}  key {key}  (python -m cases.worker …)\n")
@@ -695,12 +714,16 @@ def run_targets(targets, *, jobs: int = 1, force: bool = False, timeout: float |
                 prog.close()
         return _expand(recs)
 
+    todo = sum(1 for t in targets if force or t.state()[0] != "done")
+    parallel = min(jobs, todo)
+    threads = max(1, (os.cpu_count() or 1) // parallel) if parallel > 1 else None
+
     def one(t):
         state, why = t.state()
         if state != "done" or force:
             prog.start(t.name, f"{state} ({why})" if state != "done" else "forced")
         rec = run_target(t, force=force, timeout=timeout, checkpoint_interval=checkpoint_interval,
-                         on_line=lambda tt, line: prog.update(tt.name, line))
+                         on_line=lambda tt, line: prog.update(tt.name, line), threads=threads)
         _report(prog, rec)
         return rec
 

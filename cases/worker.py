@@ -189,7 +189,7 @@ def _progress_printer():
 
     def progress(sim_t, end_t, steps, steps_per_s):
         now = time.time()
-        if state["t0"] is None:
+        if state["t0"] is None or sim_t < state["sim0"]:  # first call, or preparation → run phase
             state["t0"], state["sim0"] = now, sim_t
         if now - state["last"] < 0.5 and sim_t < end_t:
             return
@@ -197,7 +197,7 @@ def _progress_printer():
         rate = (sim_t - state["sim0"]) / max(now - state["t0"], 1e-9)
         eta = (end_t - sim_t) / rate if rate > 0 else float("inf")
         print(f"progress sim_t={sim_t:.6g} end_t={end_t:.6g} steps={int(steps)} "
-              f"steps_per_s={float(steps_per_s):.6g} eta_s={eta:.4g}", flush=True)
+              f"steps_per_s={float(steps_per_s or 0.0):.6g} eta_s={eta:.4g}", flush=True)
 
     return progress
 

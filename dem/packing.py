@@ -156,7 +156,7 @@ def settle(system, ke_per_mass, min_time, max_time, check_every=200, progress=No
     Returns the settling time, s; raises RuntimeError after ``max_time``.
     """
     t0 = time.perf_counter()
-    last = t0
+    last, last_steps = t0, system.steps
     while True:
         system.step(check_every)
         kt, _ = system.kinetic_energy()
@@ -167,9 +167,10 @@ def settle(system, ke_per_mass, min_time, max_time, check_every=200, progress=No
         if system.time > max_time:
             raise RuntimeError(f"settling did not reach KE/m < {ke_per_mass:g} J/kg within {max_time:g} s "
                                f"(KE/m = {ke:.3g} J/kg)")
-        if progress is not None and time.perf_counter() - last > 0.5:
-            last = time.perf_counter()
-            progress(system.time, max_time, system.steps, None)
+        now = time.perf_counter()
+        if progress is not None and now - last > 0.5:
+            progress(system.time, max_time, system.steps, (system.steps - last_steps) / (now - last))
+            last, last_steps = now, system.steps
 
 
 def surface_height(pos, radius, lo_xy, hi_xy, cell):
