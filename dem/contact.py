@@ -162,8 +162,12 @@ def gather_walls(pos, vel, omega, radius, mass, active, force, torque,
     sums the chunks (fixed order: deterministic whatever the thread count).
     Walls: plane point ``w_point``, unit normal ``w_normal`` into the domain,
     in-plane axes ``w_u``, ``w_v`` with limits ``w_lim = (umin, umax, vmin, vmax)``
-    (±inf for an unbounded plane). A particle contacts a wall when its centre is on
-    the domain side at a distance s < r and its projection lies in the panel.
+    (±inf for an unbounded plane). A particle contacts a wall when the closest
+    point of the panel lies within its radius: on the face (one-sided: centre on
+    the domain side, 0 < s < r) or on an edge of a bounded panel (either side),
+    the normal then pointing from that edge point to the centre — a grain resting
+    on the top edge of the retaining wall is held by the edge instead of falling
+    into the face.
     ``wall_ovl[c]`` receives the chunk's largest wall overlap / diameter.
 
     Integration fused in (pair forces are already stored and wall forces depend on
@@ -217,22 +221,36 @@ def gather_walls(pos, vel, omega, radius, mass, active, force, torque,
                 ry = pos[i, 1] - w_point[w, 1]
                 rz = pos[i, 2] - w_point[w, 2]
                 s = rx * w_normal[w, 0] + ry * w_normal[w, 1] + rz * w_normal[w, 2]
-                inside = s > 0.0 and s < ri
-                a = 0.0
-                b = 0.0
-                if inside:
-                    a = rx * w_u[w, 0] + ry * w_u[w, 1] + rz * w_u[w, 2]
-                    b = rx * w_v[w, 0] + ry * w_v[w, 1] + rz * w_v[w, 2]
-                    inside = a >= w_lim[w, 0] and a <= w_lim[w, 1] and b >= w_lim[w, 2] and b <= w_lim[w, 3]
-                if not inside:
+                if s >= ri or s <= -ri:
                     whist[i, w, 0] = 0.0
                     whist[i, w, 1] = 0.0
                     whist[i, w, 2] = 0.0
                     continue
-                delta = ri - s
-                nx = -w_normal[w, 0]
-                ny = -w_normal[w, 1]
-                nz = -w_normal[w, 2]
+                # closest point of the panel (rectangle in its plane; a plane has ±inf limits)
+                a = rx * w_u[w, 0] + ry * w_u[w, 1] + rz * w_u[w, 2]
+                b = rx * w_v[w, 0] + ry * w_v[w, 1] + rz * w_v[w, 2]
+                ac = min(max(a, w_lim[w, 0]), w_lim[w, 1])
+                bc = min(max(b, w_lim[w, 2]), w_lim[w, 3])
+                edge = ac != a or bc != b
+                if not edge and s <= 0.0:  # faces are one-sided: the grain side only
+                    whist[i, w, 0] = 0.0
+                    whist[i, w, 1] = 0.0
+                    whist[i, w, 2] = 0.0
+                    continue
+                # centre minus closest point: s n + (a − ac) u + (b − bc) v
+                dx = s * w_normal[w, 0] + (a - ac) * w_u[w, 0] + (b - bc) * w_v[w, 0]
+                dy = s * w_normal[w, 1] + (a - ac) * w_u[w, 1] + (b - bc) * w_v[w, 1]
+                dz = s * w_normal[w, 2] + (a - ac) * w_u[w, 2] + (b - bc) * w_v[w, 2]
+                dist = math.sqrt(dx * dx + dy * dy + dz * dz)
+                if dist >= ri or dist == 0.0:
+                    whist[i, w, 0] = 0.0
+                    whist[i, w, 1] = 0.0
+                    whist[i, w, 2] = 0.0
+                    continue
+                delta = ri - dist
+                nx = -dx / dist  # unit normal from the grain centre toward the contact point
+                ny = -dy / dist
+                nz = -dz / dist
                 wx = ri * omega[i, 0]
                 wy = ri * omega[i, 1]
                 wz = ri * omega[i, 2]
@@ -255,9 +273,7 @@ def gather_walls(pos, vel, omega, radius, mass, active, force, torque,
                 wall_acc[c, w, 1] -= acc_weight * cfy
                 wall_acc[c, w, 2] -= acc_weight * cfz
                 if w == pwall and nbins > 0:
-                    # contact point height along v, binned over [vmin, vmax]
-                    bc = b - s * (w_normal[w, 0] * w_v[w, 0] + w_normal[w, 1] * w_v[w, 1]
-                                  + w_normal[w, 2] * w_v[w, 2])
+                    # contact point height along v (its closest panel point), binned over [vmin, vmax]
                     k = int((bc - w_lim[w, 2]) / (w_lim[w, 3] - w_lim[w, 2]) * nbins)
                     if k < 0:
                         k = 0

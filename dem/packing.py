@@ -194,7 +194,10 @@ def cache_dir() -> Path:
 
 
 def cache_key(inputs: dict) -> str:
-    blob = json.dumps({"packing_version": PACKING_VERSION, **inputs}, sort_keys=True, default=float)
+    """Hash of the packing inputs and of the DEM source (an edited contact law settles differently)."""
+    from . import SOURCE_HASH
+    blob = json.dumps({"packing_version": PACKING_VERSION, "dem_source": SOURCE_HASH, **inputs},
+                      sort_keys=True, default=float)
     return hashlib.sha256(blob.encode()).hexdigest()[:20]
 
 

@@ -103,3 +103,44 @@ def test_slip_on_flat_ends_at_2v0_over_7mug():
     # oscillation is damped away: rtol 1e-3
     assert s.state["vel"][0, 0] == pytest.approx(5.0 / 7.0 * v0, rel=1e-3)
     assert R * s.state["omega"][0, 1] == pytest.approx(5.0 / 7.0 * v0, rel=1e-3)
+
+
+def _panel(mu=0.0):
+    """Retaining-wall-like panel at x = 0.1: grains on the x < 0.1 side, 0 ≤ z ≤ 0.05, |y| ≤ 0.05."""
+    return Wall("retaining", (0.1, 0.0, 0.0), (-1, 0, 0), mu, u=(0, 1, 0), v=(0, 0, 1),
+                umin=-0.05, umax=0.05, vmin=0.0, vmax=0.05)
+
+
+def test_sphere_on_panel_top_edge_is_held_by_the_edge():
+    """A sphere resting on the top edge of a bounded panel touches the edge, not the face.
+
+    Centre 0.6 r upstream of the wall plane and 0.6 r above its top edge: the
+    closest panel point is the edge point (0.1, 0, 0.05), at distance
+    √(0.6² + 0.6²) r, so the overlap is r (1 − 0.849) and the force on the
+    sphere (static, no velocity: spring only) is k_n δ along (centre − edge)/|…|.
+    Exact up to round-off (1e-12). The earlier face-only rule gave no force
+    here and then an overlap of ≈ 0.4 r once the centre dropped below the top.
+    """
+    c = np.array([0.1 - 0.6 * R, 0.0, 0.05 + 0.6 * R])
+    s = System(c[None, :], np.array([R]), density=RHO, kn=KN, ks=KS, beta=0.3, mu=0.5, walls=[_panel()],
+               gravity=(0.0, 0.0, 0.0), dt=DT, skin=0.2 * R)
+    s.step(1)
+    imp, _, t, _ = s.take_wall_impulse()
+    f_wall = imp[0] / t
+    d = c - np.array([0.1, 0.0, 0.05])
+    dist = np.linalg.norm(d)
+    expected_on_sphere = KN * (R - dist) * d / dist
+    np.testing.assert_allclose(-f_wall, expected_on_sphere, rtol=2e-2)  # one step of motion: ~dt² k/m ≈ 1 %
+    assert f_wall[0] > 0 and f_wall[2] < 0  # pushed downstream and down by the grain
+
+
+def test_sphere_beside_panel_face_and_past_its_end():
+    """Face contact inside the panel; nothing beyond the panel's side edge + r, nothing behind its face."""
+    for centre, touches in (((0.1 - 0.8 * R, 0.0, 0.02), True),          # on the face
+                            ((0.1 - 0.8 * R, 0.05 + 1.2 * R, 0.02), False),  # past the side edge
+                            ((0.1 + 0.8 * R, 0.0, 0.02), False)):        # behind the face (one-sided)
+        s = System(np.array([centre]), np.array([R]), density=RHO, kn=KN, ks=KS, beta=0.3, mu=0.5,
+                   walls=[_panel()], gravity=(0.0, 0.0, 0.0), dt=DT, skin=0.2 * R)
+        s.step(1)
+        imp, _, t, _ = s.take_wall_impulse()
+        assert (np.abs(imp[0]).max() > 0) == touches, centre
