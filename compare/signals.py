@@ -17,11 +17,12 @@ Definitions
   or above the Nyquist frequency means "no filter" and is recorded as such.
 - peak: the largest filtered value and its time (the raw maximum is reported
   beside it: on DEM histories it is dominated by single collisions).
-- arrival time: the time the filtered force rises through ``arrival_fraction``
+- arrival time: the time the raw force rises through ``arrival_fraction``
   of the peak on its way to the peak (last upward crossing before the peak, so
-  pre-impact noise does not count), linearly interpolated between samples. A
-  zero-phase filter spreads a sharp onset symmetrically in time, so this is
-  early by a few ms (−4.8 ms at 20 Hz on the tests' 40 ms rise).
+  pre-impact noise does not count), linearly interpolated between samples, at
+  the level ``arrival_fraction`` × the filtered peak. Measured on the raw
+  signal because a zero-phase filter spreads a sharp onset backwards by about
+  1/f_c (a block hitting the wall at 24 ms read as 0.3 ms on the filtered one).
 - static (residual) force: mean of the filtered force over the plateau window;
   the window is the longest final stretch of the record over which the
   filtered force, smoothed by a centred running mean over ``smooth_s``, stays
@@ -320,7 +321,9 @@ def analyse_force(t, f, spec: FilterSpec = FilterSpec(), arrival_fraction: float
     filt = lowpass(tu, raw, spec)
     pk, tpk = peak(tu, filt)
     pkr, tpkr = peak(tu, raw)
-    arr = arrival_time(tu, filt, arrival_fraction, pk)
+    # arrival on the RAW signal at the filtered peak's level: a zero-phase filter spreads a
+    # sharp onset backwards by ~1/f_c (a block hitting the wall at 24 ms read as 0.3 ms)
+    arr = arrival_time(tu, raw, arrival_fraction, pk)
     pl = detect_plateau(tu, filt, rel_tol, abs_tol, min_plateau_s, scale=pk)
     imp = impulse(tu, raw)
     imp_i = impulse(tu, raw, arr, pl.t_start) if math.isfinite(arr) else math.nan

@@ -150,3 +150,15 @@ def test_declared_filter_response(f, expected, tol):
     gain = np.sqrt(2) * np.std(out[mid])
     assert gain == pytest.approx(expected, abs=tol)
     assert gain == pytest.approx(1 / (1 + (f / 20.0) ** 8), abs=tol)
+
+
+def test_arrival_of_a_sharp_onset_is_not_spread_back_by_the_filter():
+    """A force that jumps from exactly 0 to its peak at 24 ms (a block hitting a wall):
+    the arrival is that instant within one 2 ms sample, although the 20 Hz zero-phase
+    filter spreads the step backwards over ~1/f_c = 50 ms (the filtered signal alone
+    would put the arrival near t = 0)."""
+    t = np.arange(0.0, 0.4, 0.002)
+    f = np.where(t < 0.024, 0.0, np.where(t < 0.03, 1.5, 0.2))
+    a = S.analyse_force(t, f)
+    assert a.arrival == pytest.approx(0.024, abs=0.002)
+    assert S.arrival_time(a.t, a.filtered, 0.05, a.peak) < 0.015  # what the filtered signal says
