@@ -50,12 +50,25 @@ def test_metrics_match_baseline(nominal, spec, solver):
     assert not bad, "\n".join(bad)
 
 
+REST_WINDOW_S = 0.2
+
+
 def _at_rest(spec, solver, nominal):
+    """Mean wall forces over the last 0.2 s of the run, where the deposit is at rest.
+
+    (Not compare's plateau window: that starts once the force stays in its band,
+    while the deposit may still be decelerating, which loads the wall ~10 % more.)
+    """
     case = load_case(spec)
     r = read_result(nominal[(spec, solver)].path)
     m = run_metrics(r)
     assert m["plateau_found"], f"{spec}/{solver}: no static plateau detected"
-    sel = r.time_s >= m["plateau_start_s"]
+    sel = r.time_s >= r.time_s[-1] - REST_WINDOW_S
+    mass_all = float(np.sum(r.snapshots[-1]["mass_kg"]))
+    ke = float(r.timeseries["kinetic_energy_J"][sel].max())
+    # at rest: KE < 1e-4 m g h (rms speed ≲ 1.7 cm/s, the MPM elastic ripple): the
+    # momentum change over the window, ~m v / 0.2 s, is then < 1 % of the weight
+    assert ke < 1e-4 * mass_all * G * case.geometry.sample_height_m, f"{spec}/{solver} still moving: KE {ke:.3g} J"
     mean = {k: r.timeseries[k][sel].mean(axis=0) for k in r.timeseries if k.startswith("force_")}
     mass = float(np.sum(r.snapshots[-1]["mass_kg"]))
     return case, r, m, mean, mass
@@ -67,9 +80,9 @@ def test_deposit_at_rest_balances_its_weight(nominal, spec, solver):
     """At rest, the forces of the deposit on all walls add up to its weight.
 
     Σ_walls F = m g (sin θ, 0, −cos θ) with F = force by the grains on the wall,
-    i.e. F_x = m g sin θ and F_z = −m g cos θ over the plateau window. 3 %:
-    the plateau still carries a small elastic ripple (MPM) and rattlers (DEM);
-    its mean over ≥ 0.2 s is well inside that in the runs we measured.
+    i.e. F_x = m g sin θ and F_z = −m g cos θ over the last 0.2 s. 3 %: the
+    MPM deposit still carries a small elastic ripple; the means we measured
+    balance to 0.3 % or better.
     """
     case, r, m, mean, mass = _at_rest(spec, solver, nominal)
     total = sum(mean[f"force_{w}_N"] for w in ("base", "lateral_left", "lateral_right", "retaining"))
