@@ -13,13 +13,18 @@ import pytest
 from cases.runner import Target, run_targets
 
 VOLATILE = {"start_time", "end_time", "wall_seconds", "git_commit"}
+
+
+def _volatile(name: str) -> bool:
+    """Clock readings: timestamps and anything measured in wall seconds or per second."""
+    return name in VOLATILE or "wall_s" in name or name.endswith("per_s")
 OVERRIDES = ("run.end_time_s=0.6",)
 
 
 def _datasets(path):
     out = {}
     with h5py.File(path, "r") as f:
-        attrs = {k: f.attrs[k] for k in f.attrs if k not in VOLATILE}
+        attrs = {k: f.attrs[k] for k in f.attrs if not _volatile(k)}
 
         def visit(name, obj):
             if isinstance(obj, h5py.Dataset):
