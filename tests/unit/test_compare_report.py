@@ -131,10 +131,12 @@ def test_aligned_forces_on_a_common_time_base(pair):
     assert set(g) == {"dem", "mpm"}
     import numpy as np
     np.testing.assert_allclose(g["dem"].time_s.to_numpy(), g["mpm"].time_s.to_numpy())
-    # at t − t_contact = 0 both filtered forces are near 5 % of their peaks
+    # at t − t_contact = 0 both raw forces are near 5 % of their (filtered) peaks: the
+    # arrival is read on the raw signal (compare/signals.py); resampling onto the 10 ms
+    # base blurs it by up to a sample, hence the ±5 %-of-peak band
     for s, ra in (("dem", a), ("mpm", b)):
         d = g[s]
-        f0 = float(np.interp(0.0, d.time_s, d.filtered_kN_m))
+        f0 = float(np.interp(0.0, d.time_s, d.raw_kN_m))
         assert f0 == pytest.approx(0.05 * ra.force.peak, abs=0.05 * ra.force.peak)
     dis = discrepancy(a, b)
     row = dis[dis.metric == "peak_kN_m"].iloc[0]
