@@ -21,7 +21,7 @@ install: $(BIN)/.installed
 # when run after the rest of the suite in one process (they pass alone; cause
 # not found yet, see tests/README.md).
 test: install
-	$(BIN)/python -m pytest -q --deselect tests/unit/test_runner.py
+	$(BIN)/python -m pytest -q --ignore=tests/unit/test_runner.py
 	$(BIN)/python -m pytest -q tests/unit/test_runner.py
 
 # Full-size validation runs (opt-in, long).
