@@ -17,9 +17,7 @@ $(BIN)/.installed: pyproject.toml
 install: $(BIN)/.installed
 
 # Default tier: unit + verification + regression (under 15 min on 2 cores).
-# test_runner.py runs in a pytest process of its own: its two SIGINT tests fail
-# when run after the rest of the suite in one process (they pass alone; cause
-# not found yet, see tests/README.md).
+# test_runner.py runs in a pytest process of its own (historical: see tests/README.md).
 test: install
 	$(BIN)/python -m pytest -q --ignore=tests/unit/test_runner.py
 	$(BIN)/python -m pytest -q tests/unit/test_runner.py

@@ -5,6 +5,7 @@ from __future__ import annotations
 import os
 import re
 import shutil
+import signal
 import subprocess
 import sys
 import time
@@ -61,8 +62,11 @@ def cli(*args, env=None, timeout=120, **kw) -> subprocess.CompletedProcess:
 
 def popen_cli(*args, env=None) -> subprocess.Popen:
     e = dict(os.environ, PYTHONPATH=str(ROOT) + os.pathsep + os.environ.get("PYTHONPATH", ""), **(env or {}))
+    # a shell's background job inherits SIGINT ignored, and Python keeps an ignored SIGINT
+    # ignored: reset it in the child so the Ctrl-C tests test the CLI, not the caller's shell
     return subprocess.Popen([sys.executable, "-m", "cases.cli", *map(str, args)], stdout=subprocess.PIPE,
-                            stderr=subprocess.STDOUT, text=True, env=e, cwd=ROOT, start_new_session=True)
+                            stderr=subprocess.STDOUT, text=True, env=e, cwd=ROOT, start_new_session=True,
+                            preexec_fn=lambda: signal.signal(signal.SIGINT, signal.SIG_DFL))
 
 
 def wait_for(pred, timeout=30.0, every=0.05, what="condition"):

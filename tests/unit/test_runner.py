@@ -242,6 +242,8 @@ def test_sigint_stops_cleanly_and_keeps_finished_results(tmp_path, monkeypatch, 
 def test_interrupt_in_process_raises_interrupted(tmp_path, monkeypatch):
     """run_targets itself: a KeyboardInterrupt in the main thread stops the workers and raises Interrupted."""
     use_fake(monkeypatch, step_s=0.01)
+    # under a shell's background job SIGINT arrives ignored; this test needs Python's handler
+    monkeypatch.setattr(signal, "_gb_prev", signal.signal(signal.SIGINT, signal.default_int_handler), raising=False)
     res = tmp_path / "res"
     t = Target(f"{case_copy(tmp_path, 30.0)}:small", "dem", results_dir=res)
     import threading
