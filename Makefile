@@ -17,10 +17,8 @@ $(BIN)/.installed: pyproject.toml
 install: $(BIN)/.installed
 
 # Default tier: unit + verification + regression (under 15 min on 2 cores).
-# test_runner.py runs in a pytest process of its own (historical: see tests/README.md).
 test: install
-	$(BIN)/python -m pytest -q --ignore=tests/unit/test_runner.py
-	$(BIN)/python -m pytest -q tests/unit/test_runner.py
+	$(BIN)/python -m pytest -q
 
 # Full-size validation runs (opt-in, long).
 validation: install

@@ -208,8 +208,10 @@ class ResultWriter:
             self.flush()
 
     def flush(self):
-        """Write buffered rows to disk (also derives normal/tangential wall forces)."""
+        """Write buffered rows to disk (also derives normal/tangential wall forces) and
+        flush the HDF5 file, so a copy of ``self.tmp`` taken now is complete."""
         if not self._buf:
+            self._f.flush()
             return
         ts = self._f[G_TIMESERIES]
         cols = {k: np.stack([r[k] for r in self._buf]) for k in self._buf[0]}
@@ -293,6 +295,11 @@ class ResultWriter:
             else:
                 self.close(completed=False, steps=self._f.attrs["steps"], failure=f"{exc_type.__name__}: {exc}")
         return False
+
+    @property
+    def wall_seconds(self) -> float:
+        """Wall-clock seconds of this run so far (s), including earlier runs before a resume."""
+        return time.time() - self._t0
 
     def set_steps(self, steps: int):
         self._f.attrs["steps"] = int(steps)

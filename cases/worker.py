@@ -120,11 +120,10 @@ class Checkpoints:
         solver's own state file at ``path`` (a name ending in ``.npz``; e.g. the solvers'
         ``save_state(sim, path, extra)``)."""
         writer.flush()
-        writer._f.flush()
         old = self.meta() if self.path.exists() else None
         gen = (old["generation"] + 1) if old else 0
         meta = {"format": CHECKPOINT_FORMAT, "key": self.key, "generation": gen, "sim_t": sim_t,
-                "wall_s": time.time() - writer._t0, "saved_at": time.time()}
+                "wall_s": writer.wall_seconds, "saved_at": time.time()}
         if callable(state):
             sf = self._state_file(gen)
             state(str(sf))

@@ -1,8 +1,7 @@
 """Regression baselines: stored metrics of the small chute runs and their tolerances.
 
 A baseline file ``tests/baselines/<case>__<solver>.json`` holds, for one case and
-solver, the nominal run's metrics (peak normal force on the retaining wall per
-unit width and its time, static force, arrival time, runout), the runs that
+solver, the nominal run's metrics, the runs that
 measured the variability (DEM: other packing seeds; MPM: other grid spacings),
 their spread (sample standard deviation over nominal + variability runs) and
 the tolerance of each metric::
@@ -12,6 +11,20 @@ the tolerance of each metric::
 with ``floor`` a small absolute value per metric (one output interval for
 times, 1 % of the nominal for forces and lengths), so that a metric that
 happens not to vary between seeds still gets a non-zero, stated tolerance.
+
+Metrics (:func:`metrics_for`): every case gets the deposit measures — runout
+(99 % front), centroid travel and deposit centroid height; a case with a
+retaining wall also gets the wall-force measures — peak normal force per unit
+width and its time, static force and arrival time. The wall forces of the chute
+cases are set by the mass and the base friction and hardly move with the
+grain-contact parameters (a 53° → 25° contact friction, a damping ratio
+0.3 → 0.1 or a 4× softer spring stay within the seed spread); the deposit of a
+column collapse does follow the contact friction, which is why the regression
+tier includes one.
+
+A baseline also records the solver's hash of the case (what the solver reads:
+:meth:`cases.schema.Case.solver_hash`); :func:`provenance_mismatch` reports a
+case edited since its baseline was measured.
 
 Baselines change only through ``granbench baseline update CASE --solver S
 --reason "…"``, which appends the reason and every old → new value to
@@ -40,16 +53,26 @@ ROOT = Path(__file__).resolve().parents[1]
 BASELINE_DIR = ROOT / "tests" / "baselines"
 CHANGELOG = BASELINE_DIR / "CHANGELOG.md"
 
-METRICS = {  # metric → (unit, floor rule)
+WALL_METRICS = {  # metric → (unit, floor rule)
     "peak_kN_m": ("kN/m", "rel"),
     "t_peak_s": ("s", "interval"),
     "static_kN_m": ("kN/m", "rel"),
     "arrival_s": ("s", "interval"),
-    "runout_m": ("m", "rel"),
 }
+DEPOSIT_METRICS = {
+    "runout_m": ("m", "rel"),
+    "centroid_travel_m": ("m", "rel"),
+    "deposit_centroid_z_m": ("m", "rel"),
+}
+METRICS = {**WALL_METRICS, **DEPOSIT_METRICS}
+
+
+def metrics_for(case) -> dict:
+    """The baseline metrics of a case: deposit measures, plus wall forces if it has a wall."""
+    return {**(WALL_METRICS if case.geometry.retaining_wall else {}), **DEPOSIT_METRICS}
 TOL_MULTIPLE = 3.0
 REL_FLOOR = 0.01
-DEFAULT_SEEDS = (2, 3, 4)                   # DEM: packings other than the nominal seed
+DEFAULT_SEEDS = (2, 3, 4, 5, 6)             # DEM: packings other than the nominal seed
 DEFAULT_CELL_FACTORS = (0.8, 1.25)          # MPM: grid spacing × these
 
 
@@ -73,10 +96,10 @@ def _floor(metric: str, nominal: float, interval: float) -> float:
     return REL_FLOOR * abs(nominal) if math.isfinite(nominal) else 0.0
 
 
-def summarise(nominal: dict, variations: list[dict], interval: float) -> dict:
+def summarise(nominal: dict, variations: list[dict], interval: float, metrics: dict = METRICS) -> dict:
     """Per metric: nominal value, spread (sample std over all runs), tolerance."""
     out = {}
-    for m, (unit, _) in METRICS.items():
+    for m, (unit, _) in metrics.items():
         vals = np.array([nominal.get(m, math.nan)] + [v.get(m, math.nan) for v in variations], float)
         finite = vals[np.isfinite(vals)]
         spread = float(np.std(finite, ddof=1)) if len(finite) > 1 else math.nan
@@ -100,6 +123,21 @@ def compare_to_baseline(metrics: dict, baseline: dict) -> list[str]:
                        f"{b['value']:.5g} ± {b['tolerance']:.3g} {b['unit']} ({b['rule']}; "
                        f"off by {v - b['value']:+.4g})")
     return bad
+
+
+def provenance_mismatch(baseline: dict, case, solver: str) -> str:
+    """A message if the case as the solver reads it changed since the baseline was
+    measured (its physics, preparation, output or numerics), else ''."""
+    now = case.solver_hash(solver)
+    then = baseline.get("solver_case_hash")
+    if then is None:
+        return (f"{baseline['case']} / {solver}: the baseline records no solver case hash; "
+                f"re-measure it with granbench baseline update")
+    if then != now:
+        return (f"{baseline['case']} / {solver}: the case definition changed since the baseline was measured "
+                f"(solver case hash {then} → {now}); if the change is intended, run "
+                f"granbench baseline update {baseline['case']} --solver {solver} --reason '…'")
+    return ""
 
 
 def load_baseline(spec: str, solver: str) -> dict:
@@ -127,14 +165,15 @@ def measure(spec: str, solver: str, results_dir=DEFAULT_RESULTS, jobs: int = 2, 
     case = nominal.case
     res = read_result(nominal.path)
     return {
-        "case": spec, "solver": solver, "case_hash": case.content_hash, "target_key": nominal.key,
+        "case": spec, "solver": solver, "case_hash": case.content_hash,
+        "solver_case_hash": case.solver_hash(solver), "target_key": nominal.key,
         "solver_version": res.attrs.get("solver_version", ""), "source_version": source_version(solver),
         "git_commit": res.attrs.get("git_commit", ""), "dt_s": float(res.attrs["dt_s"]),
         "date": _dt.date.today().isoformat(),
         "variability": [list(v.overrides) for v in variations],
         "tolerance_multiple": TOL_MULTIPLE,
         "metrics": summarise(_metrics_of(nominal), [_metrics_of(v) for v in variations],
-                             case.output.timeseries_interval_s),
+                             case.output.timeseries_interval_s, metrics_for(case)),
     }
 
 
@@ -185,12 +224,14 @@ def main(argv=None) -> int:
                 b = update(spec, s, a.reason, results_dir=results, jobs=a.jobs)
                 print(f"updated {baseline_path(spec, s)}")
                 for m, v in b["metrics"].items():
-                    print(f"  {m:<12} {v['value']:.5g} {v['unit']}  spread {v['spread']:.3g}  tol ± {v['tolerance']:.3g}")
+                    print(f"  {m:<20} {v['value']:.5g} {v['unit']}  spread {v['spread']:.3g}  tol ± {v['tolerance']:.3g}")
             else:
                 base = load_baseline(spec, s)
                 t = Target(spec, s, (), results)
                 run_targets([t], jobs=1, quiet=True)
                 bad = compare_to_baseline(_metrics_of(t), base)
+                why = provenance_mismatch(base, t.case, s)
+                bad = ([why] if why else []) + bad
                 print("\n".join(bad) if bad else f"ok {spec} / {s}: all metrics within tolerance")
                 status |= bool(bad)
     return status

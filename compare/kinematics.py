@@ -210,6 +210,35 @@ def runout(result, fraction: float = FRONT_MASS_FRACTION) -> float:
     return front_position(result.snapshots[-1], fraction)
 
 
+def centroid(snap) -> tuple[float, float]:
+    """Mass centroid (x_c, z_c) of one snapshot in the chute frame, m (x down the
+    chute, z normal to the base): x_c = Σ m x / Σ m, z_c = Σ m z / Σ m."""
+    m = np.asarray(snap["mass_kg"], float)
+    p = np.asarray(snap["position_m"], float)
+    if m.sum() <= 0:
+        return math.nan, math.nan
+    return float(m @ p[:, 0] / m.sum()), float(m @ p[:, 2] / m.sum())
+
+
+def deposit_centroid(result) -> dict:
+    """Where the mass came to rest: centroid travel along the chute and centroid
+    height of the deposit, m.
+
+    ``centroid_travel_m`` = x_c(last snapshot) − x_c(first snapshot);
+    ``deposit_centroid_z_m`` = z_c(last snapshot) (the deposit's potential energy
+    per weight normal to the base). Unlike the 99 % front, which a few grains thrown
+    ahead can set, both average over all the mass, so they vary little between
+    packings while following the bulk friction: a less frictional material spreads
+    further and lies lower (a column collapse is the classic test). Mass that left
+    the domain is not in the last snapshot; its loss is recorded separately.
+    """
+    if not result.snapshots:
+        return {"centroid_travel_m": math.nan, "deposit_centroid_z_m": math.nan}
+    x0, _ = centroid(result.snapshots[0])
+    x1, z1 = centroid(result.snapshots[-1])
+    return {"centroid_travel_m": x1 - x0, "deposit_centroid_z_m": z1}
+
+
 def tail_position(result, fraction: float = 1 - FRONT_MASS_FRACTION) -> float:
     """x above which 99 % of the mass lies at the last snapshot (rear of the deposit), m."""
     if not result.snapshots:

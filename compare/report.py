@@ -419,6 +419,7 @@ METRIC_ROWS = [
     ("combined_band_hi_kN_m", "design band, α high"), ("measured_peak_kN_m", "experiment: measured maximum"),
     ("peak_over_measured", "peak / experiment maximum"), ("peak_over_combined", "peak / design sum (defaults)"),
     ("runout_m", "front at the end (99 % of mass behind)"), ("deposit_tail_m", "deposit tail at the end (1 %)"),
+    ("centroid_travel_m", "mass centroid travel, start → end"), ("deposit_centroid_z_m", "deposit centroid height (end)"),
     ("deadzone_length_m", "dead zone length (end)"), ("deadzone_height_m", "dead zone height at wall (end)"),
     ("deadzone_area_m2", "dead zone area (end)"), ("static_formula_kN_m", "hydrostatic over dead-zone height"),
     ("mass_lost_kg", "mass lost over the chute end"),

@@ -1,6 +1,13 @@
-"""Regression tier: the small chute and impact-block runs of both solvers.
+"""Regression tier: the small chute and impact-block runs and a column collapse,
+with both solvers.
 
-The six nominal targets run once per session through the make-style runner
+The chute and impact-block wall forces are set by the mass, the inclination and
+the base friction; they barely move with the grain-contact parameters (see
+compare/baseline.py). The column collapse is there because its deposit follows
+the contact friction (DEM) and the friction angle (MPM): it is the case that
+makes the tier see a change to the contact law.
+
+The eight nominal targets run once per session through the make-style runner
 (into ``.cache/regression-results`` or ``$GRANBENCH_REGRESSION_RESULTS``, so an
 unchanged solver is not rerun locally). Each metric must stay within the
 tolerance stored in ``tests/baselines/<case>__<solver>.json``: a multiple of
@@ -22,11 +29,11 @@ from cases import load_case
 from cases.derived import G
 from cases.results import read_result
 from cases.runner import Target, run_targets
-from compare.baseline import compare_to_baseline, load_baseline
+from compare.baseline import compare_to_baseline, load_baseline, provenance_mismatch
 from compare.metrics import run_metrics
 
 ROOT = Path(__file__).resolve().parents[2]
-SPECS = ("chute_30:small", "chute_40:small", "impact_block:small")
+SPECS = ("chute_30:small", "chute_40:small", "impact_block:small", "column_collapse")
 SOLVERS = ("dem", "mpm")
 RESULTS = Path(os.environ.get("GRANBENCH_REGRESSION_RESULTS", ROOT / ".cache" / "regression-results"))
 
@@ -48,6 +55,15 @@ def test_metrics_match_baseline(nominal, spec, solver):
     metrics = run_metrics(read_result(nominal[(spec, solver)].path))
     bad = compare_to_baseline(metrics, base)
     assert not bad, "\n".join(bad)
+
+
+@pytest.mark.parametrize("solver", SOLVERS)
+@pytest.mark.parametrize("spec", SPECS)
+def test_baseline_measured_on_current_case(spec, solver):
+    """The baseline was measured on the case as it is now (same solver case hash):
+    an edited case file (a contact parameter, a resolution) needs a new baseline."""
+    why = provenance_mismatch(load_baseline(spec, solver), load_case(spec), solver)
+    assert not why, why
 
 
 REST_WINDOW_S = 0.2
