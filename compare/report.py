@@ -92,7 +92,10 @@ def _png(fig) -> bytes:
         return buf.getvalue()
 
 
-def fig_force(cr: CaseReport) -> bytes:
+def fig_force(cr: CaseReport) -> bytes | None:
+    """Wall-force figure; None for a case without a retaining wall (nothing measures a force)."""
+    if cr.case and not cr.case["geometry"].get("retaining_wall"):
+        return None
     fig, axes = plt.subplots(1, 2, figsize=(12, 4.4), gridspec_kw={"width_ratios": [3, 2]})
     ax, ax2 = axes
     st = cr.settings

@@ -162,3 +162,26 @@ def test_cli_report_runs_missing_targets_and_survives_a_failed_one(tmp_path, mon
     assert "DEM: result dem-" in h and "MPM: failed" in h and "deliberate crash" in h
     assert fs.VERSION in h       # the fake solver's version in the provenance table
     assert (out / "chute_40__small" / "fig_force.png").exists()
+
+
+def test_case_without_a_wall_has_no_force_figure(pair, monkeypatch):
+    """A case without a retaining wall (column collapse) gets no empty force plot."""
+    pd_, pm_, _, _ = pair
+    cr = report.case_report_from_paths("chute_40:small", {"dem": pd_, "mpm": pm_})
+    assert report.fig_force(cr) is not None
+    no_wall = {**cr.case, "geometry": {**cr.case["geometry"], "retaining_wall": False}}
+    monkeypatch.setattr(type(cr), "case", property(lambda self: no_wall))
+    assert report.fig_force(cr) is None
+
+
+def test_centroid_metrics_follow_the_synthetic_motion(pair):
+    """Synthetic points slide down the chute and stop against the wall: the centroid
+    travels forward, and the deposit centroid lies above the base."""
+    cr = report.case_report_from_paths("chute_40:small", {"dem": pair[0], "mpm": pair[1]})
+    for e in cr.available:
+        r, m = e.analysis.result, e.analysis.metrics
+        x0 = float((r.snapshots[0]["mass_kg"] * r.snapshots[0]["position_m"][:, 0]).sum() / r.snapshots[0]["mass_kg"].sum())
+        x1 = float((r.snapshots[-1]["mass_kg"] * r.snapshots[-1]["position_m"][:, 0]).sum()
+                   / r.snapshots[-1]["mass_kg"].sum())
+        assert m["centroid_travel_m"] == pytest.approx(x1 - x0, rel=1e-12) and m["centroid_travel_m"] > 0
+        assert 0 < m["deposit_centroid_z_m"] < cr.case["geometry"]["wall_height_m"]
