@@ -1,4 +1,4 @@
-"""Regression baselines: stored metrics of the small chute runs and their tolerances.
+"""Regression baselines: stored metrics of the regression cases and their tolerances.
 
 A baseline file ``tests/baselines/<case>__<solver>.json`` holds, for one case and
 solver, the nominal run's metrics, the runs that
@@ -70,6 +70,8 @@ METRICS = {**WALL_METRICS, **DEPOSIT_METRICS}
 def metrics_for(case) -> dict:
     """The baseline metrics of a case: deposit measures, plus wall forces if it has a wall."""
     return {**(WALL_METRICS if case.geometry.retaining_wall else {}), **DEPOSIT_METRICS}
+
+
 TOL_MULTIPLE = 3.0
 REL_FLOOR = 0.01
 DEFAULT_SEEDS = (2, 3, 4, 5, 6)             # DEM: packings other than the nominal seed

@@ -30,7 +30,8 @@ UNITS = {
     "plateau_found": "1", "impulse_kNs_m": "kN·s/m", "impulse_impact_kNs_m": "kN·s/m",
     "dynamic_static_ratio": "1", "impact_snapshot_s": "s", "impact_depth_m": "m", "impact_depth_max_m": "m", "impact_speed_m_s": "m/s",
     "froude": "1", "front_speed_m_s": "m/s", "impact_window_x0_m": "m", "impact_window_x1_m": "m",
-    "runout_m": "m", "deposit_tail_m": "m", "centroid_travel_m": "m", "deposit_centroid_z_m": "m", "deadzone_length_m": "m", "deadzone_height_m": "m",
+    "runout_m": "m", "deposit_tail_m": "m", "centroid_travel_m": "m", "deposit_centroid_z_m": "m",
+    "deadzone_length_m": "m", "deadzone_height_m": "m",
     "deadzone_area_m2": "m²", "hydrostatic_kN_m": "kN/m", "hydrodynamic_kN_m": "kN/m", "combined_kN_m": "kN/m",
     "combined_band_lo_kN_m": "kN/m", "combined_band_hi_kN_m": "kN/m", "formula_h_m": "m", "formula_v_m_s": "m/s",
     "formula_rho_kg_m3": "kg/m³", "formula_k": "1", "formula_alpha": "1", "measured_peak_kN_m": "kN/m",
@@ -207,7 +208,8 @@ def rel_diff(a: float, b: float) -> float:
 
 
 DISCREPANCY_METRICS = ("peak_kN_m", "static_kN_m", "arrival_s", "t_peak_s", "impulse_kNs_m", "runout_m",
-                       "deposit_tail_m", "centroid_travel_m", "deposit_centroid_z_m", "deadzone_length_m", "deadzone_height_m", "deadzone_area_m2",
+                       "deposit_tail_m", "centroid_travel_m", "deposit_centroid_z_m", "deadzone_length_m",
+                       "deadzone_height_m", "deadzone_area_m2",
                        "impact_speed_m_s", "impact_depth_m")
 
 
