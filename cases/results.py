@@ -26,6 +26,7 @@ False`` and the failure message; a killed run leaves only the ``.tmp`` file.
 from __future__ import annotations
 
 import datetime as _dt
+import hashlib
 import json
 import os
 import subprocess
@@ -94,6 +95,16 @@ class ResultFormatError(ValueError):
 
 class IncompleteResultError(ResultFormatError):
     """A result file whose run did not complete (read it with allow_incomplete=True)."""
+
+
+def package_source_hash(folder: Path | str, digits: int = 16) -> str:
+    """SHA-256 (first ``digits`` hex) of every ``*.py`` directly in ``folder``, file
+    name and bytes in name order: the version of a solver's code that made a result."""
+    h = hashlib.sha256()
+    for p in sorted(Path(folder).glob("*.py")):
+        h.update(p.name.encode())
+        h.update(p.read_bytes())
+    return h.hexdigest()[:digits]
 
 
 def git_commit(repo: Path | None = None) -> str:

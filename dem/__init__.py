@@ -11,23 +11,15 @@ set here, before any dem module is compiled: an edit anywhere in dem/ starts
 a fresh cache.
 """
 
-import hashlib as _hashlib
 import os as _os
 from pathlib import Path as _Path
+
+from cases.results import package_source_hash as _package_source_hash
 
 __version__ = "0.1.0"
 
 
-def _source_hash() -> str:
-    """SHA-256 (16 hex) of every dem/*.py: the version of the code that made a result."""
-    h = _hashlib.sha256()
-    for p in sorted(_Path(__file__).resolve().parent.glob("*.py")):
-        h.update(p.name.encode())
-        h.update(p.read_bytes())
-    return h.hexdigest()[:16]
-
-
-SOURCE_HASH = _source_hash()
+SOURCE_HASH = _package_source_hash(_Path(__file__).resolve().parent, 16)  # every dem/*.py
 
 
 def _configure_numba_cache() -> str:

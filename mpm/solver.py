@@ -31,7 +31,6 @@ are removed and their mass recorded.
 """
 from __future__ import annotations
 
-import hashlib
 import math
 import time
 from pathlib import Path
@@ -39,7 +38,7 @@ from pathlib import Path
 import numpy as np
 
 from cases import derived
-from cases.results import OutputSchedule, ResultWriter
+from cases.results import OutputSchedule, ResultWriter, package_source_hash
 from cases.worker import Checkpoints
 
 from mpm import runtime
@@ -61,15 +60,7 @@ class MpmBlowUp(RuntimeError):
     """The run produced NaN or a point faster than numerics.mpm.max_speed_m_s."""
 
 
-def _source_hash() -> str:
-    h = hashlib.sha256()
-    for p in sorted(Path(__file__).resolve().parent.glob("*.py")):
-        h.update(p.name.encode())
-        h.update(p.read_bytes())
-    return h.hexdigest()[:12]
-
-
-SOLVER_VERSION = f"0.1+{_source_hash()}"
+SOLVER_VERSION = f"0.1+{package_source_hash(Path(__file__).resolve().parent, 12)}"
 
 
 def time_step(dx: float, c_p: float, v_max: float, cfl: float, dt_explicit: float | None = None):

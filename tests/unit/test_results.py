@@ -151,3 +151,15 @@ def test_output_schedule_writes_t0_and_every_interval():
     assert len(rows) == 20  # one per 5 ms interval after t = 0
     assert np.all(np.diff(rows) > 0.004)
     assert len(snaps) == 2
+
+
+def test_package_source_hash_follows_the_python_sources(tmp_path):
+    from cases.results import package_source_hash
+    (tmp_path / "a.py").write_text("x = 1\n")
+    (tmp_path / "notes.txt").write_text("ignored")
+    h = package_source_hash(tmp_path, 16)
+    assert len(h) == 16 and package_source_hash(tmp_path, 12) == h[:12]
+    (tmp_path / "notes.txt").write_text("still ignored")
+    assert package_source_hash(tmp_path, 16) == h
+    (tmp_path / "a.py").write_text("x = 2\n")
+    assert package_source_hash(tmp_path, 16) != h
