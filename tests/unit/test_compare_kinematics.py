@@ -114,3 +114,23 @@ def test_impact_state_just_before_contact():
     xs = np.linspace(0.5, 0.64, 2001)
     assert st.depth_m == pytest.approx(float(np.mean(h_true(xs))), abs=0.006)
     assert st.froude == pytest.approx(K.froude(1.5, st.depth_m, math.radians(40)))
+
+
+def test_deposit_centroid_of_a_known_layer():
+    """Centroid of the wedge layer h(x) = 0.02 + 0.1 x / 0.6 (0 ≤ x ≤ 0.6), plus the
+    strip 0.6 < x ≤ 0.64 at 0.12 m, against the closed-form area moments
+    x_c = ∫ x h dx / ∫ h dx and z_c = ∫ h²/2 dx / ∫ h dx (uniform density). The point
+    cloud is a midpoint discretisation of 2 mm: 1e-3 relative."""
+    a, b = 0.02, 0.1 / 0.6
+    area = a * 0.6 + b * 0.18 + 0.12 * 0.04
+    mx = a * 0.18 + b * 0.072 + 0.12 * (0.64 ** 2 - 0.36) / 2
+    mz = (a * a * 0.6 + a * b * 0.36 + b * b * 0.072) / 2 + 0.12 ** 2 / 2 * 0.04
+    start = layer_cloud(jitter=False)
+    moved = Snapshot(1.0, {k: v.copy() for k, v in start.fields.items()})
+    moved["position_m"][:, 0] += 0.25          # the whole layer slid 0.25 m
+    xc, zc = K.centroid(start)
+    assert xc == pytest.approx(mx / area, rel=1e-3) and zc == pytest.approx(mz / area, rel=1e-3)
+    d = K.deposit_centroid(types.SimpleNamespace(snapshots=[start, moved]))
+    assert d["centroid_travel_m"] == pytest.approx(0.25, rel=1e-12)
+    assert d["deposit_centroid_z_m"] == pytest.approx(zc, rel=1e-12)
+    assert math.isnan(K.deposit_centroid(types.SimpleNamespace(snapshots=[]))["centroid_travel_m"])
