@@ -1,4 +1,5 @@
-"""compare: reads result files (through cases.results) and never imports a solver.
+"""compare: reads result files (through cases.results) and never imports a solver or
+starts a run (the command line, cases/cli/, runs targets and then calls compare).
 
     signals     force per unit width, alignment, resampling, zero-phase low-pass,
                 peak, arrival, static plateau, impulse, normalised error
@@ -10,5 +11,4 @@
     report      HTML (self-contained) + Markdown reports and the index page
     xdmf        XDMF beside a result file for ParaView (granbench export)
     synthetic   synthetic result files with known answers (tests, development)
-    cli_report, cli_export   the `granbench report` / `granbench export` commands
 """

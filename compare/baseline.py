@@ -30,22 +30,24 @@ Baselines change only through ``granbench baseline update CASE --solver S
 --reason "…"``, which appends the reason and every old → new value to
 ``tests/baselines/CHANGELOG.md``. ``granbench baseline check`` compares the
 current code's nominal run with the stored values.
+
+This module is pure: it computes metrics from result files, builds the baseline
+record from the result files and values it is given, compares and stores. The
+runs themselves (nominal and variability targets) are started by the command
+line (:mod:`cases.cli.baseline`); compare never starts a run.
 """
 
 from __future__ import annotations
 
-import argparse
 import datetime as _dt
 import json
 import math
-import sys
 from pathlib import Path
 
 import numpy as np
 
 from cases.loader import load_case
 from cases.results import read_result
-from cases.runner import DEFAULT_RESULTS, Target, run_targets, source_version
 
 from .metrics import run_metrics
 
@@ -150,45 +152,49 @@ def load_baseline(spec: str, solver: str) -> dict:
     return json.loads(p.read_text())
 
 
-def _metrics_of(target: Target) -> dict:
-    return run_metrics(read_result(target.path))
+def metrics_of(path) -> dict:
+    """The baseline metrics of one result file."""
+    return run_metrics(read_result(path))
 
 
-def measure(spec: str, solver: str, results_dir=DEFAULT_RESULTS, jobs: int = 2, quiet: bool = False,
-            seeds=DEFAULT_SEEDS, cell_factors=DEFAULT_CELL_FACTORS) -> dict:
-    """Run (or reuse) the nominal and variability targets; return the baseline record."""
-    nominal = Target(spec, solver, (), results_dir)
-    variations = [Target(spec, solver, ov, results_dir)
-                  for ov in variability_overrides(spec, solver, seeds, cell_factors)]
-    recs = run_targets([nominal, *variations], jobs=jobs, quiet=quiet)
-    failed = [r for r in recs if r["status"] not in ("done", "skipped")]
-    if failed:
-        raise RuntimeError("baseline runs failed: " + "; ".join(f"{r['target']}: {r['why']}" for r in failed))
-    case = nominal.case
-    res = read_result(nominal.path)
+def baseline_record(spec: str, solver: str, case, nominal_path, variation_paths, variability, *,
+                    target_key: str, source_version: str) -> dict:
+    """The baseline record of one case and solver from its finished runs.
+
+    ``case``: the nominal resolved case; ``nominal_path``, ``variation_paths``: the result
+    files of the nominal and the variability runs; ``variability``: the override sets of
+    those runs; ``target_key`` and ``source_version``: the nominal run's key and solver
+    source version (provenance, given by the caller that ran them)."""
+    res = read_result(nominal_path)
     return {
         "case": spec, "solver": solver, "case_hash": case.content_hash,
-        "solver_case_hash": case.solver_hash(solver), "target_key": nominal.key,
-        "solver_version": res.attrs.get("solver_version", ""), "source_version": source_version(solver),
+        "solver_case_hash": case.solver_hash(solver), "target_key": target_key,
+        "solver_version": res.attrs.get("solver_version", ""), "source_version": source_version,
         "git_commit": res.attrs.get("git_commit", ""), "dt_s": float(res.attrs["dt_s"]),
         "date": _dt.date.today().isoformat(),
-        "variability": [list(v.overrides) for v in variations],
+        "variability": [list(v) for v in variability],
         "tolerance_multiple": TOL_MULTIPLE,
-        "metrics": summarise(_metrics_of(nominal), [_metrics_of(v) for v in variations],
+        "metrics": summarise(metrics_of(nominal_path), [metrics_of(p) for p in variation_paths],
                              case.output.timeseries_interval_s, metrics_for(case)),
     }
 
 
-def update(spec: str, solver: str, reason: str, **kw) -> dict:
-    """Measure and store a new baseline, logging the reason and old → new values."""
+def require_reason(reason: str) -> str:
+    """The stripped reason of a baseline update; ValueError if there is none."""
     if not reason or not reason.strip():
         raise ValueError("a baseline update needs --reason")
-    new = measure(spec, solver, **kw)
+    return reason.strip()
+
+
+def store(spec: str, solver: str, new: dict, reason: str) -> dict:
+    """Store ``new`` as the baseline of (spec, solver), logging the reason and old → new values
+    in the changelog."""
+    reason = require_reason(reason)
     p = baseline_path(spec, solver)
     old = json.loads(p.read_text()) if p.exists() else None
     BASELINE_DIR.mkdir(parents=True, exist_ok=True)
     p.write_text(json.dumps(new, indent=2, sort_keys=True) + "\n")
-    lines = [f"\n## {new['date']} — {spec} / {solver}\n", f"Reason: {reason.strip()}\n",
+    lines = [f"\n## {new['date']} — {spec} / {solver}\n", f"Reason: {reason}\n",
              f"Case hash {new['case_hash']}, source {new['source_version']}, commit {new['git_commit']}\n\n",
              "| metric | old | new | tolerance |\n|---|---|---|---|\n"]
     for m, b in new["metrics"].items():
@@ -199,45 +205,3 @@ def update(spec: str, solver: str, reason: str, **kw) -> dict:
     with open(CHANGELOG, "a") as f:
         f.writelines(lines)
     return new
-
-
-def main(argv=None) -> int:
-    ap = argparse.ArgumentParser(prog="granbench baseline", description=__doc__,
-                                 formatter_class=argparse.RawDescriptionHelpFormatter)
-    sub = ap.add_subparsers(dest="action", required=True)
-    for name, hlp in (("show", "print the stored baseline"), ("check", "run the nominal target and compare"),
-                      ("update", "re-measure and store (needs --reason)")):
-        p = sub.add_parser(name, help=hlp)
-        p.add_argument("case", nargs="+")
-        p.add_argument("--solver", choices=("dem", "mpm", "both"), default="both")
-        p.add_argument("--results", default=None, help="results folder")
-        p.add_argument("-j", "--jobs", type=int, default=2)
-        if name == "update":
-            p.add_argument("--reason", required=True, help="why the answer changed (goes in the changelog)")
-    a = ap.parse_args(argv)
-    solvers = ("dem", "mpm") if a.solver == "both" else (a.solver,)
-    results = Path(a.results) if a.results else DEFAULT_RESULTS
-    status = 0
-    for spec in a.case:
-        for s in solvers:
-            if a.action == "show":
-                print(json.dumps(load_baseline(spec, s), indent=2))
-            elif a.action == "update":
-                b = update(spec, s, a.reason, results_dir=results, jobs=a.jobs)
-                print(f"updated {baseline_path(spec, s)}")
-                for m, v in b["metrics"].items():
-                    print(f"  {m:<20} {v['value']:.5g} {v['unit']}  spread {v['spread']:.3g}  tol ± {v['tolerance']:.3g}")
-            else:
-                base = load_baseline(spec, s)
-                t = Target(spec, s, (), results)
-                run_targets([t], jobs=1, quiet=True)
-                bad = compare_to_baseline(_metrics_of(t), base)
-                why = provenance_mismatch(base, t.case, s)
-                bad = ([why] if why else []) + bad
-                print("\n".join(bad) if bad else f"ok {spec} / {s}: all metrics within tolerance")
-                status |= bool(bad)
-    return status
-
-
-if __name__ == "__main__":
-    sys.exit(main())

@@ -9,6 +9,7 @@ import numpy as np
 import pytest
 
 from cases import load_case
+from cases.cli import baseline as CB
 from compare import baseline as B
 
 
@@ -83,11 +84,11 @@ def test_update_records_reason_and_old_to_new(tmp_path, monkeypatch):
         return {"case": spec, "solver": solver, "date": "2026-12-13", "case_hash": "h", "source_version": "s",
                 "git_commit": "c", "metrics": {"peak_kN_m": {"value": v, "unit": "kN/m", "tolerance": 0.03}}}
 
-    monkeypatch.setattr(B, "measure", fake_measure)
+    monkeypatch.setattr(CB, "measure", fake_measure)
     with pytest.raises(ValueError, match="reason"):
-        B.update("chute_40:small", "dem", "  ")
-    B.update("chute_40:small", "dem", "first baseline")
-    B.update("chute_40:small", "dem", "contact friction corrected")
+        CB.update("chute_40:small", "dem", "  ")
+    CB.update("chute_40:small", "dem", "first baseline")
+    CB.update("chute_40:small", "dem", "contact friction corrected")
     log = (tmp_path / "CHANGELOG.md").read_text()
     assert "Reason: first baseline" in log and "Reason: contact friction corrected" in log
     assert "| peak_kN_m (kN/m) | nan | 0.3 | ± 0.03 |" in log

@@ -2,14 +2,16 @@
 PNGs, Markdown with PNGs beside it, an index; and the `granbench report` CLI on
 prepared results, including a failed and a missing solver."""
 
+import dataclasses
 import json
 import re
 
 import h5py
 import pytest
 
+from cases.cli import report as cli_report
 from cases.runner import Target
-from compare import cli_report, report
+from compare import report
 from compare.metrics import metrics_table, wide
 from compare.synthetic import write_synthetic
 
@@ -149,7 +151,8 @@ def test_cli_report_runs_missing_targets_and_survives_a_failed_one(tmp_path, mon
     mod = tmp_path / "pp"
     mod.mkdir()
     (mod / "gb_crashing_solver.py").write_text(
-        "def run(case, out_path, progress=None):\n    raise RuntimeError('deliberate crash for the report test')\n")
+        "def run(case, out_path, progress=None):\n    raise RuntimeError('deliberate crash for the report test')\n\n\n"
+        "def make_model(case, log=None):\n    raise RuntimeError('deliberate crash for the report test')\n")
     monkeypatch.setenv("PYTHONPATH", str(mod))
     monkeypatch.setenv("GRANBENCH_SOLVER_MODULE_MPM", "gb_crashing_solver")
     import tests.fakes.fake_solver as fs
@@ -169,7 +172,8 @@ def test_case_without_a_wall_has_no_force_figure(pair, monkeypatch):
     pd_, pm_, _, _ = pair
     cr = report.case_report_from_paths("chute_40:small", {"dem": pd_, "mpm": pm_})
     assert report.fig_force(cr) is not None
-    no_wall = {**cr.case, "geometry": {**cr.case["geometry"], "retaining_wall": False}}
+    no_wall = dataclasses.replace(cr.case, geometry=dataclasses.replace(
+        cr.case.geometry, retaining_wall=False, wall_x_m=None, wall_height_m=None))
     monkeypatch.setattr(type(cr), "case", property(lambda self: no_wall))
     assert report.fig_force(cr) is None
 
@@ -184,4 +188,4 @@ def test_centroid_metrics_follow_the_synthetic_motion(pair):
         x1 = float((r.snapshots[-1]["mass_kg"] * r.snapshots[-1]["position_m"][:, 0]).sum()
                    / r.snapshots[-1]["mass_kg"].sum())
         assert m["centroid_travel_m"] == pytest.approx(x1 - x0, rel=1e-12) and m["centroid_travel_m"] > 0
-        assert 0 < m["deposit_centroid_z_m"] < cr.case["geometry"]["wall_height_m"]
+        assert 0 < m["deposit_centroid_z_m"] < cr.case.geometry.wall_height_m

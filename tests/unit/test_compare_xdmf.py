@@ -9,7 +9,7 @@ import h5py
 import numpy as np
 import pytest
 
-from compare.cli_export import main as export_main
+from cases.cli.export import main as export_main
 from compare.synthetic import write_synthetic
 from compare.xdmf import write_xdmf
 

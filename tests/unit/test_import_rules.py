@@ -1,8 +1,29 @@
-"""DESIGN.md §1: the solvers know nothing of each other; compare never imports a solver.
+"""DESIGN.md §1: who may import whom, checked on fully qualified module names.
 
-Parses every module's imports (ast), so a violation anywhere in a package fails
-here even if that module is never executed by other tests.
+Layers (what each may import of the project; anything outside the project is free):
+
+    contract      cases/*.py (cases, cases.loader, …)   the contract only
+    cases.runner  cases/runner/**                       the contract and the runner
+    cases.cli     cases/cli/**                          anything (the composition root)
+    dem, mpm      the solvers                           the contract (never each other, compare,
+                                                        the runner or the cli)
+    compare       metrics, reports                      the contract (never a solver, the runner
+                                                        or the cli: compare never starts a run)
+    benchmarks    performance workloads                 dem, mpm and the contract
+
+Nothing imports cases.cli but cases.cli itself (tests and pyproject's console script
+are outside the scanned tree). Every module's imports are parsed (ast), so a
+violation anywhere fails here even if that module is never executed by other tests.
+Relative imports are resolved (``from ..loader import x`` in cases/runner/ is
+cases.loader). Dynamic imports count too: ``importlib.import_module("m")``,
+``__import__("m")``, ``importlib.util.find_spec("m")`` with a literal, or with a
+name, subscript, ``.get()`` or loop variable over a module-level table (dict, list,
+tuple, set) of string literals: every string in the table that names a project
+module counts as imported. A dynamic import whose name is computed at run time is
+a violation unless :data:`RUN_TIME_IMPORTS` allows it, with its reason.
 """
+
+from __future__ import annotations
 
 import ast
 from pathlib import Path
@@ -10,40 +31,274 @@ from pathlib import Path
 import pytest
 
 ROOT = Path(__file__).resolve().parents[2]
-FORBIDDEN = {"dem": {"mpm", "compare"}, "mpm": {"dem", "compare"}, "compare": {"dem", "mpm"},
-             "cases": {"dem", "mpm", "compare"}}
+PACKAGES = ("cases", "dem", "mpm", "compare", "benchmarks")     # the project's top-level packages
+
+ALLOWED = {
+    "contract": {"contract"},
+    "cases.runner": {"contract", "cases.runner"},
+    "cases.cli": {"contract", "cases.runner", "cases.cli", "dem", "mpm", "compare", "benchmarks"},
+    "dem": {"contract", "dem"},
+    "mpm": {"contract", "mpm"},
+    "compare": {"contract", "compare"},
+    "benchmarks": {"contract", "dem", "mpm", "benchmarks"},
+}
+
+# module → how many dynamic imports of a run-time name it may hold, and why
+RUN_TIME_IMPORTS = {
+    # By design: the worker process imports the solver module that the solver registry
+    # (cases.runner.solvers: entry points "granbench.solvers", or the $GRANBENCH_SOLVER_MODULE_*
+    # test seam) names at run time; that is how the runner runs dem/mpm without importing them.
+    "cases.runner.worker": (1, "the solver module named by the solver registry (cases.runner.solvers)"),
+}
+
+DYNAMIC = {"import_module", "__import__", "find_spec"}
 
 
-def imported_top_packages(path: Path) -> set[str]:
-    tree = ast.parse(path.read_text(), filename=str(path))
-    out = set()
-    for node in ast.walk(tree):
-        if isinstance(node, ast.Import):
-            out |= {a.name.split(".")[0] for a in node.names}
-        elif isinstance(node, ast.ImportFrom) and node.level == 0 and node.module:
-            out.add(node.module.split(".")[0])
-        elif isinstance(node, ast.Call) and getattr(node.func, "attr", getattr(node.func, "id", "")) == "import_module":
-            if node.args and isinstance(node.args[0], ast.Constant) and isinstance(node.args[0].value, str):
-                out.add(node.args[0].value.split(".")[0])
+# ------------------------------------------------------------------ the checker
+def module_name(path: Path, root: Path = ROOT) -> str:
+    parts = list(path.relative_to(root).with_suffix("").parts)
+    if parts[-1] == "__init__":
+        parts.pop()
+    return ".".join(parts)
+
+
+def module_exists(name: str, root: Path = ROOT) -> bool:
+    base = root.joinpath(*name.split("."))
+    return base.with_suffix(".py").is_file() or (base / "__init__.py").is_file()
+
+
+def names_project_module(s: str) -> bool:
+    return bool(s) and all(p.isidentifier() for p in s.split(".")) and s.split(".")[0] in PACKAGES
+
+
+def layer(name: str) -> str | None:
+    """The layer of a fully qualified module name (None: not the project's)."""
+    parts = name.split(".")
+    if parts[0] not in PACKAGES:
+        return None
+    if parts[0] == "cases":
+        return f"cases.{parts[1]}" if len(parts) > 1 and parts[1] in ("runner", "cli") else "contract"
+    return parts[0]
+
+
+def _resolve_from(node: ast.ImportFrom, mod: str, is_pkg: bool, root: Path) -> list[str]:
+    """Fully qualified names a ``from … import …`` statement imports."""
+    if node.level:
+        pkg = mod.split(".") if is_pkg else mod.split(".")[:-1]
+        if node.level - 1 > len(pkg) - 1:
+            raise ValueError(f"{mod}: relative import beyond the top-level package (line {node.lineno})")
+        pkg = pkg[:len(pkg) - (node.level - 1)]
+        base = ".".join(pkg + ([node.module] if node.module else []))
+    else:
+        base = node.module or ""
+    out = []
+    for a in node.names:
+        sub = f"{base}.{a.name}"
+        out.append(sub if a.name != "*" and module_exists(sub, root) else base)
     return out
 
 
-@pytest.mark.parametrize("pkg", sorted(FORBIDDEN))
-def test_import_rules(pkg):
+def _tables(tree: ast.Module) -> dict[str, list[str]]:
+    """Module-level names bound to a dict/list/tuple/set holding string literals → those strings."""
+    out = {}
+    for node in tree.body:
+        targets, value = [], None
+        if isinstance(node, ast.Assign):
+            targets, value = node.targets, node.value
+        elif isinstance(node, ast.AnnAssign) and node.value is not None:
+            targets, value = [node.target], node.value
+        if isinstance(value, (ast.Dict, ast.List, ast.Tuple, ast.Set)):
+            strings = [n.value for n in ast.walk(value) if isinstance(n, ast.Constant) and isinstance(n.value, str)]
+            for t in targets:
+                if isinstance(t, ast.Name):
+                    out[t.id] = strings
+    return out
+
+
+def _table_of(expr, tables: dict, loop_vars: dict) -> str | None:
+    """The table an expression reads: TABLE, TABLE[k], TABLE.get(k), or a loop variable over TABLE."""
+    if isinstance(expr, ast.Name):
+        return expr.id if expr.id in tables else loop_vars.get(expr.id)
+    if isinstance(expr, ast.Subscript):
+        return _table_of(expr.value, tables, {})
+    if isinstance(expr, ast.Call) and isinstance(expr.func, ast.Attribute) and expr.func.attr == "get":
+        return _table_of(expr.func.value, tables, {})
+    return None
+
+
+def _loop_vars(tree: ast.Module, tables: dict) -> dict[str, str]:
+    """Names bound by ``for x in TABLE`` (or TABLE.values()/keys()/items(), comprehensions too) → TABLE."""
+    out = {}
+    for node in ast.walk(tree):
+        if isinstance(node, (ast.For, ast.comprehension)):
+            it = node.iter
+            if isinstance(it, ast.Call) and isinstance(it.func, ast.Attribute) \
+                    and it.func.attr in ("values", "keys", "items"):
+                it = it.func.value
+            if isinstance(it, ast.Name) and it.id in tables:
+                for n in ast.walk(node.target):
+                    if isinstance(n, ast.Name):
+                        out[n.id] = it.id
+    return out
+
+
+def imports_of(path: Path, root: Path = ROOT) -> tuple[set[str], list[str]]:
+    """(fully qualified modules the file imports, statically or dynamically;
+    descriptions of its dynamic imports of a name computed at run time)."""
+    mod, is_pkg = module_name(path, root), path.name == "__init__.py"
+    tree = ast.parse(path.read_text(), filename=str(path))
+    tables = _tables(tree)
+    loop_vars = _loop_vars(tree, tables)
+    found, run_time = set(), []
+    for node in ast.walk(tree):
+        if isinstance(node, ast.Import):
+            found |= {a.name for a in node.names}
+        elif isinstance(node, ast.ImportFrom):
+            found |= set(_resolve_from(node, mod, is_pkg, root))
+        elif isinstance(node, ast.Call):
+            fn = node.func.attr if isinstance(node.func, ast.Attribute) else getattr(node.func, "id", "")
+            if fn not in DYNAMIC or not node.args:
+                continue
+            arg = node.args[0]
+            if isinstance(arg, ast.Constant) and isinstance(arg.value, str):
+                name = arg.value
+                if name.startswith("."):  # relative to this module's package (package=__package__)
+                    rest = name.lstrip(".")
+                    pkg = mod.split(".") if is_pkg else mod.split(".")[:-1]
+                    pkg = pkg[:len(pkg) - (len(name) - len(rest) - 1)]
+                    name = ".".join(pkg + ([rest] if rest else []))
+                found.add(name)
+            elif (table := _table_of(arg, tables, loop_vars)) is not None:
+                found |= {s for s in tables[table] if names_project_module(s)}
+            else:
+                run_time.append(f"{mod} line {node.lineno}: {fn}({ast.unparse(arg)}) imports a name computed "
+                                f"at run time")
+    return found, run_time
+
+
+def violations(root: Path = ROOT) -> list[str]:
+    """Every broken rule in the project tree at ``root``."""
     bad = []
-    for p in sorted((ROOT / pkg).rglob("*.py")):
-        hit = imported_top_packages(p) & FORBIDDEN[pkg]
-        if hit:
-            bad.append(f"{p.relative_to(ROOT)} imports {sorted(hit)}")
-    assert not bad, "import rule broken: " + "; ".join(bad)
+    for top in PACKAGES:
+        for path in sorted((root / top).rglob("*.py")):
+            mod = module_name(path, root)
+            own = layer(mod)
+            found, run_time = imports_of(path, root)
+            for name in sorted(found):
+                other = layer(name)
+                if other is None or other in ALLOWED[own]:
+                    continue
+                why = "nothing imports the command line" if other == "cases.cli" else f"{own} may import only " \
+                    f"{', '.join(sorted(ALLOWED[own]))}"
+                bad.append(f"{mod} ({path.relative_to(root)}) imports {name}: {why}")
+            allowed_n = RUN_TIME_IMPORTS.get(mod, (0, ""))[0] if root == ROOT else 0
+            if len(run_time) > allowed_n:
+                bad.extend(run_time)
+    return bad
 
 
-def test_checker_catches_a_violation(tmp_path):
-    f = tmp_path / "x.py"
-    f.write_text("import numpy\nfrom mpm.solver import run\nimport importlib\nimportlib.import_module('compare.x')\n")
-    assert imported_top_packages(f) >= {"mpm", "compare"}
+# ------------------------------------------------------------------ the real tree
+@pytest.mark.parametrize("pkg", PACKAGES)
+def test_layers(pkg):
+    bad = [v for v in violations() if v.startswith(pkg + ".") or v.startswith(pkg + " ")]
+    assert not bad, "import rule broken:\n  " + "\n  ".join(bad)
 
 
+def test_the_allow_list_is_used():
+    """An allow-list entry that no longer matches anything goes (it would hide a future violation)."""
+    for mod, (n, _) in RUN_TIME_IMPORTS.items():
+        path = ROOT.joinpath(*mod.split(".")).with_suffix(".py")
+        assert path.is_file(), f"RUN_TIME_IMPORTS names {mod}, which does not exist"
+        assert len(imports_of(path)[1]) == n, f"{mod} no longer has {n} run-time import(s): update RUN_TIME_IMPORTS"
+
+
+def test_the_console_script_is_the_cli():
+    text = (ROOT / "pyproject.toml").read_text()
+    assert 'granbench = "cases.cli:main"' in text
+
+
+# ------------------------------------------------------------------ planted violations
+def _tree(tmp_path, files: dict) -> Path:
+    base = {"cases/__init__.py": "", "cases/loader.py": "", "cases/results.py": "",
+            "cases/runner/__init__.py": "", "cases/runner/targets.py": "from ..loader import x\n",
+            "cases/cli/__init__.py": "", "cases/cli/main.py": "from ..runner import targets\nimport compare.metrics\n",
+            "dem/__init__.py": "", "dem/solver.py": "from cases.loader import load_case\n",
+            "mpm/__init__.py": "", "mpm/solver.py": "", "compare/__init__.py": "", "compare/metrics.py": "",
+            "benchmarks/__init__.py": "", "benchmarks/dem_bed.py": "from dem import solver\n"}
+    for rel, text in {**base, **files}.items():
+        p = tmp_path / rel
+        p.parent.mkdir(parents=True, exist_ok=True)
+        p.write_text(text)
+    return tmp_path
+
+
+def test_a_clean_tree_passes(tmp_path):
+    assert violations(_tree(tmp_path, {})) == []
+
+
+def test_relative_import_from_the_contract_into_the_runner(tmp_path):
+    root = _tree(tmp_path, {"cases/loader.py": "from .runner import targets\n"})
+    [v] = violations(root)
+    assert v.startswith("cases.loader ") and "imports cases.runner.targets" in v
+
+
+def test_relative_import_from_the_runner_into_the_cli(tmp_path):
+    root = _tree(tmp_path, {"cases/runner/targets.py": "from ..cli.main import main\n"})
+    [v] = violations(root)
+    assert "cases.runner.targets" in v and "imports cases.cli.main" in v and "nothing imports the command line" in v
+
+
+def test_dynamic_import_via_a_literal(tmp_path):
+    root = _tree(tmp_path, {"dem/solver.py": "import importlib\nm = importlib.import_module('mpm.solver')\n",
+                            "compare/metrics.py": "s = __import__('dem')\n",
+                            "mpm/solver.py": "import importlib.util\nimportlib.util.find_spec('compare.metrics')\n"})
+    bad = violations(root)
+    assert len(bad) == 3
+    assert any(v.startswith("dem.solver ") and "imports mpm.solver" in v for v in bad)
+    assert any(v.startswith("compare.metrics ") and "imports dem" in v for v in bad)
+    assert any(v.startswith("mpm.solver ") and "imports compare.metrics" in v for v in bad)
+
+
+def test_dynamic_import_via_a_table(tmp_path):
+    root = _tree(tmp_path, {
+        "cases/results.py": "import importlib\nMODS = {'report': 'compare.metrics', 'x': 'json'}\n"
+                            "def f(k):\n    return importlib.import_module(MODS[k])\n",
+        "cases/cli/main.py": "from importlib import import_module\nBENCH = ('benchmarks.dem_bed',)\n"
+                             "for m in BENCH:\n    import_module(m)\n",
+        "compare/metrics.py": "import importlib\nRUNNERS = ['cases.runner.pool']\n"
+                              "def g():\n    return [importlib.import_module(n) for n in RUNNERS]\n"})
+    bad = violations(root)
+    assert len(bad) == 2, bad     # the cli may import benchmarks
+    assert any(v.startswith("cases.results ") and "imports compare.metrics" in v for v in bad)
+    assert any(v.startswith("compare.metrics ") and "imports cases.runner.pool" in v for v in bad)
+
+
+def test_compare_importing_the_runner(tmp_path):
+    root = _tree(tmp_path, {"compare/metrics.py": "from cases.runner import targets\n",
+                            "compare/report.py": "def f():\n    from cases.runner.targets import Target\n"})
+    bad = violations(root)
+    assert len(bad) == 2 and all("imports cases.runner.targets" in v for v in bad)
+
+
+def test_a_run_time_named_import_is_reported(tmp_path):
+    root = _tree(tmp_path, {"cases/runner/targets.py": "import importlib, os\n"
+                                                       "importlib.import_module(os.environ['M'])\n"})
+    [v] = violations(root)
+    assert "cases.runner.targets line 2" in v and "computed at run time" in v
+
+
+def test_resolution_of_relative_imports(tmp_path):
+    root = _tree(tmp_path, {"cases/runner/pool.py": "from . import targets\nfrom .. import loader\n"
+                                                    "from ..results import X\nfrom . import nothing_here\n"})
+    found, _ = imports_of(root / "cases/runner/pool.py", root)
+    assert {"cases.runner.targets", "cases.loader", "cases.results", "cases.runner"} <= found
+    found, _ = imports_of(root / "cases/runner/__init__.py", root)
+    assert found == set()
+    (root / "cases/runner/__init__.py").write_text("from .targets import T\nfrom ..loader import L\n")
+    assert imports_of(root / "cases/runner/__init__.py", root)[0] == {"cases.runner.targets", "cases.loader"}
+
+
+# ------------------------------------------------------------------ Taichi
 def test_ti_init_called_in_exactly_one_place():
     calls = []
     for p in sorted((ROOT / "mpm").rglob("*.py")):

@@ -45,7 +45,7 @@ def test_targets_run_on_a_local_cluster(tmp_path, monkeypatch, cluster):
 
 def test_a_worker_with_other_sources_refuses(tmp_path, monkeypatch, cluster):
     """The task carries the client's key; a dask worker computing another one does not run it."""
-    from cases import distributed as gd
+    from cases.runner import distributed as gd
     use_fake(monkeypatch)
     t = Target(f"{case_copy(tmp_path)}:small", "dem", results_dir=tmp_path / "res")
     task = gd.payload(t)

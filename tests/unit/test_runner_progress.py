@@ -2,7 +2,7 @@
 
 import io
 
-from cases.progress import Progress, bar, describe, parse_progress
+from cases.runner.progress import Progress, bar, describe, parse_progress
 
 LINE = "progress sim_t=0.75 end_t=1.5 steps=375 steps_per_s=1234.5 eta_s=65"
 

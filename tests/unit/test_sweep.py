@@ -7,7 +7,7 @@ import math
 import numpy as np
 import pytest
 
-from cases import sweep
+from cases.runner import sweep
 from cases.runner import Target
 from tests.fakes.util import case_copy, cli, use_fake
 

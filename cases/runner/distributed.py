@@ -2,7 +2,7 @@
 
 Each target becomes one dask task that calls :func:`cases.runner.run_target` on
 a dask worker: that takes the target's lock, runs the same worker subprocess
-(``python -m cases.worker``) as a local run and writes the same failure record,
+(``python -m cases.runner.worker``) as a local run and writes the same failure record,
 so results land atomically (the writer's ``.tmp`` → rename, then the worker's
 stamped ``.partial.h5`` → final rename) and a target is never written twice.
 
@@ -25,6 +25,10 @@ import os
 import threading
 import time
 from pathlib import Path
+
+from .execute import run_target
+from .records import Interrupted, report
+from .targets import Target
 
 TOPIC = "granbench-progress"
 
@@ -51,7 +55,6 @@ def execute(task: dict) -> dict:
         for k in set(_env()) - set(task["env"]):
             os.environ.pop(k, None)
         os.environ.update(task["env"])
-    from .runner import Target, run_target
 
     try:
         from distributed import get_worker
@@ -85,7 +88,6 @@ def run_on_cluster(targets, scheduler: str, *, force=False, timeout=None, progre
         from distributed import Client, as_completed
     except ImportError as e:  # pragma: no cover - the dist extra is missing
         raise RuntimeError("--scheduler needs dask.distributed: pip install 'granbench[dist]'") from e
-    from .runner import Interrupted, _report
 
     targets = list(targets)
     recs: list = [None] * len(targets)
@@ -96,7 +98,7 @@ def run_on_cluster(targets, scheduler: str, *, force=False, timeout=None, progre
             recs[i] = {"target": t.name, "key": t.key, "status": "skipped", "why": why, "path": str(t.path),
                        "seconds": 0.0}
             if progress:
-                _report(progress, recs[i])
+                report(progress, recs[i])
         else:
             todo.append((i, t, state, why))
     if not todo:
@@ -133,7 +135,7 @@ def run_on_cluster(targets, scheduler: str, *, force=False, timeout=None, progre
                            "seconds": 0.0, "why": f"dask task failed: {type(e).__name__}: {e}", "exit_status": None}
                 recs[i] = rec
                 if progress:
-                    _report(progress, rec)
+                    report(progress, rec)
         except KeyboardInterrupt:
             client.cancel([f for f in futs if not f.done()])
             recs = [r or {"target": t.name, "status": "interrupted", "why": "cancelled (interrupted)", "path": "",

@@ -19,9 +19,11 @@ from __future__ import annotations
 
 import argparse
 import json
-import os
 import sys
 from pathlib import Path
+
+from ..loader import CaseError
+from ..runner import Target, default_results, run_targets
 
 
 def build_parser() -> argparse.ArgumentParser:
@@ -44,10 +46,7 @@ def build_parser() -> argparse.ArgumentParser:
 
 
 def _results_dir(a) -> Path:
-    if a.results:
-        return Path(a.results)
-    from cases.runner import ROOT
-    return Path(os.environ.get("GRANBENCH_RESULTS", ROOT / "results"))
+    return Path(a.results) if a.results else default_results()
 
 
 def main(argv=None) -> int:
@@ -57,11 +56,8 @@ def main(argv=None) -> int:
         ap.error("-j/--jobs must be at least 1")
     if a.cutoff_hz is not None and a.cutoff_hz < 0:
         ap.error("--cutoff-hz must be ≥ 0 (0 = no filter)")
-    from cases.loader import CaseError
-    from cases.runner import Target, run_targets
-
-    from . import metrics, report
-    from .signals import DEFAULT_CUTOFF_HZ, FilterSpec
+    from compare import metrics, report
+    from compare.signals import DEFAULT_CUTOFF_HZ, FilterSpec
 
     solvers = ("dem", "mpm") if a.solver == "both" else (a.solver,)
     rdir = _results_dir(a)

@@ -10,19 +10,24 @@
     granbench bench dem-bed|mpm-collapse …
     granbench report CASE… [--out reports/]
     granbench export RESULT.h5           XDMF beside the file for ParaView
+    granbench baseline show|check|update CASE…   regression baselines
 
 CASE is a library name (``granbench cases``) or a path to a TOML file, with an
 optional ``:variant``. Exit status: 0 success, 1 a run failed, 2 bad input.
 """
 
+# The composition root: this package imports the runner, compare and the
+# benchmarks directly (lazily, inside the commands, so that ``granbench cases``
+# stays quick); nothing imports it. The commands with their own argument parser
+# (sweep, report, export, baseline; bench's workloads) get the rest of argv.
+
 from __future__ import annotations
 
 import argparse
-import importlib
 import sys
 import textwrap
 
-from .loader import CaseError, library_names, list_variants, load_case
+from ..loader import CaseError, library_names, list_variants, load_case
 
 
 def _fmt(v) -> str:
@@ -42,7 +47,7 @@ def cmd_cases(a) -> int:
 
 
 def _print_schema():
-    from .schema import schema_rows
+    from ..schema import schema_rows
     print(f"{'key':<42} {'type':<8} {'unit':<7} {'required':<9} default / meaning")
     for key, t, unit, req, default, doc in schema_rows():
         d = "" if req else f"[{_fmt(default)}] "
@@ -58,13 +63,13 @@ def cmd_show(a) -> int:
         return 2
     import dataclasses
 
-    from .derived import summary
+    from ..derived import summary
     case = load_case(a.case, a.overrides)
     print(f"case {case.label}  (hash {case.content_hash}, file {case.source})")
     print(textwrap.fill(case.description, 100, initial_indent="  ", subsequent_indent="  "))
     if case.overrides:
         print(f"  overrides: {', '.join(case.overrides)}")
-    from .schema import BLOCKS
+    from ..schema import BLOCKS
     blocks = [(b, getattr(case, b)) for b in BLOCKS] + [(f"numerics.{b}", getattr(case.numerics, b))
                                                           for b in ("dem", "mpm")]
     for bname, block in blocks:
@@ -80,7 +85,7 @@ def cmd_show(a) -> int:
 
 
 def _targets(a, solvers):
-    from .runner import Target
+    from ..runner import Target
     kw = {"results_dir": a.results} if a.results else {}
     return [Target(spec, s, tuple(a.overrides), **kw) for spec in a.case for s in solvers]
 
@@ -89,9 +94,9 @@ def _solvers(name):
     return ("dem", "mpm") if name == "both" else (name,)
 
 
-# ---- run / status / clean (owned by the runner; see cases/runner.py) ----
+# ---- run / status / clean (the runner: cases.runner) ----
 def cmd_run(a) -> int:
-    from .runner import Interrupted, run_targets
+    from ..runner import Interrupted, run_targets
     targets = _targets(a, _solvers(a.solver))
     for t in targets:  # validate every case before anything runs
         t.case
@@ -111,7 +116,7 @@ def cmd_run(a) -> int:
 
 
 def cmd_status(a) -> int:
-    from .runner import discover
+    from ..runner import discover
     explicit = bool(a.case)
     specs = a.case or [f"{n}{':' + v if v else ''}" for n in library_names() for v in [None, *list_variants(n)]]
     a.case = specs
@@ -131,7 +136,7 @@ def cmd_status(a) -> int:
 
 
 def cmd_clean(a) -> int:
-    from .runner import Lock
+    from ..runner import Lock
     busy = 0
     for t in _targets(a, _solvers(a.solver)):
         holder = Lock.holder(t.lock_path)
@@ -152,21 +157,43 @@ def cmd_clean(a) -> int:
     return 1 if busy else 0
 
 
-BENCHES = {"dem-bed": "benchmarks.dem_bed", "mpm-collapse": "benchmarks.mpm_collapse"}
+BENCHES = ("dem-bed", "mpm-collapse")
 
 
 def cmd_bench(a, rest) -> int:
     try:
-        mod = importlib.import_module(BENCHES[a.name])
+        if a.name == "dem-bed":
+            from benchmarks import dem_bed as bench
+        else:
+            from benchmarks import mpm_collapse as bench
     except ModuleNotFoundError as e:
         print(f"error: benchmark {a.name} is not available ({e})", file=sys.stderr)
         return 2
-    return int(mod.main(rest) or 0)
+    return int(bench.main(rest) or 0)
 
 
-def _delegate(module: str, a, rest) -> int:
-    mod = importlib.import_module(module)
-    return int(mod.main(a, rest) or 0)
+# ---- commands with their own parser (cases/cli/<command>.py) ----
+def cmd_sweep(rest) -> int:
+    from . import sweep
+    return sweep.main(rest)
+
+
+def cmd_report(rest) -> int:
+    from . import report
+    return report.main(rest)
+
+
+def cmd_export(rest) -> int:
+    from . import export
+    return export.main(rest)
+
+
+def cmd_baseline(rest) -> int:
+    from . import baseline
+    return baseline.main(rest)
+
+
+OWN_PARSER = {"sweep": cmd_sweep, "report": cmd_report, "export": cmd_export, "baseline": cmd_baseline}
 
 
 def build_parser() -> argparse.ArgumentParser:
@@ -212,7 +239,7 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--all-keys", action="store_true", help="also remove the target's stale results of other keys")
 
     p = sub.add_parser("bench", help="performance benchmarks (particle-steps per second)", add_help=False)
-    p.add_argument("name", choices=sorted(BENCHES))
+    p.add_argument("name", choices=BENCHES)
 
     p = sub.add_parser("report", help="run missing targets and build the comparison report", add_help=False)
     p = sub.add_parser("export", help="write an XDMF description for ParaView", add_help=False)
@@ -221,14 +248,10 @@ def build_parser() -> argparse.ArgumentParser:
     return ap
 
 
-DELEGATED = {"report": "compare.cli_report", "export": "compare.cli_export", "sweep": "compare.cli_sweep",
-             "baseline": "compare.baseline"}
-
-
 def main(argv=None) -> int:
     argv = list(sys.argv[1:] if argv is None else argv)
     ap = build_parser()
-    if argv and argv[0] in ("bench", *DELEGATED):
+    if argv and argv[0] in ("bench", *OWN_PARSER):
         a, rest = ap.parse_known_args(argv[:2] if argv[0] == "bench" else argv[:1])
         rest = argv[2:] if argv[0] == "bench" else argv[1:]
     else:
@@ -236,13 +259,8 @@ def main(argv=None) -> int:
     try:
         if a.cmd == "bench":
             return cmd_bench(a, rest)
-        if a.cmd in DELEGATED:
-            try:
-                mod = importlib.import_module(DELEGATED[a.cmd])
-            except ModuleNotFoundError:
-                print(f"error: '{a.cmd}' is not available in this build yet", file=sys.stderr)
-                return 2
-            return int(mod.main(rest) or 0)
+        if a.cmd in OWN_PARSER:
+            return int(OWN_PARSER[a.cmd](rest) or 0)
         return {"cases": cmd_cases, "show": cmd_show, "run": cmd_run, "status": cmd_status,
                 "clean": cmd_clean}[a.cmd](a)
     except CaseError as e:

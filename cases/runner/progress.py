@@ -7,7 +7,7 @@ progress comes out as plain, rate-limited lines without carriage returns;
 ``quiet`` prints only failures and the final summary.
 
 Workers report ``progress sim_t=… end_t=… steps=… steps_per_s=… eta_s=…``
-(:mod:`cases.worker`); :func:`parse_progress` reads such a line.
+(:mod:`cases.runner.worker`); :func:`parse_progress` reads such a line.
 """
 
 from __future__ import annotations
@@ -30,6 +30,9 @@ def parse_progress(line: str) -> dict | None:
     out = {}
     for item in m.group(1).split():
         k, _, v = item.partition("=")
+        if k == "phase":  # "preparation" (settling) or "run"
+            out[k] = v
+            continue
         try:
             out[k] = float(v)
         except ValueError:
@@ -47,7 +50,8 @@ def _fmt_eta(s: float | None) -> str:
 def describe(p: dict) -> str:
     """One-line text of a parsed progress record."""
     frac = p["sim_t"] / p["end_t"] if p["end_t"] else 0.0
-    return (f"t = {p['sim_t']:.3f} / {p['end_t']:.3f} s ({100 * frac:3.0f} %), "
+    phase = "settling: " if p.get("phase") == "preparation" else ""
+    return (f"{phase}t = {p['sim_t']:.3f} / {p['end_t']:.3f} s ({100 * frac:3.0f} %), "
             f"{p.get('steps_per_s', 0):,.0f} steps/s, ETA {_fmt_eta(p.get('eta_s'))}")
 
 

@@ -22,8 +22,9 @@ def build_parser() -> argparse.ArgumentParser:
 def main(argv=None) -> int:
     ap = build_parser()
     a = ap.parse_args(argv)
-    from cases.results import ResultFormatError, read_result
-    from .xdmf import write_xdmf
+    from compare.xdmf import write_xdmf
+
+    from ..results import ResultFormatError, read_result
     status = 0
     for p in map(Path, a.results):
         if not p.exists():

@@ -1,46 +1,27 @@
-"""``granbench sweep``: expand a parameter grid over a case into runner targets.
+"""Parameter sweeps: a grid of override values over a case → runner targets, and the sweep table.
 
-    granbench sweep CASE --grid geometry.inclination_deg=30,35,40,45 --grid contact.damping_ratio=0.1,0.3
-                   [--set KEY=VALUE …] [--solver dem|mpm|both] [-j N] [--dry-run] [--scheduler ADDRESS]
-                   [--timeout S] [--results DIR] [--out DIR] [--force] [-q]
-
-The Cartesian product of the ``--grid`` values (``K=a,b,c`` or an inclusive
-numeric range ``K=start:stop:step``), each point applied as overrides on top of
-CASE and the fixed ``--set`` values, gives one target per point and solver.
-Every point is validated before anything runs: one bad point fails the sweep
-up front with the loader's message (exit status 2). ``--dry-run`` lists the
-targets with their state (done / stale / missing / failed / running) and runs
-nothing. Targets run like ``granbench run`` (cached by key: a point that is
-up to date is not rerun; ``-j`` local parallel; ``--scheduler`` dask). A failed
-point does not stop the sweep: failures are listed at the end, exit status 1.
-
-At the end a sweep table (printed, and CSV) and a figure (PNG: peak force vs
-the first grid parameter, one line per solver and combination of the other
-parameters) are written to ``--out`` (default ``<results>/sweeps``).
-
-The table's measures are compare's (``compare.metrics.run_metrics``: filtered
-peak and its time, static force over the detected plateau, arrival, runout,
-dead-zone length and area); ``granbench sweep`` enters through
-``compare.cli_sweep``, which hands that function to :func:`main`.
+The Cartesian product of the grid values (``K=a,b,c`` or an inclusive numeric
+range ``K=start:stop:step``, :func:`parse_grid`), each point applied as overrides
+on top of the case and the fixed overrides (:func:`expand`), gives one target per
+point and solver; :func:`validate` loads every point before anything runs. The
+table (:func:`table_rows`, :func:`print_table`, :func:`write_csv`) and the figure
+(:func:`plot`: peak force vs the first grid parameter) are filled from the
+result files by a ``metrics_fn(path) -> dict`` with the keys of :data:`METRICS`,
+which the caller passes in: the measures are compare's, and the runner does not
+import compare. The command (``granbench sweep``) is :mod:`cases.cli.sweep`.
 """
 
 from __future__ import annotations
 
-import argparse
 import csv
-import hashlib
 import itertools
-import json
 import math
 import re
 import sys
-import textwrap
 from dataclasses import dataclass
 from pathlib import Path
 
-import numpy as np
-
-from .loader import CaseError, load_case
+from ..loader import CaseError, load_case
 
 # ------------------------------------------------------------------ grid
 
@@ -126,8 +107,8 @@ def validate(spec: str, points) -> list[str]:
 
 # ------------------------------------------------------------------ metrics
 # The measures come from compare (one implementation of every derived measure,
-# DESIGN.md §5): cases may not import compare, so `granbench sweep` runs through
-# compare.cli_sweep, which passes compare's metrics function in as `metrics_fn`
+# DESIGN.md §5): the runner may not import compare, so the command line
+# (cases.cli.sweep) passes compare's metrics function in as `metrics_fn`
 # (a callable path -> dict with the keys of METRICS).
 
 HEADERS = {"peak_force_kN_m": "peak kN/m", "t_peak_s": "t_peak s", "static_force_kN_m": "static kN/m",
@@ -243,119 +224,3 @@ def plot(rows, keys, path: Path, title: str, reference=None):
     path.parent.mkdir(parents=True, exist_ok=True)
     fig.savefig(path, dpi=120)
     plt.close(fig)
-
-
-# ------------------------------------------------------------------ command
-def build_parser() -> argparse.ArgumentParser:
-    ap = argparse.ArgumentParser(prog="granbench sweep", description=__doc__,
-                                 formatter_class=argparse.RawDescriptionHelpFormatter)
-    ap.add_argument("case", help="library name or path to a .toml, optionally :variant")
-    ap.add_argument("--grid", action="append", default=[], metavar="KEY=v1,v2,…",
-                    help="a swept key and its values (repeatable; Cartesian product); K=start:stop:step works too")
-    ap.add_argument("--set", action="append", default=[], dest="overrides", metavar="KEY=VALUE",
-                    help="a fixed override for every point")
-    ap.add_argument("--solver", choices=("dem", "mpm", "both"), default="both")
-    ap.add_argument("-j", "--jobs", type=int, default=1, help="targets run in parallel locally (default 1)")
-    ap.add_argument("--scheduler", default=None, metavar="ADDRESS", help="run on this dask.distributed scheduler")
-    ap.add_argument("--timeout", type=float, default=None, metavar="S", help="seconds before a worker is killed")
-    ap.add_argument("--checkpoint-interval", type=float, default=None, metavar="S")
-    ap.add_argument("--dry-run", action="store_true", help="list the targets with their state; run nothing")
-    ap.add_argument("--force", action="store_true", help="rerun points that are up to date")
-    ap.add_argument("--results", default=None, help="results folder (default: ./results or $GRANBENCH_RESULTS)")
-    ap.add_argument("--out", default=None, help="folder of the sweep table and figure (default <results>/sweeps)")
-    ap.add_argument("-q", "--quiet", action="store_true", help="no progress lines")
-    return ap
-
-
-def main(argv=None, metrics_fn=None) -> int:
-    """The sweep command; ``metrics_fn(path) -> dict`` (keys of METRICS) fills the table."""
-    if metrics_fn is None:
-        raise TypeError("cases.sweep.main needs metrics_fn; run it as `granbench sweep` (compare.cli_sweep)")
-    from .runner import Interrupted, Target, _slug, default_results, run_targets
-
-    a = build_parser().parse_args(argv)
-    try:
-        grid = parse_grid(a.grid)
-        points = expand(grid, a.overrides)
-    except ValueError as e:
-        print(f"error: {e}", file=sys.stderr)
-        return 2
-    try:
-        base = load_case(a.case, a.overrides)
-    except CaseError as e:
-        print(f"error: {e}", file=sys.stderr)
-        return 2
-    errors = validate(a.case, points)
-    if errors:
-        print(f"error: {len(errors)} of {len(points)} sweep point(s) are invalid; nothing was run", file=sys.stderr)
-        for e in errors:
-            print(f"  {e}", file=sys.stderr)
-        return 2
-    solvers = ("dem", "mpm") if a.solver == "both" else (a.solver,)
-    results = Path(a.results) if a.results else default_results()
-    targets = [Target(a.case, s, p.overrides, results_dir=results) for p in points for s in solvers]
-    keys = [k for k, _ in grid]
-    sizes = " × ".join(str(len(v)) for _, v in grid)
-    print(f"sweep {base.label}: {sizes} = {len(points)} point(s) × {len(solvers)} solver(s) = "
-          f"{len(targets)} target(s)" + (f"; fixed: {', '.join(a.overrides)}" if a.overrides else ""))
-
-    if a.dry_run:
-        rows = []
-        counts = {}
-        for p in points:
-            for s in solvers:
-                t = targets[len(rows)]
-                state, why = t.state()
-                counts[state] = counts.get(state, 0) + 1
-                rows.append([state, s, *(v for _, v in p.values), t.key, why])
-        head = ["state", "solver", *keys, "key", "why"]
-        w = [max(len(h), *(len(str(r[i])) for r in rows)) for i, h in enumerate(head[:-1])]
-        print("  ".join(h.ljust(w[i]) for i, h in enumerate(head[:-1])) + "  why")
-        for r in rows:
-            print("  ".join(str(x).ljust(w[i]) for i, x in enumerate(r[:-1])) + f"  {r[-1]}")
-        todo = sum(v for k, v in counts.items() if k != "done") if not a.force else len(targets)
-        print(f"dry run: nothing was run ({', '.join(f'{v} {k}' for k, v in sorted(counts.items()))}; "
-              f"{todo} would run)")
-        return 0
-
-    try:
-        recs = run_targets(targets, jobs=a.jobs, force=a.force, timeout=a.timeout, quiet=a.quiet,
-                           scheduler=a.scheduler, checkpoint_interval=a.checkpoint_interval)
-    except Interrupted:
-        print("sweep interrupted: no table written; rerun the same command to continue", file=sys.stderr)
-        return 130
-
-    rows = table_rows(points, solvers, targets, recs, metrics_fn)
-    tag = hashlib.sha256(json.dumps([a.case, grid, a.overrides, solvers]).encode()).hexdigest()[:8]
-    out = Path(a.out) if a.out else results / "sweeps"
-    stem = f"{_slug(base.label)}-{'-'.join(k.split('.')[-1] for k in keys)}-{tag}"
-    csv_path, png_path = out / f"{stem}.csv", out / f"{stem}.png"
-    print()
-    print_table(rows, keys)
-    write_csv(rows, keys, csv_path)
-    ref = None
-    if keys[0] == "geometry.inclination_deg" and base.reference.measured_peak_force_kN_m is not None \
-            and "geometry.inclination_deg" not in " ".join(a.overrides):
-        ref = (base.geometry.inclination_deg, base.reference.measured_peak_force_kN_m,
-               f"experiment ({base.name}, {base.geometry.inclination_deg:g}°"
-               + (", measured at full size)" if base.variant else ")"))
-    try:
-        plot(rows, keys, png_path, f"sweep of {base.label}: peak wall force", ref)
-        print(f"\ntable: {csv_path}\nfigure: {png_path}")
-    except Exception as e:  # noqa: BLE001 — a figure problem must not hide the table
-        print(f"\ntable: {csv_path}\nfigure: not written ({type(e).__name__}: {e})", file=sys.stderr)
-
-    bad = [r for r in recs if r["status"] in ("failed", "locked")]
-    if bad:
-        print(f"\n{len(bad)} of {len(recs)} target(s) did not finish:", file=sys.stderr)
-        for r in bad:
-            print(f"  {r['status']}: {r['target']}: {r['why']}" + (f" (record: {r['record']})" if r.get("record")
-                                                                  else ""), file=sys.stderr)
-            if r.get("log_tail"):
-                print(textwrap.indent("\n".join(r["log_tail"].splitlines()[-6:]), "      | "), file=sys.stderr)
-        return 1
-    return 0
-
-
-if __name__ == "__main__":
-    sys.exit(main())

@@ -1,0 +1,317 @@
+"""Targets: one solver run of one resolved case, its key, its files, its state.
+
+The key hashes what determines the answer: the part of the resolved case that
+the solver reads (:meth:`cases.schema.Case.solver_hash`), the solver's source
+version (:mod:`cases.runner.sources`) and the result schema version. A target
+lives in ``<results>/<case label>/<solver>-<key>.h5``; it is up to date exactly
+when that file exists, carries the key (``target_key``, stamped by the worker)
+and reads as completed. A completed result of the same target for another key
+makes it *stale*; :meth:`Target.state` names what changed. :func:`discover`
+finds the targets a results folder holds (sweep points, …).
+"""
+
+from __future__ import annotations
+
+import functools
+import hashlib
+import json
+import os
+import re
+import threading
+from dataclasses import dataclass, field
+from pathlib import Path
+
+import h5py
+
+from ..checkpoint import Checkpoints
+from ..loader import load_case
+from ..results import SCHEMA_VERSION
+from .locks import Lock
+from .sources import ROOT, SOLVERS, source_version
+
+DEFAULT_RESULTS = Path(os.environ.get("GRANBENCH_RESULTS", ROOT / "results"))  # at import; see default_results()
+
+
+def default_results() -> Path:
+    """$GRANBENCH_RESULTS at the time of the call, else ./results of the repository."""
+    return Path(os.environ.get("GRANBENCH_RESULTS", ROOT / "results"))
+
+
+# ------------------------------------------------------------------ result attributes
+def read_attrs(path: Path) -> dict | None:
+    """Root attributes (+ case_json) of a result file, cheaply; None if unreadable."""
+    try:
+        with h5py.File(path, "r") as f:
+            a = {k: (v.decode() if isinstance(v, bytes) else v) for k, v in f.attrs.items()}
+            if "provenance" in f:
+                cj = f["provenance"].attrs.get("case_json")
+                a["_case_json"] = cj.decode() if isinstance(cj, bytes) else cj
+            return a
+    except (OSError, KeyError):
+        return None
+
+
+# case blocks a solver does not read (they never make its target stale)
+_SOLVER_DROPS = {"dem": ("continuum", "numerics.mpm", "description", "reference"),
+                 "mpm": ("contact", "numerics.dem", "description", "reference")}
+
+
+def _flatten(d, prefix=""):
+    out = {}
+    for k, v in d.items():
+        key = f"{prefix}{k}"
+        if isinstance(v, dict):
+            out.update(_flatten(v, key + "."))
+        else:
+            out[key] = v
+    return out
+
+
+def _case_diff(old_json: str | None, new: dict, solver: str, limit: int = 4) -> list[str]:
+    if not old_json:
+        return []
+    try:
+        a, b = _flatten(json.loads(old_json)), _flatten(new)
+    except (TypeError, ValueError):
+        return []
+    drops = _SOLVER_DROPS.get(solver, ("description", "reference"))
+    keys = sorted(k for k in set(a) | set(b) if not any(k == d or k.startswith(d + ".") for d in drops)
+                  and a.get(k, "∅") != b.get(k, "∅"))
+    out = [f"{k} {a.get(k, '∅')!r}→{b.get(k, '∅')!r}" for k in keys[:limit]]
+    if len(keys) > limit:
+        out.append(f"… {len(keys) - limit} more")
+    return out
+
+
+class ResultIndex:
+    """The completed ``<solver>-<key>.h5`` files of a folder with the overrides each records.
+
+    Reading a file's overrides opens it, so they are cached on (path, mtime): a
+    rewritten file is read again. One instance per process (:data:`INDEX`) holds
+    that cache; it is thread-safe."""
+
+    def __init__(self):
+        self._overrides: dict[tuple, list | None] = {}
+        self._lock = threading.Lock()
+
+    def _read_overrides(self, p: Path) -> list | None:
+        try:
+            with h5py.File(p, "r") as f:
+                raw = f["provenance"].attrs.get("overrides_json", "[]") if "provenance" in f else "[]"
+                return sorted(json.loads(raw.decode() if isinstance(raw, bytes) else raw))
+        except (OSError, KeyError, ValueError):
+            return None
+
+    def completed(self, folder: Path, solver: str) -> list[tuple[Path, str, list]]:
+        """[(path, key, sorted overrides)] of ``folder``'s ``<solver>-<key>.h5`` files, newest first."""
+        if not folder.exists():
+            return []
+        pat = re.compile(rf"^{re.escape(solver)}-([0-9a-f]{{16}})\.h5$")
+        files = []
+        for p in folder.iterdir():
+            m = pat.match(p.name)
+            if m:
+                try:
+                    files.append((p, m.group(1), p.stat().st_mtime_ns))
+                except FileNotFoundError:
+                    pass
+        files.sort(key=lambda x: x[2], reverse=True)
+        out = []
+        for p, k, mt in files:
+            sig = (str(p), mt)
+            with self._lock:
+                known = sig in self._overrides
+                ov = self._overrides.get(sig)
+            if not known:
+                ov = self._read_overrides(p)
+                with self._lock:
+                    self._overrides[sig] = ov
+            if ov is not None:
+                out.append((p, k, ov))
+        return out
+
+
+INDEX = ResultIndex()
+
+
+def slug(text: str, limit: int = 120) -> str:
+    """A file-name-safe form of ``text`` (a case label, a sweep name), shortened with a hash."""
+    s = re.sub(r"[^A-Za-z0-9_.=,+-]+", "__", text)
+    if len(s) > limit:
+        s = s[:80] + "~" + hashlib.sha256(text.encode()).hexdigest()[:10]
+    return s
+
+
+@dataclass(frozen=True)
+class Target:
+    """One solver run of one resolved case."""
+
+    spec: str                 # "chute_40:small" or "path/to/case.toml[:variant]"
+    solver: str
+    overrides: tuple = ()
+    results_dir: Path = field(default_factory=default_results)
+
+    def __post_init__(self):
+        object.__setattr__(self, "overrides", tuple(self.overrides))
+        object.__setattr__(self, "results_dir", Path(self.results_dir))
+        if self.solver not in SOLVERS:
+            raise ValueError(f"solver must be one of {SOLVERS}, got {self.solver!r}")
+
+    @functools.cached_property
+    def case(self):
+        return load_case(self.spec, self.overrides)
+
+    @property
+    def case_hash(self) -> str:
+        return self.case.solver_hash(self.solver)
+
+    @property
+    def source(self) -> str:
+        return source_version(self.solver)
+
+    @property
+    def key(self) -> str:
+        h = hashlib.sha256(f"{self.case_hash}|{self.source}|{SCHEMA_VERSION}".encode())
+        return h.hexdigest()[:16]
+
+    @property
+    def folder(self) -> Path:
+        return Path(self.results_dir) / slug(self.case.label)
+
+    def path_for(self, key: str) -> Path:
+        return self.folder / f"{self.solver}-{key}.h5"
+
+    @property
+    def path(self) -> Path:
+        return self.path_for(self.key)
+
+    @property
+    def failure_path(self) -> Path:
+        return self.path.with_suffix(".failed.json")
+
+    @property
+    def log_path(self) -> Path:
+        return self.path.with_suffix(".log")
+
+    @property
+    def lock_path(self) -> Path:
+        return self.path.with_suffix(".lock")
+
+    @property
+    def checkpoint_path(self) -> Path:
+        return self.path.with_suffix(".ckpt")
+
+    @property
+    def name(self) -> str:
+        ov = f" [{', '.join(self.overrides)}]" if self.overrides else ""
+        return f"{self.case.label}{ov} / {self.solver}"
+
+    def stamp(self) -> dict:
+        """Attributes the worker writes into the result besides target_key."""
+        return {"target_spec": self.spec, "target_solver": self.solver,
+                "target_overrides_json": json.dumps(list(self.overrides)),
+                "target_solver_hash": self.case_hash, "target_source_version": self.source,
+                "target_schema_version": SCHEMA_VERSION}
+
+    def other_results(self, key: str | None = None) -> list[Path]:
+        """Completed results of this same target (case label, solver, overrides) for keys other
+        than ``key`` (default: current), newest first. Results of other override sets share the
+        folder (equal keys are shared: a sweep over a DEM-only key reuses one MPM run) and are
+        told apart by the overrides recorded in each file's provenance."""
+        key = key or self.key
+        mine = sorted(self.overrides)
+        return [p for p, k, ov in INDEX.completed(self.folder, self.solver) if k != key and ov == mine]
+
+    def outputs(self, key: str | None = None) -> list[Path]:
+        """Every file this target has for ``key`` (default: current): result, log, records, checkpoints, partials."""
+        p = self.path_for(key or self.key)
+        if not p.parent.exists():
+            return []
+        stem = p.stem  # "<solver>-<key>"
+        return sorted(q for q in p.parent.iterdir() if q.name.startswith(stem + "."))
+
+    def _stale_reason(self, other: Path) -> str:
+        a = read_attrs(other) or {}
+        why = []
+        if a.get("target_solver_hash") and a["target_solver_hash"] != self.case_hash:
+            diff = _case_diff(a.get("_case_json"), self.case.physics_dict(), self.solver)
+            why.append("case changed" + (f" ({'; '.join(diff)})" if diff else ""))
+        if a.get("target_source_version") and a["target_source_version"] != self.source:
+            why.append(f"{self.solver} source changed ({a['target_source_version']}→{self.source})")
+        if a.get("target_schema_version") and a["target_schema_version"] != SCHEMA_VERSION:
+            why.append(f"result schema {a['target_schema_version']}→{SCHEMA_VERSION}")
+        return ", ".join(why) or f"result for another key ({other.name}): case or source changed"
+
+    def state(self) -> tuple[str, str]:
+        """('done' | 'stale' | 'missing' | 'failed' | 'running', why)."""
+        key = self.key
+        path = self.path_for(key)
+        if path.exists():
+            a = read_attrs(path)
+            if a is None:
+                return "stale", f"{path.name} is not a readable HDF5 file"
+            if a.get("target_key") == key and bool(a.get("completed", False)):
+                return "done", f"{path.name} is complete"
+            return "stale", f"{path.name} is incomplete or carries another key"
+        holder = Lock.holder(path.with_suffix(".lock"))
+        if holder:
+            return "running", f"locked by {holder}"
+        fail = path.with_suffix(".failed.json")
+        if fail.exists():
+            try:
+                rec = json.loads(fail.read_text())
+                err = rec.get("error", "")
+                return "failed", err if "exit status" in err else f"{err} (exit status {rec.get('exit_status')})"
+            except ValueError:
+                return "failed", f"unreadable failure record {fail.name}"
+        others = self.other_results(key)
+        ck = Checkpoints(path.with_suffix(".ckpt"), key=key)
+        resume = ""
+        if ck.exists():
+            m = ck.meta()
+            resume = f"; a checkpoint at t = {m.get('sim_t'):.4g} s will be resumed" if m.get("sim_t") is not None \
+                else "; a checkpoint will be resumed"
+        if others:
+            return "stale", self._stale_reason(others[0]) + resume
+        if resume:
+            return "missing", "interrupted run" + resume
+        return "missing", "no result yet"
+
+
+# ------------------------------------------------------------------ discovery
+def discover(results_dir=None) -> list[Target]:
+    """Targets found in a results folder (from the target attributes stamped in
+    results, failure records and held locks), e.g. sweep points; unloadable ones skipped."""
+    root = Path(results_dir or default_results())
+    seen, out = set(), []
+    result_name = re.compile(rf"^({'|'.join(map(re.escape, SOLVERS))})-[0-9a-f]{{16}}\.h5$")
+    if not root.exists():
+        return out
+    for p in sorted(root.rglob("*")):
+        ident = None
+        if result_name.match(p.name):
+            a = read_attrs(p) or {}
+            if a.get("target_spec"):
+                ident = (a["target_spec"], a.get("target_solver", p.name.split("-", 1)[0]),
+                         tuple(json.loads(a.get("target_overrides_json", "[]"))))
+        elif p.suffix == ".lock" and Lock.holder(p):
+            try:
+                r = json.loads(p.read_text().split("\n", 1)[1])
+                ident = (r["spec"], r["solver"], tuple(r.get("overrides", ())))
+            except (ValueError, KeyError, IndexError, OSError):
+                pass
+        elif p.name.endswith(".failed.json"):
+            try:
+                r = json.loads(p.read_text())
+                ident = (r["spec"], r["solver"], tuple(r.get("overrides", ())))
+            except (ValueError, KeyError, OSError):
+                pass
+        if ident and ident not in seen:
+            seen.add(ident)
+            t = Target(*ident, results_dir=root)
+            try:
+                t.case
+            except Exception:  # noqa: BLE001 — a case file since removed or broken
+                continue
+            out.append(t)
+    return out
