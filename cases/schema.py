@@ -184,6 +184,7 @@ class DemNumerics:
     threads: int = spec("1", "numba threads (0 = all cores)", default=0, ge=0)
     max_overlap_fraction: float = spec("1", "run stops if an overlap exceeds this fraction of the smaller diameter",
                                        default=0.2, gt=0, lt=1)
+    max_speed_m_s: float = spec("m/s", "run stops if a grain moves faster than this", default=100.0, gt=0)
 
 
 @dataclass(frozen=True, kw_only=True)

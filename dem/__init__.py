@@ -1,6 +1,7 @@
 """granbench DEM solver: linear spring-dashpot spheres with Coulomb friction (numba).
 
-Imports ``cases`` only (never mpm/ or compare/). Entry point: :func:`dem.solver.run`.
+Imports the contract of ``cases`` only (never mpm/, compare/ or the runner). Entry point:
+:func:`dem.solver.make_model` (the model the run driver, cases/driver.py, steps).
 
 Numba's on-disk cache (``cache=True``) is invalidated per function by its own
 file's timestamp only: a jitted driver in one module keeps calling the old
@@ -32,3 +33,31 @@ def _configure_numba_cache() -> str:
 
 
 NUMBA_CACHE_DIR = _configure_numba_cache()
+
+
+def _pin_threading_layer() -> str:
+    """Choose numba's threading layer before anything parallel runs.
+
+    numba's default order is TBB, OpenMP, workqueue: wherever libtbb is installed (it
+    comes with Debian's paraview and yade, and with many conda stacks) it takes TBB,
+    under which our many short parallel regions per step ran 100× slower (issue 16:
+    ``impact_block:small`` at 94 vs 12 900 steps/s). OpenMP (GNU libgomp, shipped with
+    the numba wheels' omppool) is as fast as TBB here when the machine is idle, and
+    workqueue is the fallback. ``$NUMBA_THREADING_LAYER`` set by the user wins.
+    Returns the layer asked for (numba reports the one in use after the first
+    parallel call: ``numba.threading_layer()``).
+    """
+    import numba
+
+    if _os.environ.get("NUMBA_THREADING_LAYER"):
+        return numba.config.THREADING_LAYER
+    try:
+        from numba.np.ufunc import omppool  # noqa: F401
+        layer = "omp"
+    except ImportError:
+        layer = "workqueue"
+    numba.config.THREADING_LAYER = layer
+    return layer
+
+
+THREADING_LAYER = _pin_threading_layer()

@@ -1,10 +1,12 @@
-"""DEM solver entry point: case → prepared sample → release → result file.
+"""DEM solver entry point: the DEM model of a case for the run driver (cases/driver.py).
 
-``run(case, out_path, progress=None)`` builds the walls of the chute frame
-(DESIGN.md §2), prepares the sample (random placement + settling, cached; or a
-single sphere for the bounce case), releases it at t = 0 (gate removed and
-gravity tilted, or a uniform initial velocity), steps the system with velocity
-Verlet and writes one result file through :class:`cases.results.ResultWriter`.
+``make_model(case, log)`` builds a :class:`DemModel`: it builds the walls of the
+chute frame (DESIGN.md §2, names/normals/friction from cases/walls.py), prepares
+the sample (random placement + settling, cached; or a single sphere for the
+bounce case), releases it at t = 0 (gate removed and gravity tilted, or a
+uniform initial velocity) and steps the system with velocity Verlet; the driver
+owns the loop, the output schedule, checkpoints and the result file.
+``run(case, out_path, ...)`` is the same through :func:`cases.driver.run`.
 
 Output conventions: wall forces are the force BY the grains ON each wall, as the
 impulse over each output interval divided by its length (the row at t = 0 holds
@@ -24,8 +26,11 @@ from pathlib import Path
 
 import numpy as np
 
+from cases import driver
+from cases.checkpoint import Checkpoints
 from cases.derived import G, bulk_density, dem_time_step
-from cases.results import OutputSchedule, ResultWriter
+from cases.driver import Setup, TimeStep
+from cases.walls import wall as _wall
 
 from . import __version__, packing
 from .system import DemBlowUp, Health, System, Wall  # noqa: F401  (DemBlowUp is part of the API)
@@ -35,9 +40,6 @@ CONTACT_CONVENTION = ("linear spring-dashpot, normal force clamped at zero (cont
                       "history rotated into the tangent plane, dashpot, Coulomb cap (spring rescaled to the cap); "
                       "walls: same law with m_eff = m; no rolling resistance")
 
-WALL_NAMES = ("base", "lateral_left", "lateral_right", "retaining", "gate", "back")
-
-
 # ------------------------------------------------------------------ set-up
 def time_step(case):
     """(dt, reason, stability bound) from cases.derived.dem_time_step."""
@@ -45,21 +47,31 @@ def time_step(case):
     return dem_time_step(case.material, case.contact, nd.dt_safety, nd.dt_s)
 
 
+def _inward(name):
+    """The registry's wall normal turned into the domain (DEM's Wall convention); 0.0 - x keeps +0.0."""
+    return tuple(0.0 - c for c in _wall(name).normal_out)
+
+
 def chute_walls(case, gate=True):
-    """Walls of the chute frame; the retaining wall is a panel y ∈ ±W/2, z ∈ [0, h]."""
+    """Walls of the chute frame (cases.walls: names, normals, which friction each uses);
+    the retaining wall is a panel y ∈ ±W/2, z ∈ [0, h]."""
     g, m = case.geometry, case.material
     W = g.chute_width_m
+
+    def mu(name):
+        return _wall(name).friction_of(m, "dem")
+
     walls = [
-        Wall("base", (0.0, 0.0, 0.0), (0.0, 0.0, 1.0), m.friction_base),
-        Wall("lateral_left", (0.0, -W / 2, 0.0), (0.0, 1.0, 0.0), m.friction_lateral),
-        Wall("lateral_right", (0.0, W / 2, 0.0), (0.0, -1.0, 0.0), m.friction_lateral),
+        Wall("base", (0.0, 0.0, 0.0), _inward("base"), mu("base")),
+        Wall("lateral_left", (0.0, -W / 2, 0.0), _inward("lateral_left"), mu("lateral_left")),
+        Wall("lateral_right", (0.0, W / 2, 0.0), _inward("lateral_right"), mu("lateral_right")),
     ]
     if g.retaining_wall:
-        walls.append(Wall("retaining", (g.wall_x_m, 0.0, 0.0), (-1.0, 0.0, 0.0), m.friction_wall,
+        walls.append(Wall("retaining", (g.wall_x_m, 0.0, 0.0), _inward("retaining"), mu("retaining"),
                           u=(0.0, 1.0, 0.0), v=(0.0, 0.0, 1.0), umin=-W / 2, umax=W / 2,
                           vmin=0.0, vmax=g.wall_height_m))
-    walls.append(Wall("gate", (g.gate_x_m, 0.0, 0.0), (-1.0, 0.0, 0.0), 0.0, active=gate))
-    walls.append(Wall("back", (0.0, 0.0, 0.0), (1.0, 0.0, 0.0), 0.0))
+    walls.append(Wall("gate", (g.gate_x_m, 0.0, 0.0), _inward("gate"), mu("gate"), active=gate))
+    walls.append(Wall("back", (0.0, 0.0, 0.0), _inward("back"), mu("back")))
     return walls
 
 
@@ -80,7 +92,7 @@ def _system(case, pos, radius, walls, gravity, dt, vel=None, omega=None, fixed=N
     return System(pos, radius, density=m.grain_density_kg_m3, kn=c.kn_N_m, ks=c.ks_N_m, beta=c.damping_ratio,
                   mu=c.friction, walls=walls, gravity=gravity, dt=dt, skin=nd.skin_fraction * m.d_max_m,
                   vel=vel, omega=omega, pressure_wall=pw, nbins=case.output.wall_pressure_bins if pw is not None else 0,
-                  bounds=domain_bounds(case), health=Health(nd.max_overlap_fraction, 100.0),
+                  bounds=domain_bounds(case), health=Health(nd.max_overlap_fraction, nd.max_speed_m_s),
                   rolling_friction=c.rolling_friction, fixed=fixed, history=history)
 
 
@@ -146,66 +158,113 @@ def prepare_single_sphere(case):
     return pos, np.full(len(pos), r), fixed
 
 
-# ------------------------------------------------------------------ run
-def run(case, out_path, progress=None, log=None, checkpoint_path=None, checkpoint_interval_s=None,
-        resume=False):
-    """Run the DEM model of ``case`` and write the result file; returns its path.
+# ------------------------------------------------------------------ the model
+class DemModel:
+    """The DEM model of a case, for :func:`cases.driver.run` (protocol in that module).
 
-    ``progress(sim_time_s, end_time_s, steps, steps_per_s)`` is called about every
-    0.5 s of wall time. Raises :class:`DemBlowUp` (file closed as incomplete) on
-    NaN, an overlap beyond ``numerics.dem.max_overlap_fraction`` or an absurd speed.
-    Checkpoints follow the protocol of :mod:`cases.runner` (``cases.worker.Checkpoints``):
-    the full loop state (:func:`save_state`) plus the output schedule and the running peak.
+    Rows hold the force BY the grains ON each wall as the impulse over the output
+    interval divided by its length; the t = 0 row holds the instantaneous force of
+    the released state. The retaining-wall pressure per height bin likewise (normal
+    impulse / interval / bin area). The running peak of the retaining-wall normal
+    force (x component) is kept for the closing attributes.
     """
-    import numba
 
-    log = log or (lambda *a: None)
-    c, g, m, p, o = case.contact, case.geometry, case.material, case.preparation, case.output
-    nd = case.numerics.dem
-    if c.rolling_friction:
-        raise NotImplementedError("DEM: rolling resistance is not implemented (contact.rolling_friction must be 0)")
-    numba.set_num_threads(nd.threads or numba.config.NUMBA_NUM_THREADS)
-    threads = numba.get_num_threads()
-    dt, dt_reason, dt_bound = time_step(case)
-    log(f"dt = {dt:.4g} s ({dt_reason}; stability bound {dt_bound:.4g} s), {threads} threads")
-    wall_t0 = time.perf_counter()
+    solver = "dem"
+    version = __version__
 
-    fixed = hist = None
-    if p.dem == "random_settle":
-        pos, rad, vel, om, hist, pack = prepare_random_settle(case, dt, log=log, progress=progress)
-    elif p.dem == "single_sphere":
-        pos, rad, fixed = prepare_single_sphere(case)
-        vel, om = np.zeros_like(pos), np.zeros_like(pos)
-        pack = dict(n=len(pos), single_sphere=True, target=p.bounce_target)
-    else:
-        raise ValueError(f"DEM: unknown preparation.dem {p.dem!r}")
+    def __init__(self, case, log=None):
+        import numba
 
-    # ---- release at t = 0
-    gate = p.dem == "random_settle" and p.release == "gate"
-    walls = chute_walls(case, gate=False)
-    if p.release == "velocity":
-        vel = np.zeros_like(pos)
-        vel[:, 0] = p.initial_velocity_m_s
-        om = np.zeros_like(pos)
-    sysm = _system(case, pos, rad, walls, g.gravity, dt, vel=vel, omega=om, fixed=fixed, history=hist)
-    true_mass = m.grain_density_kg_m3 * 4.0 / 3.0 * math.pi * rad ** 3
-    volume = 4.0 / 3.0 * math.pi * rad ** 3
-    ids = np.arange(len(rad))
-    W = g.chute_width_m
-    nb = o.wall_pressure_bins if g.retaining_wall else 0
-    edges = np.linspace(0.0, g.wall_height_m, nb + 1) if nb else None
-    bin_area = W * g.wall_height_m / nb if nb else 1.0
-    widx = {w.name: k for k, w in enumerate(walls)}
-    numerics = dict(dataclasses.asdict(nd), threads_used=threads, dt_s=dt, dt_stability_bound_s=dt_bound,
-                    skin_m=sysm.skin, integrator="velocity Verlet (dashpots at half-step velocities)",
-                    neighbour_search="cell list + Verlet pair list, rebuilt at half-skin displacement",
-                    nchunk=sysm.nchunk)
-    sched = OutputSchedule(o.timeseries_interval_s, o.snapshot_interval_s, case.run.end_time_s)
-    end = case.run.end_time_s
+        c = case.contact
+        if c.rolling_friction:
+            raise NotImplementedError("DEM: rolling resistance is not implemented (contact.rolling_friction must be 0)")
+        if case.preparation.dem not in ("random_settle", "single_sphere"):
+            raise ValueError(f"DEM: unknown preparation.dem {case.preparation.dem!r}")
+        self.case = case
+        self.log = log or (lambda *a: None)
+        nd = case.numerics.dem
+        numba.set_num_threads(nd.threads or numba.config.NUMBA_NUM_THREADS)
+        self.threads = numba.get_num_threads()
+        self.time_step = TimeStep(*time_step(case))
+        self.wall_t0 = time.perf_counter()
+        self.sysm = None
+        self.peak = (0.0, 0.0)
 
-    def row(writer, instantaneous=False):
+    # -- driver protocol: state
+    @property
+    def dt(self):
+        return self.time_step.dt
+
+    @property
+    def time(self):
+        return self.sysm.time
+
+    @property
+    def steps(self):
+        return self.sysm.steps
+
+    # -- preparation and release
+    def prepare(self, progress, resuming):
+        case, p = self.case, self.case.preparation
+        self.fixed = self.hist = None
+        if p.dem == "random_settle":
+            self.pos, self.rad, self.vel, self.om, self.hist, self.pack = prepare_random_settle(
+                case, self.dt, log=self.log, progress=progress)
+        else:
+            self.pos, self.rad, self.fixed = prepare_single_sphere(case)
+            self.vel, self.om = np.zeros_like(self.pos), np.zeros_like(self.pos)
+            self.pack = dict(n=len(self.pos), single_sphere=True, target=p.bounce_target)
+
+    def release(self):
+        case, g, m, p, o = self.case, self.case.geometry, self.case.material, self.case.preparation, self.case.output
+        self.gate = p.dem == "random_settle" and p.release == "gate"
+        walls = chute_walls(case, gate=False)
+        vel, om = self.vel, self.om
+        if p.release == "velocity":
+            vel = np.zeros_like(self.pos)
+            vel[:, 0] = p.initial_velocity_m_s
+            om = np.zeros_like(self.pos)
+        rad = self.rad
+        self.sysm = _system(case, self.pos, rad, walls, g.gravity, self.dt, vel=vel, omega=om, fixed=self.fixed,
+                            history=self.hist)
+        self.true_mass = m.grain_density_kg_m3 * 4.0 / 3.0 * math.pi * rad ** 3
+        self.volume = 4.0 / 3.0 * math.pi * rad ** 3
+        self.ids = np.arange(len(rad))
+        self.nb = o.wall_pressure_bins if g.retaining_wall else 0
+        self.bin_area = g.chute_width_m * g.wall_height_m / self.nb if self.nb else 1.0
+        self.widx = {w.name: k for k, w in enumerate(walls)}
+
+    def setup(self):
+        nd, g, sysm = self.case.numerics.dem, self.case.geometry, self.sysm
+        ts = self.time_step
+        numerics = dict(dataclasses.asdict(nd), threads_used=self.threads, dt_s=ts.dt,
+                        dt_stability_bound_s=ts.bound, skin_m=sysm.skin,
+                        integrator="velocity Verlet (dashpots at half-step velocities)",
+                        neighbour_search="cell list + Verlet pair list, rebuilt at half-skin displacement",
+                        nchunk=sysm.nchunk)
+        edges = np.linspace(0.0, g.wall_height_m, self.nb + 1) if self.nb else None
+        return Setup(numerics=numerics, channel_width_m=g.chute_width_m, wall_pressure_edges_m=edges,
+                     extra=dict(packing=self.pack, contact_convention=CONTACT_CONVENTION,
+                                gate_removed_at_release=self.gate))
+
+    # -- stepping
+    def advance(self, t_target):
+        sysm, dt = self.sysm, self.dt
+        nsteps = max(1, int(math.ceil((t_target - sysm.time) / dt - 1e-6)))
+        sysm.step(nsteps)
+
+    def check_health(self):
+        self.sysm.remove_outside()
+        self.sysm.check_health()
+
+    # -- outputs
+    def row(self, initial=False):
+        sysm, widx = self.sysm, self.widx
+        if initial:  # instantaneous forces of the released state
+            sysm.take_wall_impulse()
+            sysm.compute_forces(dt_hist=0.0, acc_weight=1.0)
         imp, pimp, t_acc, ovl = sysm.take_wall_impulse()
-        div = 1.0 if instantaneous else t_acc
+        div = 1.0 if initial else t_acc
         f = imp / div
         zero = np.zeros(3)
         kt, kr = sysm.kinetic_energy()
@@ -219,79 +278,57 @@ def run(case, out_path, progress=None, log=None, checkpoint_path=None, checkpoin
                  front_x_m=float((st["pos"][a, 0] + st["radius"][a]).max()) if a.any() else float("nan"),
                  mass_lost_kg=sysm.scalars["lost_mass"], max_overlap_ratio=ovl,
                  neighbour_rebuilds=sysm.scalars["rebuilds"], contacts=sysm.contacts_per_particle() * a.sum() / 2)
-        if nb:
-            r["wall_pressure_Pa"] = pimp / div / bin_area
-        writer.append_timeseries(**r)
+        if self.nb:
+            r["wall_pressure_Pa"] = pimp / div / self.bin_area
+        if not initial:
+            fr = float(r["force_retaining_N"][0])
+            if fr > self.peak[0]:
+                self.peak = (fr, sysm.time)
         return r
 
-    def snapshot(writer):
-        st = sysm.state
+    def snapshot(self):
+        st = self.sysm.state
         a = st["active"]
-        writer.write_snapshot(sysm.time, position_m=st["pos"][a], velocity_m_s=st["vel"][a],
-                              mass_kg=true_mass[a], volume_m3=volume[a], radius_m=st["radius"][a],
-                              angular_velocity_rad_s=st["omega"][a], id=ids[a])
+        return dict(position_m=st["pos"][a], velocity_m_s=st["vel"][a], mass_kg=self.true_mass[a],
+                    volume_m3=self.volume[a], radius_m=st["radius"][a], angular_velocity_rad_s=st["omega"][a],
+                    id=self.ids[a])
 
-    peak = (0.0, 0.0)
-    ck = None
-    writer = None
-    if checkpoint_path:
-        from cases.worker import Checkpoints
-        ck = Checkpoints(checkpoint_path, checkpoint_interval_s)
-        got = ck.resume(out_path) if resume else None
-        if got:
-            state_file, writer = got
-            extra = load_state(sysm, state_file)
-            sched.restore(extra["schedule"])
-            peak = tuple(extra["peak"])
-            log(f"resumed at t = {sysm.time:.6g} s (step {sysm.steps})")
-    if writer is None:
-        writer = ResultWriter(out_path, case=case, solver="dem", solver_version=__version__, numerics=numerics,
-                              dt=dt, dt_reason=dt_reason, channel_width_m=W, wall_pressure_edges_m=edges,
-                              extra=dict(packing=pack, contact_convention=CONTACT_CONVENTION,
-                                         gate_removed_at_release=gate))
-        # t = 0: instantaneous forces of the released state
-        sysm.take_wall_impulse()
-        sysm.compute_forces(dt_hist=0.0, acc_weight=1.0)
-        sched.due(0.0)
-        row(writer, instantaneous=True)
-        snapshot(writer)
-    with writer as w:
-        t_last = time.perf_counter()
-        s_last = 0
-        loop_t0 = time.perf_counter()
-        while sysm.time < end - 1e-9 * dt:
-            t_next = min(sched.k_ts * sched.dt_ts, sched.k_snap * sched.dt_snap, end)
-            nsteps = max(1, int(math.ceil((t_next - sysm.time) / dt - 1e-6)))
-            sysm.step(nsteps)
-            sysm.remove_outside()
-            sysm.check_health()
-            due_row, due_snap = sched.due(sysm.time)
-            if due_row or sysm.time >= end - 1e-9 * dt:
-                r = row(w)
-                fr = float(r["force_retaining_N"][0])
-                if fr > peak[0]:
-                    peak = (fr, sysm.time)
-            if due_snap:
-                snapshot(w)
-            w.set_steps(sysm.steps)
-            if ck is not None:
-                ck.maybe_save(w, lambda path: save_state(sysm, path, extra={"schedule": sched.state(),
-                                                                           "peak": list(peak)}), sysm.time)
-            now = time.perf_counter()
-            if progress is not None and now - t_last > 0.5:
-                progress(sysm.time, end, sysm.steps, (sysm.steps - s_last) / (now - t_last))
-                t_last, s_last = now, sysm.steps
-        loop_wall = time.perf_counter() - loop_t0
-        attrs = dict(dem_particles=int(len(rad)), dem_threads=threads, dem_contact_convention=CONTACT_CONVENTION,
-                     dem_packing=json.dumps(pack, default=float), dem_loop_wall_s=loop_wall,
-                     dem_total_wall_s=time.perf_counter() - wall_t0,
-                     dem_particle_steps_per_s=len(rad) * sysm.steps / max(loop_wall, 1e-9),
-                     dem_mass_lost_kg=sysm.scalars["lost_mass"],
-                     dem_peak_retaining_normal_force_N=peak[0], dem_peak_retaining_time_s=peak[1])
-        path = w.close(completed=True, steps=sysm.steps, attrs=attrs)
-    log(f"done: {sysm.steps} steps in {loop_wall:.1f} s ({attrs['dem_particle_steps_per_s']:.3g} particle-steps/s), "
-        f"peak retaining-wall normal force {peak[0]:.3f} N at t = {peak[1]:.3f} s")
-    return Path(path)
+    # -- checkpoints
+    def save_state(self, path):
+        save_state(self.sysm, path, extra={"peak": list(self.peak)})
+
+    def load_state(self, path):
+        extra = load_state(self.sysm, path)
+        self.peak = tuple(extra["peak"])
+
+    # -- completion
+    def final_attrs(self, loop_wall_s):
+        sysm, n = self.sysm, len(self.rad)
+        return dict(dem_particles=int(n), dem_threads=self.threads, dem_contact_convention=CONTACT_CONVENTION,
+                    dem_packing=json.dumps(self.pack, default=float), dem_loop_wall_s=loop_wall_s,
+                    dem_total_wall_s=time.perf_counter() - self.wall_t0,
+                    dem_particle_steps_per_s=n * sysm.steps / max(loop_wall_s, 1e-9),
+                    dem_mass_lost_kg=sysm.scalars["lost_mass"],
+                    dem_peak_retaining_normal_force_N=self.peak[0], dem_peak_retaining_time_s=self.peak[1])
+
+    def summary(self):
+        return (f"done: {self.sysm.steps} steps, {len(self.rad)} grains, {self.threads} threads; peak "
+                f"retaining-wall normal force {self.peak[0]:.3f} N at t = {self.peak[1]:.3f} s")
+
+
+def make_model(case, log=None) -> DemModel:
+    """The DEM model of ``case`` (the solver entry point the worker calls)."""
+    return DemModel(case, log=log)
+
+
+def run(case, out_path, progress=None, log=None, checkpoint_path=None, checkpoint_interval_s=None,
+        resume=False):
+    """Run the DEM model of ``case`` through :func:`cases.driver.run`; returns the result path.
+
+    A convenience for tests and scripts (the runner's worker calls the driver itself)."""
+    ck = Checkpoints(checkpoint_path, checkpoint_interval_s) if checkpoint_path else None
+    return driver.run(make_model(case, log=log), case, out_path, progress=progress, log=log,
+                      checkpoints=ck, resume=resume)
 
 
 # ------------------------------------------------------------------ checkpoints

@@ -14,6 +14,8 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
+from cases.driver import BlowUp
+
 from . import contact, integrate, neighbours, stepper
 
 
@@ -63,7 +65,7 @@ def box_walls(lo, hi, friction_base, friction_side, top=False):
     return w
 
 
-class DemBlowUp(RuntimeError):
+class DemBlowUp(BlowUp):
     """The integration produced NaN, an overlap beyond the bound or an absurd speed."""
 
 

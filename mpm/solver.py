@@ -1,7 +1,7 @@
-"""MPM solver entry point: a case in, one result file out.
+"""MPM solver entry point: the MPM model of a case for the run driver (cases/driver.py).
 
-``run(case, out_path, progress=None, checkpoint_path=None, checkpoint_interval_s=None,
-resume=False) -> Path`` (checkpoint protocol of cases/runner.py)
+``make_model(case, log) -> MpmModel`` (the driver's model protocol); ``run(case, out_path,
+...)`` is the same through :func:`cases.driver.run`, for tests and scripts.
 
 Orchestration (plain Python around the kernels of ``mpm.kernels``):
 
@@ -18,8 +18,8 @@ Orchestration (plain Python around the kernels of ``mpm.kernels``):
    first-mode periods, then velocities zeroed.
 3. Release at t = 0: gate removed, gravity tilted to g (sin th, 0, -cos th); for
    ``release = "velocity"`` every point gets the uniform +x velocity v0.
-4. Time loop with adaptive dt (see ``time_step``), outputs through the shared
-   ``cases.results.ResultWriter``.
+4. Advances to each output time with adaptive dt (see ``time_step`` and :class:`MpmModel`);
+   the driver owns the loop, the schedule, checkpoints and the result file.
 
 Walls: base (mu_b), retaining wall (mu_w,r; a plate 2 cells thick at wall_x up to
 wall_height), the back wall of the sample box at x = 0 (mu_w,r, the only wall
@@ -32,19 +32,19 @@ are removed and their mass recorded.
 from __future__ import annotations
 
 import math
-import time
 from pathlib import Path
 
 import numpy as np
 
-from cases import derived
-from cases.results import OutputSchedule, ResultWriter, package_source_hash
-from cases.worker import Checkpoints
+from cases import derived, driver
+from cases.checkpoint import Checkpoints
+from cases.driver import BlowUp, Setup, TimeStep
+from cases.results import package_source_hash
 
 from mpm import runtime
 from mpm.boundary import BASE, LAT_LEFT, LAT_RIGHT, RETAINING
 
-__all__ = ["run", "MpmBlowUp", "build", "time_step", "SOLVER_VERSION"]
+__all__ = ["make_model", "MpmModel", "run", "MpmBlowUp", "build", "time_step", "SOLVER_VERSION"]
 
 SCHEME = {
     "update": "USL (stress updated with the new grid velocity gradient, after G2P)",
@@ -56,7 +56,7 @@ SCHEME = {
 }
 
 
-class MpmBlowUp(RuntimeError):
+class MpmBlowUp(BlowUp):
     """The run produced NaN or a point faster than numerics.mpm.max_speed_m_s."""
 
 
@@ -200,145 +200,200 @@ def _lateral_plane_strain(s, width):
     return np.array([0.0, f, 0.0]), np.array([0.0, -f, 0.0])
 
 
-def run(case, out_path, progress=None, checkpoint_path=None, checkpoint_interval_s=None,
-        resume=False) -> Path:
-    """Run the MPM solver on a case; write the result file; return its path.
+class MpmModel:
+    """The MPM model of a case, for :func:`cases.driver.run` (protocol in that module).
 
-    Checkpoints follow the runner's protocol (cases/runner.py, ``cases.worker.Checkpoints``):
-    with ``checkpoint_path`` the full state (``save_state``: points, accumulators, time,
-    steps, dt; plus the loop's interval counter, speed estimate, dt history and output
-    schedule) is saved after an output row at most every ``checkpoint_interval_s`` wall
-    seconds; ``resume=True`` continues from the last one, skipping preparation, and
-    writes a result whose datasets are bitwise equal to an uninterrupted run's."""
-    n = case.numerics.mpm
-    runtime.init(n.arch, n.precision, n.threads or None)
-    sim, info = build(case)
-    dim, dx, cp, width = sim.dim, n.cell_size_m, info["c_p"], info["width"]
-    ck = Checkpoints(checkpoint_path, checkpoint_interval_s) if checkpoint_path else None
-    got = ck.resume(out_path) if (ck is not None and resume) else None
-    # resumed: the state (stresses, velocities) comes from the checkpoint, so the
-    # (possibly long) settling is not redone; release() only sets the released params
-    prep = prepare(sim, case, info) if got is None else None
-    release(sim, case)
-    v0 = case.preparation.initial_velocity_m_s if case.preparation.release == "velocity" else 0.0
-    dt, dt_reason, bound = time_step(dx, cp, v0, n.cfl, n.dt_s)
-    interval = case.output.timeseries_interval_s
-    adaptive = n.dt_s is None
-    if adaptive:
-        dt_reason = ("adaptive, per output interval: " + dt_reason + "; |v|max = largest point "
-                     "speed of the previous interval + g·interval, dt rounded down to divide the "
-                     "time-series interval")
-    g = case.geometry
-    nb = sim.cfg.pressure_bins
-    edges = np.linspace(0.0, g.wall_height_m, nb + 1) if nb else None
-    numerics = dict(_asdict(n), scheme=SCHEME, points=info["n_points"], grid_nodes=info["grid_nodes"],
-                    c_p_m_s=cp, bulk_density_kg_m3=info["rho"], preparation=prep,
-                    retaining_wall_thickness_m=sim.cfg.retaining_thickness,
-                    back_wall_friction=sim.cfg.mu_back)
-    end = case.run.end_time_s
-    sched = OutputSchedule(interval, case.output.snapshot_interval_s, end)
-    ids = np.arange(sim.n_particles)
-    if got is not None:
-        state_file, writer = got
-        extra = load_state(sim, state_file)
-        sched.restore(extra["schedule"])
-        k, vmax_prev, dts = int(extra["k"]), float(extra["vmax_prev"]), [float(x) for x in extra["dts"]]
-        dt = sim.dt
-    else:
-        writer = ResultWriter(out_path, case=case, solver="mpm", solver_version=SOLVER_VERSION,
-                              numerics=numerics, dt=dt, dt_reason=dt_reason, channel_width_m=width,
-                              wall_pressure_edges_m=edges)
-        dts = []
-    with writer as w:
-        def row(t, F, P, max_cfl):
-            s = sim.export_state()
-            act = s["active"]
-            if dim == 2:
-                fl, fr = _lateral_plane_strain(s, width)
-            else:
-                fl, fr = F[LAT_LEFT], F[LAT_RIGHT]
-            vals = dict(time_s=t, force_base_N=F[BASE], force_lateral_left_N=fl,
-                        force_lateral_right_N=fr, force_retaining_N=F[RETAINING],
-                        kinetic_energy_J=0.5 * float(np.sum(s["mass"][act] * np.sum(s["v"][act] ** 2, 1))),
-                        front_x_m=float(s["x"][act, 0].max()) if act.any() else float("nan"),
-                        mass_lost_kg=sim.mass_lost, max_cfl=max_cfl)
-            if nb:
-                vals["wall_pressure_Pa"] = P / ((g.wall_height_m / nb) * width)
-            w.append_timeseries(**vals)
-            return s
+    dt is adaptive per advance unless ``numerics.mpm.dt_s`` is given: the span to the
+    next output time is cut into equal steps no longer than the CFL bound for the
+    largest point speed of the previous advance plus g·interval (see ``time_step``).
+    Point velocities are checked for NaN and for ``numerics.mpm.max_speed_m_s`` every
+    64 steps. Rows hold the wall impulses since the last row divided by their time
+    (the t = 0 row: one probe step whose effect on the state is undone).
+    """
 
-        def snapshot(t, s):
-            act = s["active"]
-            w.write_snapshot(t, position_m=sim.to3(s["x"][act]), velocity_m_s=sim.to3(s["v"][act]),
-                             mass_kg=s["mass"][act], volume_m3=s["vol"][act],
-                             stress_Pa=sim.stress3(s["sig"][act], s["syy"][act]), id=ids[act])
+    solver = "mpm"
+    version = SOLVER_VERSION
+    CHUNK = 64   # steps between health checks
 
-        if got is None:
-            # t = 0: instantaneous wall forces from one probe step (state restored after it)
-            sim.set_dt(dt)
-            F0, P0 = sim.probe_wall_forces()
+    def __init__(self, case, log=None):
+        n = case.numerics.mpm
+        self.case, self.log = case, log or (lambda *a: None)
+        runtime.init(n.arch, n.precision, n.threads or None)
+        self.sim, self.info = build(case)
+        self.dx, self.cp, self.width = n.cell_size_m, self.info["c_p"], self.info["width"]
+        rel = case.preparation
+        self.v0 = rel.initial_velocity_m_s if rel.release == "velocity" else 0.0
+        dt, reason, bound = time_step(self.dx, self.cp, self.v0, n.cfl, n.dt_s)
+        self.adaptive = n.dt_s is None
+        if self.adaptive:
+            reason = ("adaptive, per output interval: " + reason + "; |v|max = largest point "
+                      "speed of the previous interval + g·interval, dt rounded down to divide the "
+                      "time-series interval")
+        self.time_step = TimeStep(dt, reason, bound)
+        self._dt = dt
+        self.prep = None
+        self.dts = []
+        self.vmax_prev = self.v0
+        self._vmax_row = 0.0
+        self._stats = None
+        self._export = None
+        self.nb = self.sim.cfg.pressure_bins
+        self.ids = np.arange(self.sim.n_particles)
+
+    # -- driver protocol: state
+    @property
+    def dt(self):
+        return self._dt
+
+    @property
+    def time(self):
+        return self.sim.time
+
+    @property
+    def steps(self):
+        return self.sim.steps
+
+    # -- preparation and release
+    def prepare(self, progress, resuming):
+        # resuming: stresses and velocities come from the checkpoint, the settling is not redone
+        if not resuming:
+            self.prep = prepare(self.sim, self.case, self.info)
+
+    def release(self):
+        release(self.sim, self.case)
+
+    def setup(self):
+        g, n, sim = self.case.geometry, self.case.numerics.mpm, self.sim
+        edges = np.linspace(0.0, g.wall_height_m, self.nb + 1) if self.nb else None
+        numerics = dict(_asdict(n), scheme=SCHEME, points=self.info["n_points"], grid_nodes=self.info["grid_nodes"],
+                        c_p_m_s=self.cp, bulk_density_kg_m3=self.info["rho"], preparation=self.prep,
+                        retaining_wall_thickness_m=sim.cfg.retaining_thickness,
+                        back_wall_friction=sim.cfg.mu_back)
+        return Setup(numerics=numerics, channel_width_m=self.width, wall_pressure_edges_m=edges)
+
+    # -- stepping
+    def advance(self, t_target):
+        sim, n = self.sim, self.case.numerics.mpm
+        span = t_target - sim.time
+        if self.adaptive:
+            vest = self.vmax_prev + derived.G * self.case.output.timeseries_interval_s
+            _, _, b = time_step(self.dx, self.cp, vest, n.cfl, None)
+            nsteps = max(1, int(math.ceil(span / b - 1e-9)))
+            self._dt = span / nsteps
+        else:
+            nsteps = max(1, int(round(span / self._dt)))
+        sim.set_dt(self._dt)
+        self.dts.append(self._dt)
+        done = 0
+        vmax_int = 0.0
+        while done < nsteps:
+            chunk = min(self.CHUNK, nsteps - done)
+            sim.step(chunk)
+            done += chunk
+            self._stats = sim.read_stats()
+            vmax_int = max(vmax_int, self._stats["vmax"])
+            self.check_health()
+        if self.adaptive:
+            sim.time = t_target
+        self._vmax_row = max(self._vmax_row, vmax_int)
+        self.vmax_prev = vmax_int
+        self._export = None
+
+    def check_health(self):
+        """NaN or a point faster than numerics.mpm.max_speed_m_s in the last 64 steps → MpmBlowUp."""
+        st, sim = self._stats, self.sim
+        if st is None:
+            return
+        if st["nan"] or not np.isfinite(st["vmax"]):
+            raise MpmBlowUp(f"NaN in {st['nan']} point velocities at t = {sim.time:.5g} s "
+                            f"(step {sim.steps}); dt = {self._dt:.3g} s")
+        vlim = self.case.numerics.mpm.max_speed_m_s
+        if st["vmax"] > vlim:
+            raise MpmBlowUp(f"point speed {st['vmax']:.4g} m/s exceeds numerics.mpm."
+                            f"max_speed_m_s = {vlim:g} at t = {sim.time:.5g} s "
+                            f"(step {sim.steps}); dt = {self._dt:.3g} s")
+
+    # -- outputs
+    def _state(self):
+        if self._export is None or self._export[0] != self.sim.steps:
+            self._export = (self.sim.steps, self.sim.export_state())
+        return self._export[1]
+
+    def row(self, initial=False):
+        sim, g = self.sim, self.case.geometry
+        if initial:
+            sim.set_dt(self._dt)
+            F, P = sim.probe_wall_forces()
             sim.read_stats()
-            s0 = row(0.0, F0, P0, dt * cp / dx)
-            sched.due(0.0)
-            snapshot(0.0, s0)
-            vmax_prev = v0
-            k = 0
-        last_prog = time.time()
-        t_loop = time.time()
-        while sim.time < end - 1e-9 * interval:
-            k += 1
-            t_next = min(k * interval, end)
-            span = t_next - sim.time
-            if adaptive:
-                vest = vmax_prev + derived.G * interval
-                _, _, b = time_step(dx, cp, vest, n.cfl, None)
-                nsteps = max(1, int(math.ceil(span / b - 1e-9)))
-                dt = span / nsteps
-            else:
-                nsteps = max(1, int(round(span / dt)))
-            sim.set_dt(dt)
-            dts.append(dt)
-            done = 0
-            vmax_int = 0.0
-            while done < nsteps:
-                chunk = min(64, nsteps - done)
-                sim.step(chunk)
-                done += chunk
-                st = sim.read_stats()
-                vmax_int = max(vmax_int, st["vmax"])
-                if st["nan"] or not np.isfinite(st["vmax"]):
-                    raise MpmBlowUp(f"NaN in {st['nan']} point velocities at t = {sim.time:.5g} s "
-                                    f"(step {sim.steps}); dt = {dt:.3g} s")
-                if st["vmax"] > n.max_speed_m_s:
-                    raise MpmBlowUp(f"point speed {st['vmax']:.4g} m/s exceeds numerics.mpm."
-                                    f"max_speed_m_s = {n.max_speed_m_s:g} at t = {sim.time:.5g} s "
-                                    f"(step {sim.steps}); dt = {dt:.3g} s")
-                if progress is not None and time.time() - last_prog > 0.5:
-                    last_prog = time.time()
-                    progress(sim.time, end, sim.steps, sim.steps / max(time.time() - t_loop, 1e-9))
-            sim.time = t_next if adaptive else sim.time
+            max_cfl = self._dt * self.cp / self.dx
+            self._export = None
+        else:
             F = sim.wall_impulse() / sim.imp_time
             P = sim.pressure_impulse() / sim.imp_time
             sim.reset_impulses()
-            max_cfl = dt * (cp + vmax_int) / dx
-            s = row(sim.time, F, P, max_cfl)
-            vmax_prev = vmax_int
-            _, snap_due = sched.due(sim.time)
-            if snap_due:
-                snapshot(sim.time, s)
-            w.set_steps(sim.steps)
-            if ck is not None:
-                # after the interval's row and snapshot: impulses and stats just reset
-                ck.maybe_save(w, lambda path: save_state(sim, path, extra={
-                    "schedule": sched.state(), "k": k, "vmax_prev": vmax_prev, "dts": dts}), sim.time)
-        if progress is not None:
-            progress(sim.time, end, sim.steps, sim.steps / max(time.time() - t_loop, 1e-9))
-        attrs = {"dt_min_s": float(min(dts)) if dts else dt, "dt_max_s": float(max(dts)) if dts else dt,
-                 "points": info["n_points"], "points_lost": sim.n_lost,
-                 "mass_lost_kg": sim.mass_lost,   # wall time: the writer's wall_seconds
-                 "taichi_threads": runtime.state()["threads"]}
-        path = w.close(completed=True, steps=sim.steps, attrs=attrs)
-    return path
+            max_cfl = self._dt * (self.cp + self._vmax_row) / self.dx
+            self._vmax_row = 0.0
+        s = self._state()
+        act = s["active"]
+        if sim.dim == 2:
+            fl, fr = _lateral_plane_strain(s, self.width)
+        else:
+            fl, fr = F[LAT_LEFT], F[LAT_RIGHT]
+        vals = dict(time_s=sim.time, force_base_N=F[BASE], force_lateral_left_N=fl,
+                    force_lateral_right_N=fr, force_retaining_N=F[RETAINING],
+                    kinetic_energy_J=0.5 * float(np.sum(s["mass"][act] * np.sum(s["v"][act] ** 2, 1))),
+                    front_x_m=float(s["x"][act, 0].max()) if act.any() else float("nan"),
+                    mass_lost_kg=sim.mass_lost, max_cfl=max_cfl)
+        if self.nb:
+            vals["wall_pressure_Pa"] = P / ((g.wall_height_m / self.nb) * self.width)
+        return vals
+
+    def snapshot(self):
+        s, sim = self._state(), self.sim
+        act = s["active"]
+        return dict(position_m=sim.to3(s["x"][act]), velocity_m_s=sim.to3(s["v"][act]),
+                    mass_kg=s["mass"][act], volume_m3=s["vol"][act],
+                    stress_Pa=sim.stress3(s["sig"][act], s["syy"][act]), id=self.ids[act])
+
+    # -- checkpoints
+    def save_state(self, path):
+        save_state(self.sim, path, extra={"vmax_prev": self.vmax_prev, "vmax_row": self._vmax_row,
+                                          "dts": self.dts})
+
+    def load_state(self, path):
+        extra = load_state(self.sim, path)
+        self.vmax_prev, self._vmax_row = float(extra["vmax_prev"]), float(extra["vmax_row"])
+        self.dts = [float(x) for x in extra["dts"]]
+        self._dt = self.sim.dt
+        self._export = None
+
+    # -- completion
+    def final_attrs(self, loop_wall_s):
+        dts, dt = self.dts, self._dt
+        return {"dt_min_s": float(min(dts)) if dts else dt, "dt_max_s": float(max(dts)) if dts else dt,
+                "points": self.info["n_points"], "points_lost": self.sim.n_lost,
+                "mass_lost_kg": self.sim.mass_lost,   # wall time: the writer's wall_seconds
+                "taichi_threads": runtime.state()["threads"]}
+
+    def summary(self):
+        dts = self.dts or [self._dt]
+        return (f"done: {self.sim.steps} steps, {self.info['n_points']} points, dt {min(dts):.3g}–{max(dts):.3g} s, "
+                f"mass lost {self.sim.mass_lost:.3g} kg")
+
+
+def make_model(case, log=None) -> MpmModel:
+    """The MPM model of ``case`` (the solver entry point the worker calls)."""
+    return MpmModel(case, log=log)
+
+
+def run(case, out_path, progress=None, log=None, checkpoint_path=None, checkpoint_interval_s=None,
+        resume=False) -> Path:
+    """Run the MPM model of ``case`` through :func:`cases.driver.run`; returns the result path.
+
+    A convenience for tests and scripts (the runner's worker calls the driver itself)."""
+    ck = Checkpoints(checkpoint_path, checkpoint_interval_s) if checkpoint_path else None
+    return driver.run(make_model(case, log=log), case, out_path, progress=progress, log=log,
+                      checkpoints=ck, resume=resume)
 
 
 def _asdict(obj):

@@ -1,6 +1,6 @@
 """A fake solver for the runner tests: a toy, deterministic 'simulation' that
-writes a valid result file through :class:`cases.results.ResultWriter` in well
-under a second, and implements the checkpoint protocol of :mod:`cases.runner`.
+runs through the one run driver (:mod:`cases.driver`, model protocol) and writes a
+valid result file in well under a second.
 
 Select it with ``GRANBENCH_SOLVER_MODULE_DEM=tests.fakes.fake_solver`` (or
 ``_MPM``). Its source (every .py of tests/fakes/) counts in the target key like
@@ -21,8 +21,6 @@ Misbehaviour, for failure tests — ``$GRANBENCH_FAKE_MODE``: comma-separated
     hang    sleep forever half-way (needs the runner's --timeout)
     nan     raise FakeBlowUp half-way (worker exit 3, "blow-up")
 
-``$GRANBENCH_FAKE_CKPT_STYLE=file``: checkpoint through a state file the solver
-writes itself (``maybe_save(writer, lambda path: …)``) instead of a state dict.
 ``$GRANBENCH_FAKE_STEP_S``: wall seconds slept per step (default 0), to make a
 run slow enough to interrupt. ``$GRANBENCH_FAKE_DT`` (default 2e-3 s) and
 ``$GRANBENCH_FAKE_N`` (default 32) set the step and the number of points.
@@ -39,13 +37,12 @@ import time
 import numpy as np
 
 from cases.derived import G
-from cases.results import OutputSchedule, ResultWriter
-from cases.worker import Checkpoints
+from cases.driver import BlowUp, Setup, TimeStep
 
 VERSION = "fake-1"
 
 
-class FakeBlowUp(RuntimeError):
+class FakeBlowUp(BlowUp):
     """The fake's stand-in for a NaN / instability stop (worker exit 3)."""
 
 
@@ -125,86 +122,88 @@ class _Toy:
         return dict(position_m=self.x, velocity_m_s=self.v, mass_kg=self.mass,
                     volume_m3=self.mass / 2650.0, id=np.arange(self.n))
 
-    # the two methods the checkpoint protocol asks of a solver
-    def save_state(self) -> dict:
-        return {"x": self.x.copy(), "v": self.v.copy(), "rng": self.rng.bit_generator.state,
-                "step": self.step, "impulse": self.impulse.copy(), "acc_time": self.acc_time}
+    def save_file(self, path):
+        np.savez(path, x=self.x, v=self.v, impulse=self.impulse,
+                 scalars=json.dumps({"rng": self.rng.bit_generator.state, "step": self.step,
+                                     "acc_time": self.acc_time}))
 
-    def load_state(self, s: dict):
-        self.x, self.v = s["x"].copy(), s["v"].copy()
-        self.rng.bit_generator.state = s["rng"]
-        self.step, self.impulse, self.acc_time = s["step"], s["impulse"].copy(), s["acc_time"]
-
-    # the file style (like dem/mpm's save_state(sim, path, extra)): the solver writes its own .npz
-    def save_file(self, path, schedule_state):
-        s = self.save_state()
-        np.savez(path, x=s["x"], v=s["v"], impulse=s["impulse"],
-                 scalars=json.dumps({"rng": s["rng"], "step": s["step"], "acc_time": s["acc_time"],
-                                     "schedule": schedule_state}))
-
-    def load_file(self, path) -> dict:
+    def load_file(self, path):
         with np.load(path, allow_pickle=False) as z:
             sc = json.loads(str(z["scalars"]))
-            self.load_state({"x": z["x"], "v": z["v"], "impulse": z["impulse"], "rng": sc["rng"],
-                             "step": sc["step"], "acc_time": sc["acc_time"]})
-        return sc["schedule"]
+            self.x, self.v, self.impulse = z["x"].copy(), z["v"].copy(), z["impulse"].copy()
+        self.rng.bit_generator.state = sc["rng"]
+        self.step, self.acc_time = sc["step"], sc["acc_time"]
 
 
-def run(case, out_path, progress=None, checkpoint_path=None, checkpoint_interval_s=None, resume=False):
-    solver = os.environ.get("GRANBENCH_WORKER_SOLVER", "dem")
-    print(f"fake pid {os.getpid()}", flush=True)
-    dt = float(os.environ.get("GRANBENCH_FAKE_DT", 2e-3))
-    n = int(os.environ.get("GRANBENCH_FAKE_N", 32))
-    step_s = float(os.environ.get("GRANBENCH_FAKE_STEP_S", 0))
-    mode = _mode(case)
-    toy = _Toy(case, n, dt)
-    end = case.run.end_time_s
-    nsteps = int(round(end / dt))
-    sched = OutputSchedule(case.output.timeseries_interval_s, case.output.snapshot_interval_s, end)
-    ck = Checkpoints(checkpoint_path, checkpoint_interval_s) if checkpoint_path else None
-    resumed = ck.resume(out_path) if (ck is not None and resume) else None
-    file_style = os.environ.get("GRANBENCH_FAKE_CKPT_STYLE") == "file"
-    if resumed:
-        state, w = resumed
-        if file_style:
-            sched.restore(toy.load_file(state))
-        else:
-            toy.load_state(state["toy"])
-            sched.restore(state["schedule"])
-    else:
-        w = ResultWriter(out_path, case=case, solver=solver, solver_version=VERSION,
-                         numerics={"dt": dt, "n": n}, dt=dt, dt_reason="fake: fixed",
-                         channel_width_m=case.geometry.chute_width_m)
-        row, snap = sched.due(0.0)
-        w.append_timeseries(**toy.row())
-        w.write_snapshot(0.0, **toy.snapshot())
-    t_start = time.time()
-    steps0 = toy.step
-    with w:
-        while toy.step < nsteps:
-            if toy.step == nsteps // 2 and mode:
-                if mode == "crash":
+class FakeModel:
+    """The toy as a model of the run driver (cases/driver.py)."""
+
+    version = VERSION
+
+    def __init__(self, case, log=None):
+        self.solver = os.environ.get("GRANBENCH_WORKER_SOLVER", "dem")
+        print(f"fake pid {os.getpid()}", flush=True)
+        dt = float(os.environ.get("GRANBENCH_FAKE_DT", 2e-3))
+        self.n = int(os.environ.get("GRANBENCH_FAKE_N", 32))
+        self.step_s = float(os.environ.get("GRANBENCH_FAKE_STEP_S", 0))
+        self.mode = _mode(case)
+        self.case = case
+        self.toy = _Toy(case, self.n, dt)
+        self.nsteps = int(round(case.run.end_time_s / dt))
+        self.time_step = TimeStep(dt, "fake: fixed", dt)
+
+    dt = property(lambda self: self.toy.dt)
+    time = property(lambda self: self.toy.step * self.toy.dt)
+    steps = property(lambda self: self.toy.step)
+
+    def prepare(self, progress, resuming):
+        pass
+
+    def release(self):
+        pass
+
+    def setup(self):
+        return Setup(numerics={"dt": self.toy.dt, "n": self.n}, channel_width_m=self.case.geometry.chute_width_m)
+
+    def advance(self, t_target):
+        toy = self.toy
+        n = max(1, int(math.ceil((t_target - self.time) / toy.dt - 1e-6)))
+        for _ in range(n):
+            if toy.step == self.nsteps // 2 and self.mode:
+                if self.mode == "crash":
                     raise RuntimeError("fake crash requested by GRANBENCH_FAKE_MODE")
-                if mode == "segv":
+                if self.mode == "segv":
                     os.kill(os.getpid(), signal.SIGSEGV)
-                if mode == "hang":
+                if self.mode == "hang":
                     time.sleep(1e6)
-                if mode == "nan":
+                if self.mode == "nan":
                     raise FakeBlowUp(f"non-finite velocity at step {toy.step} (requested)")
             toy.advance()
-            t = toy.step * dt
-            row, snap = sched.due(t)
-            if row:
-                w.append_timeseries(**toy.row())
-            if snap:
-                w.write_snapshot(t, **toy.snapshot())
-            w.set_steps(toy.step)
-            if progress:
-                progress(t, end, toy.step, (toy.step - steps0) / max(time.time() - t_start, 1e-9))
-            if ck is not None and file_style:
-                ck.maybe_save(w, lambda path: toy.save_file(path, sched.state()), t)
-            elif ck is not None:
-                ck.maybe_save(w, lambda: {"toy": toy.save_state(), "schedule": sched.state()}, t)
-            if step_s:
-                time.sleep(step_s)
-        return w.close(completed=True, steps=toy.step)
+            if self.step_s:
+                time.sleep(self.step_s)
+
+    def check_health(self):
+        if not np.isfinite(self.toy.v).all():
+            raise FakeBlowUp(f"non-finite velocity at step {self.toy.step}")
+
+    def row(self, initial=False):
+        return self.toy.row()
+
+    def snapshot(self):
+        return self.toy.snapshot()
+
+    def save_state(self, path):
+        self.toy.save_file(path)
+
+    def load_state(self, path):
+        self.toy.load_file(path)
+
+    def final_attrs(self, loop_wall_s):
+        return {}
+
+    def summary(self):
+        return f"fake: {self.toy.step} steps"
+
+
+def make_model(case, log=None) -> FakeModel:
+    return FakeModel(case, log)

@@ -69,7 +69,7 @@ def test_checkpoint_resume_gives_the_uninterrupted_result(tmp_path):
     case = load_case("bounce", overrides=["run.end_time_s=0.25"])
     ref = read_result(solver.run(case, tmp_path / "ref.h5"))
 
-    def stop(sim_t, end_t, steps, sps):          # "killed" at the first progress report (0.5 s wall)
+    def stop(*_progress):                        # "killed" at the first progress report (0.5 s wall)
         raise _Stop()
 
     ck = tmp_path / "run.ckpt"

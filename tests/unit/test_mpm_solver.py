@@ -189,7 +189,7 @@ def _children(pid):
 
 
 def test_sigkill_mid_run_then_resume_is_bitwise_equal(tmp_path):
-    """Checkpoint protocol (cases/runner.py): an impact_block run (wall contact, dilute
+    """Checkpoint/resume through the run driver (cases/driver.py, cases/checkpoint.py): an impact_block run (wall contact, dilute
     points, adaptive dt) is checkpointed every 0.2 s of wall time, its worker is killed
     with SIGKILL mid-way, `granbench run` resumes it, and every dataset of the result
     equals an uninterrupted run's bit for bit (the prerequisite, deterministic P2G and
@@ -197,7 +197,7 @@ def test_sigkill_mid_run_then_resume_is_bitwise_equal(tmp_path):
     import os
     import signal
     from cases.runner import Target, run_target, run_targets
-    from cases.worker import Checkpoints
+    from cases.checkpoint import Checkpoints
     from tests.fakes.util import popen_cli, wait_for
     spec, sets = "impact_block:small", ["run.end_time_s=0.3"]
     ref = Target(spec, "mpm", overrides=sets, results_dir=tmp_path / "ref")
@@ -269,7 +269,7 @@ def test_dilute_point_carries_no_stress_until_recompacted():
     builds compressive stress from the same motion."""
     from mpm.sim import MpmSim, SimConfig
     cfg = SimConfig(dim=2, dx=0.01, lo=(0.0, 0.0), hi=(0.2, 0.2), gravity=(0.0, 0.0), density=1000.0,
-                    E=1e5, nu=0.25, phi=math.radians(30), cohesion=0.0, mu_base=None)
+                    E=1e5, nu=0.25, phi=math.radians(30), psi=0.0, cohesion=0.0, mu_base=None)
     for J, stressed in ((8.0, False), (1.0, True)):
         sim = MpmSim(cfg, 2)
         x = np.array([[0.1, 0.1], [0.11, 0.1]])

@@ -1,6 +1,8 @@
 """Checkpoint/resume: SIGKILL a run mid-way, resume it, and get the same result file as an
-uninterrupted run (fake solver; the protocol is the one documented in cases/runner.py)."""
+uninterrupted run (fake solver through the run driver, cases/driver.py; checkpoint files
+are cases/checkpoint.py's JSON manifest + npz state + result copy)."""
 
+import json
 import os
 import pickle
 import signal
@@ -9,7 +11,7 @@ import pytest
 
 from cases.results import read_result
 from cases.runner import Target, run_target, run_targets
-from cases.worker import Checkpoints
+from cases.checkpoint import Checkpoints
 from tests.fakes.util import assert_results_equal, case_copy, popen_cli, use_fake, wait_for
 
 
@@ -19,8 +21,7 @@ def _pid_in_log(t):
     return int(lines[-1].split()[-1]) if lines else None
 
 
-@pytest.mark.parametrize("style", ["dict", "file"])
-def test_sigkill_then_resume_equals_uninterrupted(tmp_path, monkeypatch, style):
+def test_sigkill_then_resume_equals_uninterrupted(tmp_path, monkeypatch):
     case = case_copy(tmp_path, end_time=1.0)
     spec = f"{case}:small"
     # reference: one uninterrupted run
@@ -30,7 +31,7 @@ def test_sigkill_then_resume_equals_uninterrupted(tmp_path, monkeypatch, style):
     ref = read_result(ref_t.path)
 
     # interrupted: a slow run, checkpointing every 0.2 s, killed with SIGKILL (runner and worker)
-    use_fake(monkeypatch, step_s=0.005, ckpt_style=style)  # 500 steps ≈ 2.5 s
+    use_fake(monkeypatch, step_s=0.005)  # 500 steps ≈ 2.5 s
     t = Target(spec, "dem", results_dir=tmp_path / "res")
     assert t.key == ref_t.key                              # FAKE_STEP_S is not physics
     p = popen_cli("run", spec, "--solver", "dem", "--results", t.results_dir, "--checkpoint-interval", "0.2")
@@ -48,10 +49,10 @@ def test_sigkill_then_resume_equals_uninterrupted(tmp_path, monkeypatch, style):
     st, why = t.state()
     assert st == "missing" and "checkpoint at t =" in why, why
 
-    if style == "file":
-        assert list(t.folder.glob("*.ckpt.*.state.npz"))
+    assert list(t.folder.glob("*.ckpt.*.state.npz"))
+    assert json.loads(t.checkpoint_path.read_text())["format"] == 2    # a JSON manifest, not a pickle
     # resume (fast now) → the same file as the uninterrupted run
-    use_fake(monkeypatch, ckpt_style=style)
+    use_fake(monkeypatch)
     rec = run_targets([t], quiet=True)[0]
     assert rec["status"] == "done", rec
     assert "resuming from checkpoint" in t.log_path.read_text()
@@ -82,12 +83,33 @@ def test_checkpoint_of_another_key_or_format_is_not_used(tmp_path, monkeypatch):
     use_fake(monkeypatch)
     t = Target(f"{case_copy(tmp_path)}:small", "dem", results_dir=tmp_path / "res")
     t.folder.mkdir(parents=True)
-    t.checkpoint_path.write_bytes(pickle.dumps({"format": 1, "key": "0" * 16, "generation": 0, "state": {}}))
     (t.folder / (t.checkpoint_path.name + ".0.h5")).write_bytes(b"junk")
-    assert not Checkpoints(t.checkpoint_path, key=t.key).exists()
+    (t.folder / (t.checkpoint_path.name + ".0.state.npz")).write_bytes(b"junk")
+    t.checkpoint_path.write_text(json.dumps({"format": 2, "key": "0" * 16, "generation": 0}))
+    assert not Checkpoints(t.checkpoint_path, key=t.key).exists()           # another key
+    t.checkpoint_path.write_text(json.dumps({"format": 1, "key": t.key, "generation": 0}))
+    assert not Checkpoints(t.checkpoint_path, key=t.key).exists()           # another format
     assert t.state()[0] == "missing"
     assert run_target(t)["status"] == "done"
     assert "resuming" not in t.log_path.read_text()
+
+
+class _Boom:
+    def __reduce__(self):
+        return (os.system, ("touch PWNED",))
+
+
+def test_a_planted_pickle_checkpoint_is_never_unpickled(tmp_path, monkeypatch):
+    """A .ckpt whose unpickling would run code is just an unusable manifest: nothing runs."""
+    use_fake(monkeypatch)
+    monkeypatch.chdir(tmp_path)
+    t = Target(f"{case_copy(tmp_path)}:small", "dem", results_dir=tmp_path / "res")
+    t.folder.mkdir(parents=True)
+    t.checkpoint_path.write_bytes(pickle.dumps(_Boom()))
+    assert not Checkpoints(t.checkpoint_path, key=t.key).exists()
+    assert t.state()[0] == "missing"
+    assert run_target(t)["status"] == "done"
+    assert not (tmp_path / "PWNED").exists()
 
 
 def test_force_discards_the_checkpoint(tmp_path, monkeypatch):

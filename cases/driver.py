@@ -1,0 +1,203 @@
+"""The one simulation driver: the run semantics of every solver, written once.
+
+A solver supplies a *model* (the protocol :class:`Model` below); :func:`run`
+turns it into one result file. Run semantics, in order:
+
+1. **Time step.** ``model.time_step`` is a :class:`TimeStep` (dt, the reason, the
+   stability bound); the solver derives it from the physics and refuses a
+   configured dt above the bound (it raises before the driver starts). It is
+   logged and written into the result (``dt_s``, ``dt_reason``).
+2. **Preparation** (phase ``"preparation"``): ``model.prepare(progress, resuming)``
+   makes the sample (DEM: random placement + settling; MPM: geostatic stress or
+   damped settling). With ``resuming`` true, a model may skip work whose result the
+   checkpoint holds anyway (MPM skips the settling).
+3. **Release at t = 0**: ``model.release()`` (gate removed, gravity tilted, or the
+   initial velocity given).
+4. **Result file**: a new :class:`cases.results.ResultWriter`, or — resuming — the
+   writer reopened on the checkpoint's copy of the result, the model's state loaded
+   from the checkpoint and the output schedule restored.
+5. **t = 0 output** (new runs only): the row ``model.row(initial=True)`` holds the
+   instantaneous forces of the released state; the t = 0 snapshot follows.
+6. **Loop** (phase ``"run"``) while t < end (tolerance 1e-9 dt): advance to the next
+   output time (:meth:`OutputSchedule.next_time`: the next row or snapshot time, or
+   the end), run the model's health checks, then write a row when one is due (and at
+   the end) and a snapshot when one is due. A row holds interval means: impulses
+   over the interval divided by its length. Then record the step count, save a
+   checkpoint when ``checkpoint_interval_s`` of wall time has passed, and report
+   progress (at most every 0.5 s of wall time).
+7. **Completion**: the model's final attributes are written and the file is closed
+   as completed (renamed from ``.h5.tmp`` to its name). Any exception — a
+   :class:`BlowUp` (NaN, overlap beyond the bound, speed limit, particles leaving)
+   or anything else — closes it as incomplete (``….incomplete.h5``, ``completed =
+   False``, the reason in ``failure``) with every row and snapshot written so far,
+   and propagates.
+
+The model protocol (duck-typed; ``tests/fakes/fake_solver.py`` is a minimal one):
+
+``solver`` (str), ``version`` (str)
+    the solver's name ("dem", "mpm") and source version.
+``time_step`` (:class:`TimeStep`), ``dt`` (float, s)
+    the step chosen and why; ``dt`` is the step in use now (adaptive solvers change it).
+``time`` (float, s), ``steps`` (int)
+    simulated time since release and steps taken since release.
+``prepare(progress, resuming)``, ``release()``
+    steps 2 and 3 above; ``progress(sim_t, end_t, steps, steps_per_s)`` may be called.
+``setup()`` → :class:`Setup`
+    what the writer records: numerics used, channel width, pressure-bin edges, extra.
+``advance(t_target)``
+    step until ``time`` ≥ ``t_target`` (to within the model's own rounding); may raise
+    :class:`BlowUp`.
+``check_health()``
+    called after every advance; raises :class:`BlowUp`.
+``row(initial=False)`` → dict, ``snapshot()`` → dict
+    a time-series row (columns of :data:`cases.results.TIMESERIES`) and the point
+    fields of a snapshot (:data:`cases.results.SNAPSHOT_FIELDS`).
+``save_state(path)``, ``load_state(path)``
+    the model's full state as a ``.npz`` (read with ``allow_pickle=False``).
+``final_attrs(loop_wall_s)`` → dict, ``summary()`` → str
+    root attributes added at completion, and one closing log line.
+"""
+
+from __future__ import annotations
+
+import time
+from dataclasses import dataclass, field
+from pathlib import Path
+
+from .checkpoint import Checkpoints
+from .results import ResultWriter
+
+
+class BlowUp(RuntimeError):
+    """A run stopped because its state became invalid (NaN, an overlap beyond the
+    bound, a speed above the limit, ...). The worker exits with status 3."""
+
+
+@dataclass(frozen=True)
+class TimeStep:
+    """dt (s), why it has that value, and the stability bound it respects (s)."""
+
+    dt: float
+    reason: str
+    bound: float
+
+
+@dataclass(frozen=True)
+class Setup:
+    """What the result file records about a model before its first row."""
+
+    numerics: dict
+    channel_width_m: float
+    wall_pressure_edges_m: object = None
+    extra: dict = field(default_factory=dict)
+
+
+class OutputSchedule:
+    """When to write: time-series rows every ``timeseries_interval_s`` and snapshots
+    every ``snapshot_interval_s`` after release, both at t = 0 too (s).
+
+    ``due(t)`` is asked after each advance with the current time t; it returns
+    (row_due, snapshot_due) and moves past every output time ≤ t + tol
+    (tol = 1e-9·interval, so that t = k·interval computed by repeated addition
+    still counts). ``next_time()`` is where the next advance should stop.
+    """
+
+    def __init__(self, timeseries_interval_s: float, snapshot_interval_s: float, end_time_s: float):
+        self.dt_ts, self.dt_snap, self.end = float(timeseries_interval_s), float(snapshot_interval_s), float(end_time_s)
+        self.k_ts = 0    # index of the next row time (row k at k·dt_ts)
+        self.k_snap = 0
+
+    def due(self, t: float) -> tuple[bool, bool]:
+        row = t >= self.k_ts * self.dt_ts - 1e-9 * self.dt_ts
+        snap = t >= self.k_snap * self.dt_snap - 1e-9 * self.dt_snap
+        while self.k_ts * self.dt_ts - 1e-9 * self.dt_ts <= t:
+            self.k_ts += 1
+        while self.k_snap * self.dt_snap - 1e-9 * self.dt_snap <= t:
+            self.k_snap += 1
+        return row, snap
+
+    def next_time(self) -> float:
+        """The next output time: the next row time, or the next snapshot time when it
+        comes earlier by more than the tolerance, capped at the end time (s)."""
+        t = self.k_ts * self.dt_ts
+        ts = self.k_snap * self.dt_snap
+        if ts < t - 1e-9 * self.dt_ts:
+            t = ts
+        return min(t, self.end)
+
+    def state(self) -> dict:
+        return {"k_ts": self.k_ts, "k_snap": self.k_snap}
+
+    def restore(self, state: dict):
+        self.k_ts, self.k_snap = int(state["k_ts"]), int(state["k_snap"])
+
+
+def _quiet(*_a, **_k):
+    return None
+
+
+def run(model, case, out_path, *, progress=None, log=None, checkpoints: Checkpoints | None = None,
+        resume: bool = False) -> Path:
+    """Run ``model`` (built for ``case``) and write its result file at ``out_path``.
+
+    ``progress(sim_t, end_t, steps, steps_per_s, phase)`` (phase "preparation" or
+    "run") is called at most every 0.5 s of wall time; ``log(str)`` receives the dt
+    line and the closing summary; ``checkpoints`` saves restartable state every
+    ``checkpoints.interval_s`` wall seconds and, with ``resume``, the run continues
+    from the last usable one. Returns the path of the completed file; raises what the
+    model raised (the file is then kept as ``….incomplete.h5``).
+    """
+    log = log or _quiet
+    end = float(case.run.end_time_s)
+    o = case.output
+    ts = model.time_step
+    log(f"dt = {ts.dt:.4g} s ({ts.reason}; stability bound {ts.bound:.4g} s)")
+    got_ck = checkpoints is not None and resume and checkpoints.exists()
+
+    def prep_progress(sim_t, end_t, steps, steps_per_s):
+        if progress is not None:
+            progress(sim_t, end_t, steps, steps_per_s, "preparation")
+
+    model.prepare(prep_progress, got_ck)
+    model.release()
+    sched = OutputSchedule(o.timeseries_interval_s, o.snapshot_interval_s, end)
+    got = checkpoints.resume(out_path) if got_ck else None
+    if got is not None:
+        state_file, driver_state, writer = got
+        model.load_state(state_file)
+        sched.restore(driver_state["schedule"])
+        log(f"resumed at t = {model.time:.6g} s (step {model.steps})")
+    else:
+        s = model.setup()
+        writer = ResultWriter(out_path, case=case, solver=model.solver, solver_version=model.version,
+                              numerics=s.numerics, dt=ts.dt, dt_reason=ts.reason,
+                              channel_width_m=s.channel_width_m, wall_pressure_edges_m=s.wall_pressure_edges_m,
+                              extra=s.extra)
+    with writer as w:
+        if got is None:
+            sched.due(0.0)
+            w.append_timeseries(**model.row(initial=True))
+            w.write_snapshot(model.time, **model.snapshot())
+        loop_t0 = t_last = time.perf_counter()
+        s_last = model.steps
+        while model.time < end - 1e-9 * model.dt:
+            model.advance(sched.next_time())
+            model.check_health()
+            row_due, snap_due = sched.due(model.time)
+            if row_due or model.time >= end - 1e-9 * model.dt:
+                w.append_timeseries(**model.row())
+            if snap_due:
+                w.write_snapshot(model.time, **model.snapshot())
+            w.set_steps(model.steps)
+            if checkpoints is not None:
+                checkpoints.maybe_save(w, model.save_state, lambda: {"schedule": sched.state()}, model.time)
+            now = time.perf_counter()
+            if progress is not None and now - t_last > 0.5:
+                progress(model.time, end, model.steps, (model.steps - s_last) / (now - t_last), "run")
+                t_last, s_last = now, model.steps
+        loop_wall = time.perf_counter() - loop_t0
+        if progress is not None:
+            progress(model.time, end, model.steps, 0.0, "run")
+        path = w.close(completed=True, steps=model.steps, attrs=model.final_attrs(loop_wall))
+    log(model.summary())
+    return Path(path)
