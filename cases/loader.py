@@ -16,6 +16,7 @@ from __future__ import annotations
 import copy
 import dataclasses
 import difflib
+import json
 import math
 import re
 import tomllib
@@ -281,6 +282,47 @@ def load_case(spec: str, overrides: Iterable[str] = ()) -> Case:
             origin = f"{path} (override --set {hit[-1]})" if hit else f"{path} [variant {variant}]"
             raise CaseError(origin, e.key, e.value, e.rule) from None
         raise
+
+
+def case_from_json(text: str | bytes, file, overrides: Iterable[str] = ()) -> Case:
+    """Rebuild and validate a Case from its canonical JSON (:meth:`Case.to_json`),
+    as a result file stores it (``/provenance`` attr ``case_json``).
+
+    The JSON goes through the same validation as a TOML file (:func:`build_case`),
+    so a damaged or hand-edited provenance is refused; every error is a
+    :class:`CaseError` naming ``file`` (the result file). Keys the canonical form
+    writes as ``null`` (optional keys left unset) are treated as absent, and the
+    ``variant`` entry becomes the Case's variant, so ``case_from_json(c.to_json(),
+    f).content_hash == c.content_hash``. ``source`` is set to ``file``;
+    ``overrides`` (not part of the canonical JSON) may be passed back in.
+    """
+    if isinstance(text, bytes):
+        text = text.decode()
+    try:
+        raw = json.loads(text)
+    except (TypeError, ValueError) as e:
+        raise CaseError(file, None, _NOVALUE, f"the stored case is not valid JSON ({e})") from None
+    if not isinstance(raw, dict):
+        raise CaseError(file, None, raw, "the stored case must be a JSON object")
+    raw = dict(raw)
+    variant = raw.pop("variant", None)
+    if variant is not None and not isinstance(variant, str):
+        raise CaseError(file, "variant", variant, "expected a string or null")
+
+    def drop_unset(table, classes):
+        # only keys whose schema default is None may be written as null
+        if not isinstance(table, dict):
+            return table
+        optional = {f.name for f in dataclasses.fields(classes) if f.default is None}
+        return {k: v for k, v in table.items() if not (v is None and k in optional)}
+
+    for b, cls in BLOCKS.items():
+        if b in raw:
+            raw[b] = drop_unset(raw[b], cls)
+    if isinstance(raw.get("numerics"), dict):
+        raw["numerics"] = {k: (drop_unset(v, NUMERICS_BLOCKS[k]) if k in NUMERICS_BLOCKS else v)
+                           for k, v in raw["numerics"].items()}
+    return build_case(raw, file, variant or None, tuple(overrides))
 
 
 def list_variants(spec: str) -> list[str]:

@@ -38,6 +38,10 @@ from typing import Any
 import h5py
 import numpy as np
 
+from .loader import CaseError, case_from_json
+from .schema import Case
+from .walls import REPORTED, wall
+
 SCHEMA_VERSION = "1.0"
 SUPPORTED_VERSIONS = ("1.0",)
 
@@ -45,14 +49,11 @@ G_PROVENANCE = "provenance"
 G_TIMESERIES = "timeseries"
 G_SNAPSHOTS = "snapshots"
 
-WALLS = ("base", "lateral_left", "lateral_right", "retaining")
-# wall → (outward normal: from the grains into the wall, tangent for the tangential component)
-WALL_FRAME = {
-    "base": ((0.0, 0.0, -1.0), (1.0, 0.0, 0.0)),          # tangential > 0: drag down the chute
-    "lateral_left": ((0.0, -1.0, 0.0), (1.0, 0.0, 0.0)),  # wall at y = −W/2
-    "lateral_right": ((0.0, 1.0, 0.0), (1.0, 0.0, 0.0)),  # wall at y = +W/2
-    "retaining": ((1.0, 0.0, 0.0), (0.0, 0.0, 1.0)),      # tangential > 0: drag up the wall
-}
+# the walls whose forces a result file carries, in column order, and their frame:
+# wall → (outward normal: from the grains into the wall, tangent for the tangential
+# component), both from the one wall registry :mod:`cases.walls`
+WALLS: tuple[str, ...] = REPORTED
+WALL_FRAME: dict[str, tuple[tuple, tuple]] = {w: (wall(w).normal_out, wall(w).tangent) for w in WALLS}
 
 # column → (unit, doc, trailing shape or None for scalar, required)
 TIMESERIES: dict[str, tuple[str, str, Any, bool]] = {
@@ -338,11 +339,17 @@ class Snapshot:
 
 @dataclass(frozen=True)
 class Result:
-    """A result file in memory: attributes, case, time series and snapshots."""
+    """A result file in memory: attributes, case, time series and snapshots.
+
+    ``case`` is the validated :class:`cases.schema.Case` rebuilt from the stored
+    canonical JSON (through the loader's validation, so angles are in radians
+    through ``case.geometry.inclination_rad`` etc.); its ``source`` is the result
+    file and its ``overrides`` those the run was given.
+    """
 
     path: Path
     attrs: dict
-    case: dict
+    case: Case
     numerics: dict
     extra: dict
     timeseries: dict
@@ -384,7 +391,10 @@ def read_result(path, allow_incomplete: bool = False) -> Result:
         if not bool(a.get("completed", False)) and not allow_incomplete:
             raise IncompleteResultError(f"{path}: the run did not complete ({a.get('failure') or 'no close'}); "
                                         "pass allow_incomplete=True to read what it wrote")
+        if G_PROVENANCE not in f or "case_json" not in f[G_PROVENANCE].attrs:
+            raise ResultFormatError(f"{path}: no /{G_PROVENANCE} case_json (not a granbench result file)")
         prov = f[G_PROVENANCE].attrs
+        case = _read_case(path, prov)
         ts_g = f[G_TIMESERIES]
         ts = {k: ts_g[k][()] for k in ts_g}
         units = {k: ts_g[k].attrs["unit"] for k in ts_g}
@@ -393,38 +403,21 @@ def read_result(path, allow_incomplete: bool = False) -> Result:
         for k in sorted(f[G_SNAPSHOTS]):
             g = f[G_SNAPSHOTS][k]
             snaps.append(Snapshot(float(g.attrs["time_s"]), {n: g[n][()] for n in g}))
-        return Result(path=path, attrs=a, case=json.loads(prov["case_json"]),
+        return Result(path=path, attrs=a, case=case,
                       numerics=json.loads(prov["numerics_json"]), extra=json.loads(prov["extra_json"]),
                       timeseries=ts, snapshots=tuple(snaps), wall_pressure_edges_m=edges, units=units)
 
 
-class OutputSchedule:
-    """When to write: time-series rows every ``timeseries_interval_s`` and
-    snapshots every ``snapshot_interval_s`` after release, both at t = 0 too.
-
-    ``due(t)`` is asked after each step with the current time t (s); it returns
-    (row_due, snapshot_due) and advances past every output time ≤ t + tol
-    (tol = 1e-9·interval, so that t = k·interval computed by repeated addition
-    still counts). A solver with a step not dividing the interval writes at the
-    first step at or after each output time and records the actual time.
-    """
-
-    def __init__(self, timeseries_interval_s: float, snapshot_interval_s: float, end_time_s: float):
-        self.dt_ts, self.dt_snap, self.end = float(timeseries_interval_s), float(snapshot_interval_s), float(end_time_s)
-        self.k_ts = 0    # index of the next row time (row k at k·dt_ts)
-        self.k_snap = 0
-
-    def due(self, t: float) -> tuple[bool, bool]:
-        row = t >= self.k_ts * self.dt_ts - 1e-9 * self.dt_ts
-        snap = t >= self.k_snap * self.dt_snap - 1e-9 * self.dt_snap
-        while self.k_ts * self.dt_ts - 1e-9 * self.dt_ts <= t:
-            self.k_ts += 1
-        while self.k_snap * self.dt_snap - 1e-9 * self.dt_snap <= t:
-            self.k_snap += 1
-        return row, snap
-
-    def state(self) -> dict:
-        return {"k_ts": self.k_ts, "k_snap": self.k_snap}
-
-    def restore(self, state: dict):
-        self.k_ts, self.k_snap = int(state["k_ts"]), int(state["k_snap"])
+def _read_case(path: Path, prov) -> Case:
+    """The validated Case of a result file's provenance; ResultFormatError naming the file."""
+    def text(v):
+        return v.decode() if isinstance(v, bytes) else v
+    try:
+        ov = json.loads(text(prov.get("overrides_json", "[]")))
+        overrides = tuple(ov) if isinstance(ov, list) and all(isinstance(o, str) for o in ov) else ()
+    except (TypeError, ValueError):
+        overrides = ()
+    try:
+        return case_from_json(text(prov["case_json"]), path, overrides)
+    except CaseError as e:
+        raise ResultFormatError(f"{e} (the case stored in /{G_PROVENANCE} case_json does not validate)") from None

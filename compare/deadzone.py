@@ -38,6 +38,8 @@ import numpy as np
 import pandas as pd
 from scipy import ndimage
 
+from cases.schema import Case
+
 DEFAULT_THRESHOLD_M_S = 0.05
 DEFAULT_WINDOW_S = 0.10
 DEFAULT_FILL_FRACTION = 0.3
@@ -52,12 +54,13 @@ class DeadZoneSettings:
     height_m: float | None = None
     fill_fraction: float = DEFAULT_FILL_FRACTION
 
-    def resolved(self, case: dict) -> "DeadZoneSettings":
-        g, m = case["geometry"], case["material"]
-        cell = self.cell_m or max(1.5 * m["d50_m"], 0.01)
-        wall_h = g.get("wall_height_m") or g["sample_height_m"]
-        travel = g["wall_x_m"] - g["gate_x_m"]
-        length = self.length_m or min(g["wall_x_m"], max(travel, cell), 4 * wall_h)
+    def resolved(self, case: Case) -> "DeadZoneSettings":
+        """These settings with the case-dependent defaults filled in (needs a retaining wall)."""
+        g, m = case.geometry, case.material
+        cell = self.cell_m or max(1.5 * m.d50_m, 0.01)
+        wall_h = g.wall_height_m or g.sample_height_m
+        travel = g.wall_x_m - g.gate_x_m
+        length = self.length_m or min(g.wall_x_m, max(travel, cell), 4 * wall_h)
         height = self.height_m or 1.5 * wall_h
         return DeadZoneSettings(self.threshold_m_s, self.window_s, cell, length, height, self.fill_fraction)
 
@@ -78,14 +81,14 @@ class DeadZone:
     z_edges: np.ndarray
 
 
-def _cells(case: dict, st: DeadZoneSettings):
-    x_wall = case["geometry"]["wall_x_m"]
+def _cells(case: Case, st: DeadZoneSettings):
+    x_wall = case.geometry.wall_x_m
     nx = max(1, int(round(st.length_m / st.cell_m)))
     nz = max(1, int(round(st.height_m / st.cell_m)))
     return np.linspace(x_wall - nx * st.cell_m, x_wall, nx + 1), np.linspace(0.0, nz * st.cell_m, nz + 1)
 
 
-def dead_zone_at(snapshots, t: float, case: dict, width_m: float, settings: DeadZoneSettings) -> DeadZone:
+def dead_zone_at(snapshots, t: float, case: Case, width_m: float, settings: DeadZoneSettings) -> DeadZone:
     """Dead zone at time t from the snapshots within the averaging window."""
     st = settings.resolved(case) if settings.cell_m is None or settings.length_m is None else settings
     xe, ze = _cells(case, st)
@@ -103,7 +106,7 @@ def dead_zone_at(snapshots, t: float, case: dict, width_m: float, settings: Dead
         np.add.at(m_acc, (iz[ok], ix[ok]), m)
         np.add.at(p_acc, (iz[ok], ix[ok]), m * sp)
     nsnap = max(1, len(used))
-    rho = case["material"]["grain_density_kg_m3"] * (1 - case["material"]["porosity"])
+    rho = case.material.bulk_density_kg_m3
     full = rho * width_m * st.cell_m ** 2
     occupied = m_acc / nsnap >= st.fill_fraction * full
     with np.errstate(invalid="ignore", divide="ignore"):

@@ -65,7 +65,7 @@ class DesignEstimate:
     h_m: float
     v_m_s: float
     rho_kg_m3: float
-    theta_deg: float
+    theta_rad: float
     k: float
     alpha: float
     alpha_band: tuple
@@ -82,10 +82,11 @@ class DesignEstimate:
                 "combined_band_hi_kN_m": self.band_kN_m[1]}
 
 
-def estimate(h: float, v: float, rho: float, theta_deg: float, k: float = K_DEFAULT,
+def estimate(h: float, v: float, rho: float, theta_rad: float, k: float = K_DEFAULT,
              alpha: float = ALPHA_DEFAULT, alpha_band: tuple = ALPHA_BAND) -> DesignEstimate:
-    th = math.radians(theta_deg)
-    fs = hydrostatic(h, rho, th, k) / 1e3
+    """The formulas' values (kN/m) for flow depth h (m), speed v (m/s), bulk density
+    rho (kg/m³) and chute inclination ``theta_rad`` (rad: ``case.geometry.inclination_rad``)."""
+    fs = hydrostatic(h, rho, theta_rad, k) / 1e3
     fd = hydrodynamic(v, h, rho, alpha) / 1e3
-    band = tuple(combined(h, v, rho, th, k, a) / 1e3 for a in alpha_band)
-    return DesignEstimate(h, v, rho, theta_deg, k, alpha, tuple(alpha_band), fs, fd, fs + fd, band)
+    band = tuple(combined(h, v, rho, theta_rad, k, a) / 1e3 for a in alpha_band)
+    return DesignEstimate(h, v, rho, theta_rad, k, alpha, tuple(alpha_band), fs, fd, fs + fd, band)

@@ -31,6 +31,7 @@ import numpy as np
 import pandas as pd
 
 from cases.derived import G
+from cases.schema import Case
 
 SURFACE_QUANTILE = 0.95
 FRONT_MASS_FRACTION = 0.99
@@ -68,17 +69,16 @@ class Grid:
         return np.diff(self.edges)
 
 
-def case_grid(case: dict, dx: float | None = None) -> Grid:
+def case_grid(case: Case, dx: float | None = None) -> Grid:
     """A grid over the chute base [0, chute_length] of step dx (default 2·d50, ≥ 10 mm:
     wide enough that a bin always holds a grain when DEM grains touch)."""
-    g, m = case["geometry"], case["material"]
-    dx = dx or max(2 * m["d50_m"], 0.01)
-    return Grid.regular(0.0, g["chute_length_m"], dx)
+    dx = dx or max(2 * case.material.d50_m, 0.01)
+    return Grid.regular(0.0, case.geometry.chute_length_m, dx)
 
 
-def bulk_density(case: dict) -> float:
-    m = case["material"]
-    return m["grain_density_kg_m3"] * (1.0 - m["porosity"])
+def bulk_density(case: Case) -> float:
+    """Bulk density ρs(1 − n) of the case's sample, kg/m³."""
+    return case.material.bulk_density_kg_m3
 
 
 def bin_snapshot(snap, grid: Grid, rho_bulk: float, width_m: float, q: float = SURFACE_QUANTILE,
@@ -118,7 +118,7 @@ def profiles(result, grid: Grid | None = None, q: float = SURFACE_QUANTILE,
     less than ``min_depth_m`` (default d50/4) of mass-equivalent depth count as empty."""
     grid = grid or case_grid(result.case)
     rho = bulk_density(result.case)
-    md = result.case["material"]["d50_m"] / 4 if min_depth_m is None else min_depth_m
+    md = result.case.material.d50_m / 4 if min_depth_m is None else min_depth_m
     frames = []
     for s in result.snapshots:
         df = bin_snapshot(s, grid, rho, result.channel_width_m, q, md)
@@ -176,9 +176,9 @@ def impact_state(result, t_contact: float, window_m: float | None = None, grid: 
     depth below ``min_depth_m`` (default d50/2) count as empty.
     """
     case = result.case
-    g = case["geometry"]
-    x_wall = g["wall_x_m"]
-    L = window_m or g["gate_x_m"]
+    g = case.geometry
+    x_wall = g.wall_x_m
+    L = window_m or g.gate_x_m
     snaps = result.snapshots
     if not snaps:
         nan = math.nan
@@ -189,7 +189,7 @@ def impact_state(result, t_contact: float, window_m: float | None = None, grid: 
     s = snaps[k]
     grid = grid or case_grid(case)
     df = bin_snapshot(s, grid, bulk_density(case), result.channel_width_m)
-    min_depth = case["material"]["d50_m"] / 2 if min_depth_m is None else min_depth_m
+    min_depth = case.material.d50_m / 2 if min_depth_m is None else min_depth_m
     win = (df.x_m >= x_wall - L) & (df.x_m <= x_wall) & (df.depth_mass_m >= min_depth)
     h = float(df.surface_m[win].mean()) if win.any() else math.nan
     hmax = float(df.surface_m[win].max()) if win.any() else math.nan
@@ -199,8 +199,7 @@ def impact_state(result, t_contact: float, window_m: float | None = None, grid: 
     v = float(np.sum(msel * s["velocity_m_s"][sel, 0]) / msel.sum()) if msel.sum() > 0 else math.nan
     fh = front_history(result)
     vf = float(fh.front_v_m_s.iloc[k]) if len(fh) > 1 else math.nan
-    theta = math.radians(g["inclination_deg"])
-    return ImpactState(float(times[k]), h, hmax, v, froude(v, h, theta), vf, (x_wall - L, x_wall))
+    return ImpactState(float(times[k]), h, hmax, v, froude(v, h, g.inclination_rad), vf, (x_wall - L, x_wall))
 
 
 def runout(result, fraction: float = FRONT_MASS_FRACTION) -> float:

@@ -19,7 +19,9 @@ from pathlib import Path
 import numpy as np
 import pandas as pd
 
+from cases.derived import G
 from cases.results import IncompleteResultError, ResultFormatError, read_result
+from cases import walls as W
 
 from . import deadzone as DZ
 from . import formulas, kinematics, references, signals
@@ -76,12 +78,12 @@ def analyse_run(result, settings: Settings = Settings(), with_deadzone: bool = T
     fa = signals.analyse_force(t, f, settings.filter, settings.arrival_fraction, settings.plateau_rel_tol,
                                settings.plateau_abs_tol, settings.min_plateau_s)
     case = result.case
-    has_wall = bool(case["geometry"].get("retaining_wall"))
+    has_wall = bool(case.geometry.retaining_wall)
     imp = kinematics.impact_state(result, fa.arrival) if has_wall else None
     rho = kinematics.bulk_density(case)
     design = None
     if imp is not None and math.isfinite(imp.depth_m) and math.isfinite(imp.speed_m_s):
-        design = formulas.estimate(imp.depth_m, imp.speed_m_s, rho, case["geometry"]["inclination_deg"],
+        design = formulas.estimate(imp.depth_m, imp.speed_m_s, rho, case.geometry.inclination_rad,
                                    settings.k, settings.alpha, settings.alpha_band)
     if with_deadzone and has_wall and result.snapshots:
         dz, dzs, zones = DZ.dead_zone_history(result, settings.deadzone)
@@ -93,7 +95,7 @@ def analyse_run(result, settings: Settings = Settings(), with_deadzone: bool = T
     steps = int(a.get("steps", 0))
     npts = len(result.snapshots[0]["mass_kg"]) if result.snapshots else 0
     meas = references.for_case(case)
-    m = {"case": a.get("case_label", case.get("name")), "solver": result.solver,
+    m = {"case": a.get("case_label", case.label), "solver": result.solver,
          "overrides": ", ".join(_json_list(a.get("target_overrides_json", "[]"))),
          "solver_version": a.get("solver_version", ""), "case_hash": a.get("case_hash", ""),
          "path": str(result.path), "completed": bool(a.get("completed")),
@@ -115,8 +117,8 @@ def analyse_run(result, settings: Settings = Settings(), with_deadzone: bool = T
     m["peak_over_combined"] = m["peak_kN_m"] / design.combined_kN_m if design and design.combined_kN_m > 0 \
         else math.nan
     if has_wall and math.isfinite(m.get("deadzone_height_m", math.nan)) and m["deadzone_height_m"] > 0:
-        th = math.radians(case["geometry"]["inclination_deg"])
-        m["static_formula_kN_m"] = formulas.hydrostatic(m["deadzone_height_m"], rho, th, settings.k) / 1e3
+        m["static_formula_kN_m"] = formulas.hydrostatic(m["deadzone_height_m"], rho, case.geometry.inclination_rad,
+                                                        settings.k) / 1e3
     return RunAnalysis(result, fa, imp, design, dz, dzs, zones, m)
 
 
@@ -134,16 +136,15 @@ def force_balance(result, t0: float, t1: float) -> dict:
     if not sel.any():
         return out
     M = float(result.snapshots[-1]["mass_kg"].sum())
-    th = math.radians(result.case["geometry"]["inclination_deg"])
-    from cases.derived import G
-    tot = sum(ts[f"force_{w}_N"][sel].mean(axis=0) for w in ("base", "lateral_left", "lateral_right", "retaining")
-              if f"force_{w}_N" in ts)
+    th = result.case.geometry.inclination_rad
+    tot = sum(ts[f"force_{w}_N"][sel].mean(axis=0) for w in W.REPORTED if f"force_{w}_N" in ts)
     if M > 0 and math.sin(th) > 0:
         out["balance_x"] = float(tot[0] / (M * G * math.sin(th)))
     if M > 0:
         out["balance_z"] = float(tot[2] / (-M * G * math.cos(th)))
     fb = ts.get("force_base_N")
-    mu = result.case["material"]["friction_base"]
+    base = W.wall("base")   # its friction coefficient per solver, from the one wall registry
+    mu = base.friction_of(result.case.material, result.solver if result.solver in base.friction else "dem")
     if fb is not None and mu > 0:
         fbn = float(ts["force_base_normal_N"][sel].mean())
         if fbn > 0:

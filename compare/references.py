@@ -13,6 +13,8 @@ from dataclasses import dataclass
 from functools import lru_cache
 from pathlib import Path
 
+from cases.schema import Case
+
 DATA = Path(__file__).resolve().parent / "data"
 MEASUREMENTS_FILE = DATA / "chute_measurements.json"
 
@@ -48,6 +50,6 @@ def measurement(case_name: str, variant: str | None = None) -> Measurement | Non
                        uncertainty=rec["uncertainty"], applies_to=rec["applies_to"], applies=not variant)
 
 
-def for_case(case: dict) -> Measurement | None:
-    """Measurement for a canonical case dict (as stored in a result file)."""
-    return measurement(case["name"], case.get("variant"))
+def for_case(case: Case) -> Measurement | None:
+    """Measurement for a case (``Result.case``: the validated Case of a result file)."""
+    return measurement(case.name, case.variant)

@@ -31,6 +31,7 @@ import numpy as np  # noqa: E402
 import pandas as pd  # noqa: E402
 
 from cases import derived  # noqa: E402
+from cases.schema import Case  # noqa: E402
 
 from . import kinematics, metrics, references  # noqa: E402
 from . import formulas as FM  # noqa: E402
@@ -65,7 +66,8 @@ class CaseReport:
         return [e for e in self.entries.values() if e.analysis is not None]
 
     @property
-    def case(self) -> dict | None:
+    def case(self) -> Case | None:
+        """The validated Case of the first available result (None if there is none)."""
         a = self.available
         return a[0].analysis.result.case if a else None
 
@@ -94,7 +96,7 @@ def _png(fig) -> bytes:
 
 def fig_force(cr: CaseReport) -> bytes | None:
     """Wall-force figure; None for a case without a retaining wall (nothing measures a force)."""
-    if cr.case and not cr.case["geometry"].get("retaining_wall"):
+    if cr.case and not cr.case.geometry.retaining_wall:
         return None
     fig, axes = plt.subplots(1, 2, figsize=(12, 4.4), gridspec_kw={"width_ratios": [3, 2]})
     ax, ax2 = axes
@@ -177,7 +179,7 @@ def fig_pressure(cr: CaseReport) -> bytes | None:
         plt.close(fig)
         return None
     case = cr.case
-    th = math.radians(case["geometry"]["inclination_deg"])
+    th = case.geometry.inclination_rad
     rho = kinematics.bulk_density(case)
     for e in cr.available:
         h = e.analysis.metrics.get("deadzone_height_m", math.nan)
@@ -233,7 +235,7 @@ def fig_snapshots(cr: CaseReport) -> bytes | None:
     if not times:
         return None
     case = cr.case
-    g = case["geometry"]
+    g = case.geometry
     vmax = 0.0
     for e in cr.available:
         for t in times:
@@ -241,8 +243,8 @@ def fig_snapshots(cr: CaseReport) -> bytes | None:
             if s is not None:
                 vmax = max(vmax, float(np.percentile(np.linalg.norm(s["velocity_m_s"], axis=1), 99)))
     vmax = vmax or 1.0
-    x1 = g["chute_length_m"]
-    ztop = max(g["sample_height_m"] * 1.5, (g.get("wall_height_m") or 0) * 1.2)
+    x1 = g.chute_length_m
+    ztop = max(g.sample_height_m * 1.5, (g.wall_height_m or 0) * 1.2)
     fig, axes = plt.subplots(len(times), len(solvers), figsize=(6.0 * len(solvers), 1.5 + 1.35 * len(times)),
                              squeeze=False, sharex=True, sharey=True)
     sc = None
@@ -250,8 +252,8 @@ def fig_snapshots(cr: CaseReport) -> bytes | None:
         e = cr.entries[sv]
         for i, t in enumerate(times):
             ax = axes[i, j]
-            if g.get("retaining_wall"):
-                ax.plot([g["wall_x_m"]] * 2, [0, g["wall_height_m"]], color="k", lw=3)
+            if g.retaining_wall:
+                ax.plot([g.wall_x_m] * 2, [0, g.wall_height_m], color="k", lw=3)
             ax.axhline(0, color="0.3", lw=1)
             if e.analysis is None:
                 ax.text(0.5, 0.5, f"{NAMES[sv]}: {e.status}", transform=ax.transAxes, ha="center", va="center",
@@ -290,7 +292,7 @@ def fig_profiles(cr: CaseReport) -> bytes | None:
     if not solvers:
         return None
     case = cr.case
-    g = case["geometry"]
+    g = case.geometry
     grid = kinematics.case_grid(case)
     fig, axes = plt.subplots(len(solvers), 1, figsize=(10, 2.6 * len(solvers) + 0.6), sharex=True, squeeze=False)
     tmax = max(e.analysis.result.snapshots[-1].time_s for e in solvers) or 1.0
@@ -303,8 +305,8 @@ def fig_profiles(cr: CaseReport) -> bytes | None:
         for t in times[::step] + ([times[-1]] if (len(times) - 1) % step else []):
             d = prof[prof.time_s == t]
             ax.plot(d.x_m, d.surface_m, color=cmap(0.85 * t / tmax), lw=1.4, label=f"{t:.2f} s")
-        if g.get("retaining_wall"):
-            ax.plot([g["wall_x_m"]] * 2, [0, g["wall_height_m"]], color="k", lw=3)
+        if g.retaining_wall:
+            ax.plot([g.wall_x_m] * 2, [0, g.wall_height_m], color="k", lw=3)
         ax.set_ylabel("free surface h (m)")
         ax.set_title(f"{NAMES[e.solver]}: free-surface profile h(x, t) (width-averaged, "
                      f"{kinematics.SURFACE_QUANTILE:g}-quantile of z / {kinematics.SURFACE_QUANTILE:g}, "
@@ -487,29 +489,30 @@ def provenance_frame(cr: CaseReport) -> pd.DataFrame:
     return pd.DataFrame(rows)
 
 
-def case_frame(case: dict) -> pd.DataFrame:
-    g, m, c, k = case["geometry"], case["material"], case["contact"], case["continuum"]
-    rho = m["grain_density_kg_m3"] * (1 - m["porosity"])
-    th = math.radians(g["inclination_deg"])
-    vol = g["gate_x_m"] * g["chute_width_m"] * g["sample_height_m"]
+def case_frame(case: Case) -> pd.DataFrame:
+    """The case summary table (angles shown in degrees, as the case file gives them;
+    every computation uses the Case's radians)."""
+    g, m, c, k = case.geometry, case.material, case.contact, case.continuum
+    rho = m.bulk_density_kg_m3
+    th = g.inclination_rad
     rows = [
-        ("inclination θ", g["inclination_deg"], "°"), ("sample (length × width × height)",
-         f"{g['gate_x_m']:g} × {g['chute_width_m']:g} × {g['sample_height_m']:g}", "m"),
-        ("gate-to-wall travel", (g["wall_x_m"] - g["gate_x_m"]) if g.get("wall_x_m") else None, "m"),
-        ("retaining wall height", g.get("wall_height_m"), "m"), ("chute length", g["chute_length_m"], "m"),
-        ("grain density ρs", m["grain_density_kg_m3"], "kg/m³"), ("porosity n", m["porosity"], "1"),
-        ("bulk density ρs(1−n)", rho, "kg/m³"), ("sample mass", rho * vol, "kg"),
-        ("d50 (d_min – d_max)", f"{m['d50_m'] * 1e3:g} ({m['d_min_m'] * 1e3:g} – {m['d_max_m'] * 1e3:g})", "mm"),
-        ("friction base / lateral / wall", f"{m['friction_base']:g} / {m['friction_lateral']:g} / "
-         f"{m['friction_wall']:g}", "1"),
-        ("DEM kn, ks, damping ratio, φ", f"{c['kn_N_m']:g} N/m, {c['ks_N_m']:g} N/m, {c['damping_ratio']:g}, "
-         f"{c['friction_angle_deg']:g}°", ""),
-        ("MPM E, ν, φ, ψ, c", f"{k['youngs_modulus_Pa']:g} Pa, {k['poisson_ratio']:g}, {k['friction_angle_deg']:g}°, "
-         f"{k['dilatancy_angle_deg']:g}°, {k['cohesion_Pa']:g} Pa", ""),
-        ("sliding acceleration g(sinθ − μb cosθ)", derived.sliding_acceleration(th, m["friction_base"]), "m/s²"),
-        ("K0 = 1 − sin φ; Rankine Ka", f"{derived.k0_jaky(math.radians(k['friction_angle_deg'])):.3g}; "
-         f"{derived.rankine_ka(math.radians(k['friction_angle_deg'])):.3g}", "1"),
-        ("simulated time", case["run"]["end_time_s"], "s"),
+        ("inclination θ", g.inclination_deg, "°"), ("sample (length × width × height)",
+         f"{g.gate_x_m:g} × {g.chute_width_m:g} × {g.sample_height_m:g}", "m"),
+        ("gate-to-wall travel", g.travel_m, "m"),
+        ("retaining wall height", g.wall_height_m, "m"), ("chute length", g.chute_length_m, "m"),
+        ("grain density ρs", m.grain_density_kg_m3, "kg/m³"), ("porosity n", m.porosity, "1"),
+        ("bulk density ρs(1−n)", rho, "kg/m³"), ("sample mass", rho * g.sample_volume_m3, "kg"),
+        ("d50 (d_min – d_max)", f"{m.d50_m * 1e3:g} ({m.d_min_m * 1e3:g} – {m.d_max_m * 1e3:g})", "mm"),
+        ("friction base / lateral / wall", f"{m.friction_base:g} / {m.friction_lateral:g} / "
+         f"{m.friction_wall:g}", "1"),
+        ("DEM kn, ks, damping ratio, φ", f"{c.kn_N_m:g} N/m, {c.ks_N_m:g} N/m, {c.damping_ratio:g}, "
+         f"{c.friction_angle_deg:g}°", ""),
+        ("MPM E, ν, φ, ψ, c", f"{k.youngs_modulus_Pa:g} Pa, {k.poisson_ratio:g}, {k.friction_angle_deg:g}°, "
+         f"{k.dilatancy_angle_deg:g}°, {k.cohesion_Pa:g} Pa", ""),
+        ("sliding acceleration g(sinθ − μb cosθ)", derived.sliding_acceleration(th, m.friction_base), "m/s²"),
+        ("K0 = 1 − sin φ; Rankine Ka", f"{derived.k0_jaky(k.friction_angle_rad):.3g}; "
+         f"{derived.rankine_ka(k.friction_angle_rad):.3g}", "1"),
+        ("simulated time", case.run.end_time_s, "s"),
     ]
     return pd.DataFrame([{"quantity": a, "value": _fmt(b), "unit": u} for a, b, u in rows])
 
@@ -568,9 +571,9 @@ def _notes(cr: CaseReport) -> list[str]:
     if meas is not None:
         notes.append(f"Experiment: {meas.quantity} = {meas.peak_kN_m:g} kN/m; source: {meas.source}; "
                      f"originally {meas.original}; uncertainty {meas.uncertainty}."
-                     + ("" if meas.applies else f" This is a reduced variant ({case.get('variant')}): the measured "
+                     + ("" if meas.applies else f" This is a reduced variant ({case.variant}): the measured "
                         "value belongs to the full-size test and is drawn for orientation only, not as a target."))
-    rec = case.get("reference", {}).get("reconstructed") or []
+    rec = case.reference.reconstructed
     if rec:
         notes.append("Reconstructed (not given by the source): " + "; ".join(rec) + ".")
     for e in cr.available:
@@ -578,10 +581,10 @@ def _notes(cr: CaseReport) -> list[str]:
             notes.append(f"{NAMES[e.solver]} result is SYNTHETIC (compare/synthetic.py), not a solver run.")
     notes.append("Forces are per unit channel width, each model's force divided by its own width "
                  + ", ".join(f"{NAMES[e.solver]} {e.analysis.result.channel_width_m:g} m" for e in cr.available) + ".")
-    g = case["geometry"]
-    if g.get("retaining_wall"):
+    g = case.geometry
+    if g.retaining_wall:
         notes.append(f"Impact state for the design formulas: the last snapshot at or before first contact, over "
-                     f"the approach window x ∈ [{g['wall_x_m'] - g['gate_x_m']:.3g}, {g['wall_x_m']:.3g}] m "
+                     f"the approach window x ∈ [{g.wall_x_m - g.gate_x_m:.3g}, {g.wall_x_m:.3g}] m "
                      "(one sample length upstream of the wall): h = mean free-surface height of the occupied bins, "
                      "v = mass-weighted mean v_x; ρ = the case's bulk density.")
     notes.append("Design formulas: " + "; ".join(FM.SOURCES.values()) + " — literature pointers, not checked "
@@ -644,7 +647,7 @@ def build_case_report(cr: CaseReport, out_dir: Path) -> Path:
                 tidy.append({"case": cr.label, "solver": e.solver, "metric": k, "value": v,
                              "unit": metrics.UNITS.get(k, "")})
         pd.DataFrame(tidy).to_csv(folder / "metrics.csv", index=False)
-    desc = cr.case.get("description", "") if cr.case else ""
+    desc = cr.case.description if cr.case else ""
     # ---- HTML
     h = [f"<!DOCTYPE html><html><head><meta charset='utf-8'><title>{html.escape(title)}</title>"
          f"<style>{CSS}</style></head><body>", f"<h1>{html.escape(title)}</h1>", f"<p>{html.escape(desc)}</p>"]

@@ -17,7 +17,8 @@ import math
 import numpy as np
 
 from cases import load_case
-from cases.results import WALLS, ResultWriter
+from cases.results import ResultWriter
+from cases.walls import REPORTED
 
 
 def pulse(t, t_arrival: float, peak_part: float, static: float, tau: float = 0.04, tau_s: float = 0.03):
@@ -94,7 +95,7 @@ def write_synthetic(path, solver: str = "dem", spec: str = "chute_40:small", *, 
         pos, v, moving = state(t)
         row = {"time_s": t, "kinetic_energy_J": float(0.5 * np.sum(mass * np.sum(v * v, axis=1))),
                "front_x_m": float(pos[:, 0].max()), "mass_lost_kg": 0.0}
-        for wall in WALLS:
+        for wall in REPORTED:
             row[f"force_{wall}_N"] = np.zeros(3)
         row["force_retaining_N"] = np.array([f * 1e3 * width, 0.0, 0.1 * f * 1e3 * width])
         row["force_base_N"] = np.array([0.3, 0.0, -1.0]) * mass.sum() * 9.81 * math.cos(g.inclination_rad)

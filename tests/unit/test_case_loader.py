@@ -7,7 +7,7 @@ import re
 import pytest
 
 from cases import CaseError, library_names, load_case
-from cases.loader import LIBRARY
+from cases.loader import LIBRARY, case_from_json
 
 
 def _replace(text, old, new):
@@ -82,6 +82,39 @@ def test_hash_is_canonical_and_changes_with_physics():
     # numerics of one solver do not stale the other's target
     assert a.solver_hash("dem") == load_case("chute_40", ["numerics.mpm.cell_size_m=0.004"]).solver_hash("dem")
     assert a.solver_hash("mpm") != load_case("chute_40", ["numerics.mpm.cell_size_m=0.004"]).solver_hash("mpm")
+
+
+def test_case_json_round_trip_for_every_library_case():
+    """A result file stores Case.to_json(); case_from_json rebuilds an equal, validated Case."""
+    for n in library_names():
+        for v in [None, *load_case.__globals__["list_variants"](n)]:
+            c = load_case(n if v is None else f"{n}:{v}", ["run.seed=3"])
+            back = case_from_json(c.to_json(), "results/x.h5", c.overrides)
+            assert back.content_hash == c.content_hash and back.to_json() == c.to_json()
+            assert back.variant == c.variant and back.overrides == c.overrides
+            assert back.source == "results/x.h5"
+            assert dataclasses.replace(back, source=c.source) == c
+            assert back.geometry.inclination_rad == c.geometry.inclination_rad
+
+
+def test_case_json_goes_through_the_loader_validation():
+    import json
+    d = json.loads(load_case("chute_40:small").to_json())
+    d["geometry"]["inclination_deg"] = 95.0
+    with pytest.raises(CaseError, match=r"^res/run\.h5: key 'geometry.inclination_deg' = 95.0: must be < 90"):
+        case_from_json(json.dumps(d), "res/run.h5")
+    d = json.loads(load_case("chute_40:small").to_json())
+    d["material"]["porosity"] = None           # null only stands for "unset" where the schema allows it
+    with pytest.raises(CaseError, match="res/run.h5: key 'material.porosity' = None: expected a number"):
+        case_from_json(json.dumps(d), "res/run.h5")
+    d = json.loads(load_case("chute_40:small").to_json())
+    d["colour"] = "red"
+    with pytest.raises(CaseError, match="unknown top-level key"):
+        case_from_json(json.dumps(d), "res/run.h5")
+    with pytest.raises(CaseError, match="res/run.h5: the stored case is not valid JSON"):
+        case_from_json("{", "res/run.h5")
+    with pytest.raises(CaseError, match="must be a JSON object"):
+        case_from_json("[1]", "res/run.h5")
 
 
 def test_frozen():

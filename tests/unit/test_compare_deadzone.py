@@ -20,7 +20,7 @@ from cases import load_case
 from cases.results import Snapshot
 from compare import deadzone as DZ
 
-CASE = load_case("chute_40:small").physics_dict()
+CASE = load_case("chute_40:small")   # the typed Case, as Result.case gives it
 RHO = 2650 * (1 - 0.48)
 W = 0.15
 XW = 0.65

@@ -24,7 +24,8 @@ def test_hydrodynamic_by_hand():
 
 
 def test_combined_and_band():
-    e = F.estimate(0.1, 2.0, RHO, 40.0)
+    e = F.estimate(0.1, 2.0, RHO, math.radians(40.0))
+    assert e.theta_rad == math.radians(40.0)
     assert e.hydrostatic_kN_m == pytest.approx(0.051779, rel=1e-4)
     assert e.hydrodynamic_kN_m == pytest.approx(0.5512)
     assert e.combined_kN_m == pytest.approx(0.051779 + 0.5512, rel=1e-5)
@@ -44,6 +45,6 @@ def test_measurements_with_provenance_match_the_cases():
         assert "seeds/002" in m.source and m.applies
         assert "ref. [5]" in m.original
     assert R.measurement("chute_30").peak_kN_m == 0.3 and R.measurement("chute_40").peak_kN_m == 0.8
-    small = R.for_case(load_case("chute_40:small").physics_dict())
+    small = R.for_case(load_case("chute_40:small"))
     assert small.peak_kN_m == 0.8 and not small.applies and "orientation only" in small.label()
     assert R.measurement("bounce") is None

@@ -11,7 +11,6 @@ from cases.results import Snapshot
 from compare import kinematics as K
 
 CASE = load_case("chute_40:small")
-CD = CASE.physics_dict()
 RHO = CASE.material.bulk_density_kg_m3
 W = 0.15
 
@@ -88,7 +87,7 @@ def test_front_position_and_velocity():
         p = s["position_m"].copy()
         p[:, 0] += 2.0 * t   # whole layer moves at 2 m/s
         snaps.append(Snapshot(t, {**s.fields, "position_m": p}))
-    r = types.SimpleNamespace(snapshots=tuple(snaps), case=CD, channel_width_m=W)
+    r = types.SimpleNamespace(snapshots=tuple(snaps), case=CASE, channel_width_m=W)
     fh = K.front_history(r)
     x99 = K.front_position(snaps[0])
     assert 0.6 < x99 <= 0.64
@@ -106,7 +105,7 @@ def test_impact_state_just_before_contact():
     s0 = layer_cloud(jitter=False)
     s1 = Snapshot(0.45, dict(s0.fields))
     s2 = Snapshot(0.50, {**s0.fields, "velocity_m_s": np.zeros_like(s0["velocity_m_s"])})  # after contact
-    r = types.SimpleNamespace(snapshots=(Snapshot(0.0, dict(s0.fields)), s1, s2), case=CD, channel_width_m=W)
+    r = types.SimpleNamespace(snapshots=(Snapshot(0.0, dict(s0.fields)), s1, s2), case=CASE, channel_width_m=W)
     st = K.impact_state(r, t_contact=0.47)
     assert st.time_s == 0.45
     assert st.speed_m_s == pytest.approx(1.5)

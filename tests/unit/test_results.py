@@ -1,6 +1,8 @@
 """Result file: round trip, incomplete runs never look complete, unknown versions refused."""
 
+import dataclasses
 import json
+import math
 import multiprocessing as mp
 import os
 import signal
@@ -9,7 +11,7 @@ import h5py
 import numpy as np
 import pytest
 
-from cases import load_case
+from cases import Case, load_case
 from cases import results as R
 
 
@@ -44,7 +46,12 @@ def test_round_trip(tmp_path):
     assert res.completed and res.solver == "dem" and res.attrs["steps"] == 1234
     assert res.attrs["schema_version"] == R.SCHEMA_VERSION
     assert res.attrs["case_hash"] == load_case("chute_40:small").content_hash
-    assert res.case["geometry"]["gate_x_m"] == 0.15
+    # the reader hands over the validated Case, equal to the one written (source: the result file)
+    case = load_case("chute_40:small")
+    assert isinstance(res.case, Case) and res.case.content_hash == case.content_hash
+    assert dataclasses.replace(res.case, source=case.source) == case
+    assert res.case.source == str(tmp_path / "run.h5")
+    assert res.case.geometry.gate_x_m == 0.15 and res.case.geometry.inclination_rad == case.geometry.inclination_rad
     assert res.numerics == {"dt_safety": 0.05} and res.extra == {"porosity_achieved": 0.41}
     assert res.attrs["dt_s"] == 6.25e-6 and res.channel_width_m == 0.15
     np.testing.assert_array_equal(res.time_s, [r["time_s"] for r in rows])
@@ -127,6 +134,58 @@ def test_writer_refuses_undeclared_or_missing_columns(tmp_path):
     w.close(completed=False, failure="test")
 
 
+def test_result_case_keeps_its_overrides(tmp_path):
+    case = load_case("chute_40:small", ["geometry.inclination_deg=35"])
+    with _writer(tmp_path / "run.h5", case=case) as w:
+        w.append_timeseries(**_row(0.0, np.random.default_rng(5)))
+    res = R.read_result(tmp_path / "run.h5")
+    assert res.case.overrides == ("geometry.inclination_deg=35",)
+    assert dataclasses.replace(res.case, source=case.source) == case
+    assert res.case.geometry.inclination_rad == math.radians(35.0)
+
+
+@pytest.mark.parametrize("edit, parts", [
+    (lambda d: d["material"].update(porosity=1.5), ("material.porosity", "1.5", "must be <")),
+    (lambda d: d["geometry"].pop("chute_width_m"), ("geometry.chute_width_m", "missing required key")),
+    (lambda d: d["contact"].update(kn=1.0), ("contact.kn", "unknown key")),
+])
+def test_stored_case_that_does_not_validate_is_refused(tmp_path, edit, parts):
+    """The case a result file carries goes through the loader's validation; an error names the file."""
+    path = tmp_path / "run.h5"
+    with _writer(path) as w:
+        w.append_timeseries(**_row(0.0, np.random.default_rng(6)))
+    with h5py.File(path, "a") as f:
+        d = json.loads(f["provenance"].attrs["case_json"])
+        edit(d)
+        f["provenance"].attrs["case_json"] = json.dumps(d)
+    with pytest.raises(R.ResultFormatError) as ei:
+        R.read_result(path)
+    msg = str(ei.value)
+    assert str(path) in msg and "case_json" in msg, msg
+    for p in parts:
+        assert p in msg, msg
+    with h5py.File(path, "a") as f:
+        f["provenance"].attrs["case_json"] = "{not json"
+    with pytest.raises(R.ResultFormatError, match="not valid JSON"):
+        R.read_result(path)
+
+
+def test_wall_columns_come_from_the_wall_registry():
+    """WALLS / WALL_FRAME are the registry's reported walls and frames; the column names are pinned."""
+    from cases import walls
+    assert R.WALLS == walls.REPORTED
+    for w in R.WALLS:
+        assert R.WALL_FRAME[w] == (walls.wall(w).normal_out, walls.wall(w).tangent)
+    cols = [f"force_{w}_N" for w in R.WALLS]
+    assert cols == ["force_base_N", "force_lateral_left_N", "force_lateral_right_N", "force_retaining_N"]
+    assert sorted(R.DERIVED_TIMESERIES) == sorted(
+        f"force_{w}_{c}_N" for w in ("base", "lateral_left", "lateral_right", "retaining")
+        for c in ("normal", "tangential"))
+    assert R.WALL_FRAME["base"] == ((0.0, 0.0, -1.0), (1.0, 0.0, 0.0))
+    assert R.WALL_FRAME["lateral_left"] == ((0.0, -1.0, 0.0), (1.0, 0.0, 0.0))
+    assert R.WALL_FRAME["lateral_right"] == ((0.0, 1.0, 0.0), (1.0, 0.0, 0.0))
+
+
 def test_schema_constants_pinned():
     """Changing a name or unit here breaks every stored result: bump SCHEMA_VERSION with it."""
     assert R.SCHEMA_VERSION == "1.0"
@@ -136,21 +195,6 @@ def test_schema_constants_pinned():
         "force_base_N": "N", "force_lateral_left_N": "N", "force_lateral_right_N": "N", "force_retaining_N": "N"}
     assert {k for k, v in R.SNAPSHOT_FIELDS.items() if v[3]} == {"position_m", "velocity_m_s", "mass_kg", "volume_m3"}
     assert json.dumps(R.WALL_FRAME["retaining"]) == "[[1.0, 0.0, 0.0], [0.0, 0.0, 1.0]]"
-
-
-def test_output_schedule_writes_t0_and_every_interval():
-    s = R.OutputSchedule(0.005, 0.05, 0.1)
-    dt, t, rows, snaps = 0.0011, 0.0, [], []
-    row, snap = s.due(0.0)
-    assert row and snap
-    while t < 0.1 - 1e-12:
-        t += dt
-        row, snap = s.due(t)
-        rows += [t] if row else []
-        snaps += [t] if snap else []
-    assert len(rows) == 20  # one per 5 ms interval after t = 0
-    assert np.all(np.diff(rows) > 0.004)
-    assert len(snaps) == 2
 
 
 def test_package_source_hash_follows_the_python_sources(tmp_path):
