@@ -11,8 +11,6 @@ per-particle force gather.
 
 from __future__ import annotations
 
-import math
-
 import numpy as np
 from numba import njit, prange
 
@@ -198,13 +196,3 @@ def brute_force_pairs(pos, radius, active, skin):
         for j in idx[a + 1:][d < cut]:
             out.add((int(i), int(j)))
     return out
-
-
-def max_displacement(pos, pos_build, active):
-    """Largest displacement of an active particle since the last build, m."""
-    if pos.shape[0] == 0:
-        return 0.0
-    d = pos - pos_build
-    d2 = np.einsum("ij,ij->i", d, d)
-    d2 = d2[np.asarray(active, bool)]
-    return float(math.sqrt(d2.max())) if d2.size else 0.0

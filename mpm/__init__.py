@@ -1,7 +1,7 @@
 """MPM solver: Mohr-Coulomb elastic-perfectly plastic material points on Taichi grids.
 
-Entry point: ``mpm.solver.run(case, out_path, progress=None, checkpoint_path=None,
-checkpoint_interval_s=None, resume=False) -> Path`` (the runner's checkpoint protocol).
+Entry point: ``mpm.solver.make_model(case, log)`` → the model the run driver
+(cases/driver.py) steps; ``mpm.solver.run(case, out_path, ...)`` runs it through the driver.
 
 Modules
   runtime         the one ``ti.init`` (arch, precision, threads), idempotent
@@ -13,7 +13,6 @@ Modules
                   ndarrays — compiled once per (dim, transfer, precision)
   sim             SimConfig + MpmSim: state arrays, params, step, export/import state
   solver          case -> sim, preparation, release, adaptive CFL dt, outputs
-  devplot         developer figure of a result file (wall force + snapshots)
 
 Method choices (also written into each result file's numerics):
   - USL (update stress last) with APIC (default), PIC or FLIP transfers and the MLS-MPM
@@ -34,7 +33,7 @@ Method choices (also written into each result file's numerics):
   - dt = cfl dx / (c_p + |v|max), adaptive per output interval, an explicit dt above the
     bound is an error.
 
-Checkpoints: ``run`` follows the runner's protocol (cases/runner.py); ``save_state`` /
-``load_state`` carry the point arrays, accumulators, time, steps and dt, the loop adds its
-interval counter, speed estimate, dt history and output schedule.
+Checkpoints: the model's ``save_state`` / ``load_state`` carry the point arrays,
+accumulators, time, steps and dt, plus the speed estimate and the dt history; the driver
+keeps the output schedule in the checkpoint manifest (cases/checkpoint.py).
 """

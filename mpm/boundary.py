@@ -1,15 +1,16 @@
 """Grid-node boundary conditions: Coulomb frictional contact with rigid planes.
 
 Walls in the chute frame (DESIGN.md §2), each a half-space acting on the grid nodes that
-lie on or beyond its face:
+lie on or beyond its face. Their ids (the row of a wall in the per-wall impulse
+accumulators, ``mpm.kernels``) come from the shared registry ``cases.walls``:
 
-  id  wall             nodes constrained                          normal (into material)
-  0   base             z <= 0                                     +z
-  1   back wall        x <= 0                                     +x
-  2   retaining wall   x_w <= x <= x_w + thickness, z <= h_w      -x
-  3   gate             x >= x_gate  (preparation only)            -x
-  4   lateral left     y <= -W/2   (3-D only)                     +y
-  5   lateral right    y >= +W/2   (3-D only)                     -y
+  wall             nodes constrained                          normal (into material)
+  base             z <= 0                                     +z
+  lateral_left     y <= -W/2   (3-D only)                     +y
+  lateral_right    y >= +W/2   (3-D only)                     -y
+  retaining        x_w <= x <= x_w + thickness, z <= h_w      -x
+  gate             x >= x_gate  (preparation only)            -x
+  back             x <= 0                                     +x
 
 Contact at a node with velocity v (after the internal and body forces), outward unit
 normal n of the material side:  v_n = v.n. If v_n < 0 (approaching the wall) the normal
@@ -25,9 +26,16 @@ pressure profile.
 
 import taichi as ti
 
-N_WALLS = 6
-BASE, BACK, RETAINING, GATE, LAT_LEFT, LAT_RIGHT = range(N_WALLS)
-WALL_NAMES = ("base", "back", "retaining", "gate", "lateral_left", "lateral_right")
+from cases.walls import CHUTE_WALLS, wall
+
+N_WALLS = len(CHUTE_WALLS)
+BASE = wall("base").id
+LAT_LEFT = wall("lateral_left").id
+LAT_RIGHT = wall("lateral_right").id
+RETAINING = wall("retaining").id
+GATE = wall("gate").id
+BACK = wall("back").id
+assert sorted(w.id for w in CHUTE_WALLS) == list(range(N_WALLS)), "wall ids must be 0..N-1"
 
 
 @ti.func

@@ -16,7 +16,12 @@ stress s_yy (s_xy = s_yz = 0 by symmetry); its principal frame comes from a clos
 
 import taichi as ti
 
-APEX_KIND = 4
+# Return kinds: the one enumeration of what a point's stress update did, used by this
+# module, the kernels (mpm.kernels._g2p) and the NumPy twin (mpm.constitutive_ref).
+# ELASTIC .. APEX are the return-mapping branches; DILUTE is set by the kernels for a
+# disconnected point whose stress update is skipped (see mpm/__init__.py).
+KINDS = ("elastic", "plane", "edge_right", "edge_left", "apex", "dilute")
+ELASTIC, PLANE, EDGE_RIGHT, EDGE_LEFT, APEX, DILUTE = range(len(KINDS))
 
 
 @ti.func
@@ -96,7 +101,7 @@ def eig_sym3(A):
 def return_principal(s, K, G, sin_phi, sin_psi, k, p_apex):
     """Return-map sorted principal trial stresses s (s0>=s1>=s2). Returns (s_new, kind)."""
     lam = K - 2.0 * G / 3.0
-    kind = 0
+    kind = ELASTIC
     out = s
     f = (1.0 + sin_phi) * s[0] - (1.0 - sin_phi) * s[2] - k
     scale = ti.max(ti.abs(s).max(), ti.abs(k)) + 1e-300
@@ -109,15 +114,15 @@ def return_principal(s, K, G, sin_phi, sin_psi, k, p_apex):
         tol = 1e-12 * scale
         if sp[0] >= sp[1] - tol and sp[1] >= sp[2] - tol:
             out = sp
-            kind = 1
+            kind = PLANE
         else:
             nb = ti.Vector([0.0, 1.0 + sin_phi, -(1.0 - sin_phi)])
             mb = ti.Vector([0.0, 1.0 + sin_psi, -(1.0 - sin_psi)])
-            kind = 2
+            kind = EDGE_RIGHT
             if not (sp[0] < sp[1] - tol):
                 nb = ti.Vector([1.0 + sin_phi, -(1.0 - sin_phi), 0.0])
                 mb = ti.Vector([1.0 + sin_psi, -(1.0 - sin_psi), 0.0])
-                kind = 3
+                kind = EDGE_LEFT
             Dmb = lam * mb.sum() + 2.0 * G * mb
             a00 = na.dot(Dma)
             a01 = na.dot(Dmb)
@@ -133,7 +138,7 @@ def return_principal(s, K, G, sin_phi, sin_psi, k, p_apex):
                 out = se
             else:
                 out = ti.Vector([p_apex, p_apex, p_apex])
-                kind = 4
+                kind = APEX
     return out, kind
 
 
@@ -162,14 +167,14 @@ def return_mapping3(sig, K, G, sin_phi, sin_psi, k, p_apex):
     eigenvalue pre-check skips the Jacobi decomposition for clearly elastic trials
     (f < -1e-10 |sigma|, so a borderline trial always takes the exact path)."""
     out = sig
-    kind = 0
+    kind = ELASTIC
     lmax, lmin = eigvals_sym3(sig)
     f0 = (1.0 + sin_phi) * lmax - (1.0 - sin_phi) * lmin - k
     if f0 > -1e-10 * (ti.abs(sig).max() + ti.abs(k)):
         w, V = eig_sym3(sig)
         w, V = sort_desc(w, V)
         s, kind = return_principal(w, K, G, sin_phi, sin_psi, k, p_apex)
-        if kind != 0:
+        if kind != ELASTIC:
             out = V @ ti.Matrix([[s[0], 0.0, 0.0], [0.0, s[1], 0.0], [0.0, 0.0, s[2]]]) @ V.transpose()
     return out, kind
 
@@ -193,7 +198,7 @@ def return_mapping_ps(s2, syy, K, G, sin_phi, sin_psi, k, p_apex):
     mn = ti.min(l2, syy)
     out2 = s2
     outy = syy
-    kind = 0
+    kind = ELASTIC
     f = (1.0 + sin_phi) * mx - (1.0 - sin_phi) * mn - k
     if f > 0.0:
         w = ti.Vector([l1, syy, l2])
@@ -205,7 +210,7 @@ def return_mapping_ps(s2, syy, K, G, sin_phi, sin_psi, k, p_apex):
             w = ti.Vector([l1, l2, syy])
             ys = 2
         sp, kind = return_principal(w, K, G, sin_phi, sin_psi, k, p_apex)
-        if kind != 0:
+        if kind != ELASTIC:
             q1 = sp[0]
             q2 = sp[2]
             qy = sp[1]
@@ -254,7 +259,7 @@ def stress_update_ps(s2, syy, L, dt, K, G, sin_phi, sin_psi, k, p_apex, plastic)
     tr = de.trace()
     st = sr + lam * tr * ti.Matrix.identity(float, 2) + 2.0 * G * de
     sy = syy + lam * tr
-    kind = 0
+    kind = ELASTIC
     if plastic != 0:
         st, sy, kind = return_mapping_ps(st, sy, K, G, sin_phi, sin_psi, k, p_apex)
     return st, sy, kind
@@ -268,7 +273,7 @@ def stress_update_3d(s3, L, dt, K, G, sin_phi, sin_psi, k, p_apex, plastic):
     de = 0.5 * (L + L.transpose()) * dt
     lam = K - 2.0 * G / 3.0
     st = sr + lam * de.trace() * ti.Matrix.identity(float, 3) + 2.0 * G * de
-    kind = 0
+    kind = ELASTIC
     if plastic != 0:
         st, kind = return_mapping3(st, K, G, sin_phi, sin_psi, k, p_apex)
     return st, kind
@@ -299,12 +304,12 @@ def drive_3d(sig: _nd, Ls: _nd, kind: _nd, dt: float, K: float, G: float, sin_ph
              sin_psi: float, k: float, p_apex: float, plastic: ti.i32):
     """Apply the sequence of velocity gradients Ls (m, 3, 3) to each point's stress
     sig (n, 3, 3) in place: m objective stress updates per point (element tests);
-    kind (n,) int32 gets the return kind of the last update (0 elastic, 1 plane,
-    2 right edge, 3 left edge, 4 apex). With one zero L this is the bare return
+    kind (n,) int32 gets the return kind of the last update (``KINDS``: ELASTIC,
+    PLANE, EDGE_RIGHT, EDGE_LEFT or APEX). With one zero L this is the bare return
     mapping of sig."""
     for i in range(sig.shape[0]):
         s = ti.Matrix([[sig[i, a, b] for b in ti.static(range(3))] for a in ti.static(range(3))])
-        kd = 0
+        kd = ELASTIC
         for j in range(Ls.shape[0]):
             L = ti.Matrix([[Ls[j, a, b] for b in ti.static(range(3))] for a in ti.static(range(3))])
             s, kd = stress_update_3d(s, L, dt, K, G, sin_phi, sin_psi, k, p_apex, plastic)

@@ -28,8 +28,8 @@ from __future__ import annotations
 
 import numpy as np
 
-# return kinds
-ELASTIC, PLANE, EDGE_RIGHT, EDGE_LEFT, APEX = 0, 1, 2, 3, 4
+# return kinds: the one enumeration (mpm.constitutive.KINDS) shared with the Taichi law
+from mpm.constitutive import APEX, EDGE_LEFT, EDGE_RIGHT, ELASTIC, PLANE
 
 
 def elastic_moduli(E: float, nu: float) -> tuple[float, float]:
@@ -100,17 +100,6 @@ def return_mapping(sig_tr, E, nu, phi, psi, cohesion):
     if kind == ELASTIC:
         return np.array(sig_tr, dtype=np.float64), kind
     return (V * s) @ V.T, kind
-
-
-def elastic_stiffness_voigt(E, nu):
-    """6x6 isotropic stiffness (Voigt order xx, yy, zz, yz, xz, xy; engineering shear)."""
-    K, G = elastic_moduli(E, nu)
-    lam = K - 2.0 * G / 3.0
-    C = np.zeros((6, 6))
-    C[:3, :3] = lam
-    C[:3, :3] += 2 * G * np.eye(3)
-    C[3:, 3:] = G * np.eye(3)
-    return C
 
 
 def stress_update(sig, deps, E, nu, phi, psi, cohesion, dW=None, plastic=True):

@@ -27,36 +27,63 @@ import taichi as ti
 
 from mpm.boundary import (BACK, BASE, GATE, LAT_LEFT, LAT_RIGHT, N_WALLS, RETAINING,
                           coulomb_contact)
-from mpm.constitutive import stress_update_3d, stress_update_ps
+from mpm.constitutive import DILUTE, ELASTIC, stress_update_3d, stress_update_ps
 
-# float parameter vector layout
-P_DT, P_DX, P_INV_DX = 0, 1, 2
-P_ORIGIN = 3          # 3 slots (dim used)
-P_GRAV = 6            # 3 slots (dim used)
-P_K, P_G, P_SPHI, P_SPSI, P_KC, P_PAPEX, P_PLASTIC, P_DAMP, P_FLIP = range(9, 18)
-P_RHO = 18            # bulk density of the continuum (reference of the point volume ratio)
-P_BASE_ON, P_MU_BASE = 20, 21
-P_BACK_ON, P_MU_BACK = 22, 23
-P_RET_ON, P_RET_X, P_RET_H, P_RET_T, P_MU_RET = 24, 25, 26, 27, 28
-P_GATE_ON, P_GATE_X, P_MU_GATE = 29, 30, 31
-P_LAT_ON, P_LAT_HW, P_MU_LAT = 32, 33, 34
-P_NBINS = 35
-P_LO = 40             # 3 slots: particles below are removed
-P_HI = 43             # 3 slots: particles above are removed
-P_NN = 46             # 3 slots: node counts per axis (as floats)
-P_NSLAB = 49          # number of x-slabs for the coloured P2G
-P_ROT_ON, P_ROT_W, P_ROT_CX, P_ROT_CZ = 36, 37, 38, 39   # prescribed rigid rotation (tests)
-N_PARAMS = 52
 SLAB = 2              # slab width in cells (>= 2 keeps same-colour slabs apart)
+MAX_BINS = 64         # retaining-wall pressure bins at most
 
-# accumulator layout
-A_WALL = 0            # N_WALLS * 3 impulse components (chute x, y, z), N s
-MAX_BINS = 64
-A_PRES = A_WALL + N_WALLS * 3   # MAX_BINS normal impulses on the retaining wall
-A_STATS = A_PRES + MAX_BINS
-S_VMAX, S_NAN, S_MLOST, S_NPLASTIC, S_NLOST = 0, 1, 2, 3, 4
-N_STATS = 8
-N_ACC = A_STATS + N_STATS
+
+def _offsets(prefix, entries):
+    """{prefix + name: first slot} of consecutive (name, width) blocks, and their total."""
+    out, o = {}, 0
+    for name, width in entries:
+        out[prefix + name] = o
+        o += width
+    return out, o
+
+
+# float parameter vector ``prm``: the ONE ordered list of (name, width); the module
+# constants P_<name> (first slot of each block) and N_PARAMS are generated from it,
+# contiguous, without gaps. Vector blocks have 3 slots, the first dim of them used.
+PARAMS = (
+    ("DT", 1), ("DX", 1), ("INV_DX", 1),
+    ("ORIGIN", 3),        # grid origin (node 0)
+    ("GRAV", 3),          # gravity
+    # material
+    ("K", 1), ("G", 1), ("SPHI", 1), ("SPSI", 1), ("KC", 1), ("PAPEX", 1), ("PLASTIC", 1),
+    ("RHO", 1),           # bulk density of the continuum (reference of the point volume ratio)
+    # transfer and damping
+    ("DAMP", 1), ("FLIP", 1),
+    # walls: on flag (0/1), friction coefficient, geometry
+    ("BASE_ON", 1), ("MU_BASE", 1),
+    ("BACK_ON", 1), ("MU_BACK", 1),
+    ("RET_ON", 1), ("MU_RET", 1), ("RET_X", 1), ("RET_H", 1), ("RET_T", 1),
+    ("GATE_ON", 1), ("MU_GATE", 1), ("GATE_X", 1),
+    ("LAT_ON", 1), ("MU_LAT", 1), ("LAT_HW", 1),
+    ("NBINS", 1),         # retaining-wall pressure bins in use (<= MAX_BINS)
+    # domain and grid
+    ("LO", 3),            # particles below are removed
+    ("HI", 3),            # particles above are removed
+    ("NN", 3),            # node counts per axis (as floats)
+    ("NSLAB", 1),         # number of x-slabs for the coloured P2G
+    # verification only (2-D): prescribed rigid rotation of the grid velocity
+    ("ROT_ON", 1), ("ROT_W", 1), ("ROT_CX", 1), ("ROT_CZ", 1),
+)
+_P, N_PARAMS = _offsets("P_", PARAMS)
+globals().update(_P)   # P_DT, P_DX, ..., P_ROT_CZ
+
+# accumulator vector ``acc``, generated the same way: A_<name> and N_ACC
+STATS = ("VMAX", "NAN", "MLOST", "NPLASTIC", "NLOST")   # health statistics, S_<name>
+N_STATS = len(STATS)
+ACCUMULATORS = (
+    ("WALL", N_WALLS * 3),   # per wall (row = wall id, mpm.boundary) impulse x, y, z, N s
+    ("PRES", MAX_BINS),      # normal impulses on the retaining wall per height bin, N s
+    ("STATS", N_STATS),      # health statistics (offsets S_<name> within the block)
+)   # STATS last: MpmSim.reset_impulses zeroes acc[:A_STATS], read_stats acc[A_STATS:]
+_A, N_ACC = _offsets("A_", ACCUMULATORS)
+globals().update(_A)   # A_WALL, A_PRES, A_STATS
+_S = _offsets("S_", [(name, 1) for name in STATS])[0]
+globals().update(_S)   # S_VMAX, S_NAN, S_MLOST, S_NPLASTIC, S_NLOST
 
 # transfer modes (compile-time)
 T_APIC, T_PIC, T_FLIP = 0, 1, 2
@@ -404,7 +431,7 @@ def _g2p(dim: ti.template(), mode: ti.template(), P: ti.template(), G: ti.templa
             if ti.static(mode == T_FLIP):
                 vp = blend * (_ld_vec(P, p, L["v"], dim) + dv) + (1.0 - blend) * new_v
             xn = xp + dt * new_v
-            kind = 0
+            kind = ELASTIC
             F = ti.Matrix.identity(float, dim) + dt * new_C
             vol_new = P[p, L["vol"]] * F.determinant()
             # Disconnected (dilute) points: a cohesionless point whose stress is exactly
@@ -424,7 +451,7 @@ def _g2p(dim: ti.template(), mode: ti.template(), P: ti.template(), G: ti.templa
                 if sig_old.norm_sqr() == 0.0 and syy_old == 0.0:
                     dilute = 1
             if dilute != 0:
-                kind = 3
+                kind = DILUTE
             elif ti.static(dim == 2):
                 s2, sy, kind = stress_update_ps(sig_old, syy_old,
                                                 new_C, dt, K, Gm, sphi, spsi, kc, papex, plastic)
@@ -434,7 +461,7 @@ def _g2p(dim: ti.template(), mode: ti.template(), P: ti.template(), G: ti.templa
                 s3, kind = stress_update_3d(sig_old, new_C, dt, K, Gm,
                                             sphi, spsi, kc, papex, plastic)
                 _st_mat(P, p, L["sig"], dim, s3)
-            if kind != 0:
+            if kind != ELASTIC:   # a return (PLANE .. APEX) or a DILUTE point
                 acc[A_STATS + S_NPLASTIC] += 1.0
             P[p, L["vol"]] = vol_new
             _st_vec(P, p, L["v"], dim, vp)

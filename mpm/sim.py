@@ -14,39 +14,43 @@ from dataclasses import dataclass, field
 import numpy as np
 import taichi as ti
 
+from cases.derived import bulk_modulus, shear_modulus
 from mpm import kernels as K
 from mpm import runtime
 from mpm.boundary import N_WALLS
-from mpm.constitutive_ref import elastic_moduli
 
 TRANSFERS = {"apic": K.T_APIC, "pic": K.T_PIC, "flip": K.T_FLIP}
 MAX_BINS = K.MAX_BINS
 
 
-@dataclass
+@dataclass(kw_only=True)
 class SimConfig:
-    dim: int = 2
-    dx: float = 0.01
+    """Plain numbers (SI) of one simulation. No physics defaults: the geometry, gravity,
+    material and base-wall friction are required (``mpm.solver.build`` takes them from
+    the case, tests state them); only numerical knobs and the optional walls (None =
+    absent) have defaults."""
+    dim: int
+    dx: float
     # grid covers [lo - pad*dx, hi + pad*dx] along each axis (chute frame, dim axes:
     # 2-D (x, z), 3-D (x, y, z)); particles leaving [lo, hi] are removed
-    lo: tuple = (0.0, 0.0)
-    hi: tuple = (1.0, 1.0)
+    lo: tuple
+    hi: tuple
     pad: int = 3
-    gravity: tuple = (0.0, -9.81)
+    gravity: tuple
     # material
-    density: float = 1000.0          # bulk density of the continuum, kg/m^3
-    E: float = 1e5
-    nu: float = 0.25
-    phi: float = math.radians(30.0)  # rad
-    psi: float = 0.0                 # rad
-    cohesion: float = 0.0
-    plastic: bool = True
+    density: float                   # bulk density of the continuum, kg/m^3
+    E: float                         # Pa
+    nu: float
+    phi: float                       # rad
+    psi: float                       # rad
+    cohesion: float                  # Pa
+    plastic: bool = True             # False: linear elastic (verification)
     # transfer
     transfer: str = "apic"
     flip_blend: float = 0.95
     damping: float = 0.0             # viscous grid damping rate, 1/s
     # walls (friction coefficients; None disables the wall)
-    mu_base: float | None = 0.0
+    mu_base: float | None
     mu_back: float | None = None
     mu_retaining: float | None = None
     retaining_x: float = 0.0
@@ -119,7 +123,7 @@ class MpmSim:
         p[K.P_INV_DX] = 1.0 / c.dx
         p[K.P_ORIGIN:K.P_ORIGIN + dim] = self.origin
         p[K.P_GRAV:K.P_GRAV + dim] = c.gravity
-        Km, Gm = elastic_moduli(c.E, c.nu)
+        Km, Gm = float(bulk_modulus(c.E, c.nu)), float(shear_modulus(c.E, c.nu))
         self.K_mod, self.G_mod = Km, Gm
         p[K.P_K] = Km
         p[K.P_G] = Gm
@@ -328,10 +332,3 @@ def fill_box(lo, hi, dx, ppc, thickness=1.0, dim=2):
     x = np.stack([g.ravel() for g in grid], axis=1)
     vol = float(np.prod((hi - lo) / counts)) * (thickness if dim == 2 else 1.0)
     return x, vol
-
-
-def node_positions(sim) -> np.ndarray:
-    """(n_nodes, dim) positions of the grid nodes, in the flat order of the grid arrays."""
-    axes = [sim.origin[d] + sim.cfg.dx * np.arange(sim.nn[d]) for d in range(sim.dim)]
-    g = np.meshgrid(*axes, indexing="ij")
-    return np.stack([a.ravel() for a in g], axis=1)

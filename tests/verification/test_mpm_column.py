@@ -18,6 +18,7 @@ import pytest
 
 from cases.derived import constrained_modulus, k0_elastic, p_wave_speed
 from mpm import runtime
+from mpm.boundary import BASE
 
 G_ = 9.81
 
@@ -31,7 +32,8 @@ def test_elastic_column_settles_to_geostatic():
     from mpm.sim import MpmSim, SimConfig, fill_box
     dx, H, Wd, rho, E, nu = 0.01, 0.2, 0.05, 1000.0, 1e5, 0.25
     cfg = SimConfig(dim=2, dx=dx, lo=(-dx, -dx), hi=(Wd + dx, 0.3), gravity=(0.0, -G_),
-                    density=rho, E=E, nu=nu, plastic=False, mu_base=0.0, mu_back=0.0,
+                    density=rho, E=E, nu=nu, phi=math.radians(30.0), psi=0.0, cohesion=0.0,
+                    plastic=False, mu_base=0.0, mu_back=0.0,
                     mu_gate=0.0, gate_x=Wd)
     x, vol = fill_box((0, 0), (Wd, H), dx, 2)
     sim = MpmSim(cfg, len(x))
@@ -59,5 +61,5 @@ def test_elastic_column_settles_to_geostatic():
     assert abs(np.mean(sxx[mid] / szz[mid]) / k_expect - 1) <= 0.01
     assert abs(np.mean(syy[mid] / szz[mid]) / k_expect - 1) <= 0.01
     weight = sim.get("mass").sum() * G_
-    assert abs(-F[0, 2] / weight - 1) <= 1e-4, (F[0], weight)
+    assert abs(-F[BASE, 2] / weight - 1) <= 1e-4, (F[BASE], weight)
     assert sim.read_stats()["vmax"] < 1e-4

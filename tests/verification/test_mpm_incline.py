@@ -21,6 +21,7 @@ import pytest
 
 from cases.derived import sliding_acceleration
 from mpm import runtime
+from mpm.boundary import BASE
 
 G_ = 9.81
 
@@ -35,7 +36,8 @@ def _run(mu, theta=math.radians(30.0), settle=0.0):
     dx, rho, E, nu, h = 0.01, 1000.0, 1e6, 0.3, 0.05
     g = (G_ * math.sin(theta), -G_ * math.cos(theta))
     cfg = SimConfig(dim=2, dx=dx, lo=(-dx, -dx), hi=(0.5, 0.2), gravity=g, density=rho,
-                    E=E, nu=nu, plastic=False, mu_base=mu)
+                    E=E, nu=nu, phi=math.radians(30.0), psi=0.0, cohesion=0.0, plastic=False,
+                    mu_base=mu)
     x, vol = fill_box((0.05, 0.0), (0.15, h), dx, 2)
     sim = MpmSim(cfg, len(x))
     szz = -rho * G_ * math.cos(theta) * (h - x[:, 1])
@@ -58,7 +60,7 @@ def _run(mu, theta=math.radians(30.0), settle=0.0):
         out.append((sim.time, m @ sim.get("v")[:, 0] / m.sum(), m @ sim.get("x")[:, 0] / m.sum()))
     sim.reset_impulses()
     sim.step(20)
-    F = sim.wall_impulse()[0] / sim.imp_time
+    F = sim.wall_impulse()[BASE] / sim.imp_time
     return out, xs, F
 
 

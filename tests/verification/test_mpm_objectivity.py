@@ -32,7 +32,8 @@ def test_rigid_rotation_keeps_stress_2d():
     w, dt = 2.0, 1.0e-3
     n = int(round((math.pi / 2) / (2 * math.atan(w * dt / 2))))
     cfg = SimConfig(dim=2, dx=0.02, lo=(0.0, 0.0), hi=(1.0, 1.0), gravity=(0.0, 0.0),
-                    mu_base=None, E=1e6, nu=0.3, phi=math.radians(30.0), plastic=True,
+                    mu_base=None, density=1000.0, E=1e6, nu=0.3, phi=math.radians(30.0), psi=0.0,
+                    cohesion=0.0, plastic=True,
                     rotation_rate=w, rotation_center=(0.5, 0.5))
     x, vol = fill_box((0.45, 0.45), (0.55, 0.55), 0.02, 2)
     sim = MpmSim(cfg, len(x))

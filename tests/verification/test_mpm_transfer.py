@@ -8,6 +8,8 @@ sum_i w_ip (x_i - x_p) = 0, so
   G2P (PIC): sum_p m_p v_p' = sum_i m_i v_i.
 All are sums of ~1e4 terms: round-off ~1e-13 relative; we require 1e-11.
 """
+import math
+
 import numpy as np
 import pytest
 
@@ -22,6 +24,7 @@ def _ti():
 def _sim(transfer, n, rng, dim=2):
     from mpm.sim import MpmSim, SimConfig
     cfg = SimConfig(dim=dim, dx=0.05, lo=(0.0,) * dim, hi=(1.0,) * dim, gravity=(0.0,) * dim,
+                    density=1000.0, E=1e5, nu=0.25, phi=math.radians(30.0), psi=0.0, cohesion=0.0,
                     mu_base=None, transfer=transfer, plastic=False)
     sim = MpmSim(cfg, n)
     x = rng.uniform(0.1, 0.9, (n, dim))
@@ -65,6 +68,7 @@ def test_apic_reproduces_affine_field(dim):
     rng = np.random.default_rng(2)
     n = 4000 if dim == 2 else 3000
     cfg = SimConfig(dim=dim, dx=0.05, lo=(0.0,) * dim, hi=(1.0,) * dim, gravity=(0.0,) * dim,
+                    density=1000.0, E=1e5, nu=0.25, phi=math.radians(30.0), psi=0.0, cohesion=0.0,
                     mu_base=None, transfer="apic", plastic=False)
     sim = MpmSim(cfg, n)
     x = rng.uniform(0.2, 0.8, (n, dim))

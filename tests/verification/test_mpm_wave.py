@@ -27,7 +27,8 @@ def measure_period():
     c = math.sqrt(E / rho)
     T = 2 * L / c
     cfg = SimConfig(dim=2, dx=dx, lo=(-0.2, 0.0), hi=(1.2, 0.2), gravity=(0.0, 0.0),
-                    density=rho, E=E, nu=0.0, plastic=False, mu_base=None)
+                    density=rho, E=E, nu=0.0, phi=math.radians(30.0), psi=0.0, cohesion=0.0,
+                    plastic=False, mu_base=None)
     x, vol = fill_box((0.0, 0.08), (L, 0.12), dx, 2)
     v = np.zeros_like(x)
     v[:, 0] = 1e-3 * c * np.cos(math.pi * x[:, 0] / L)
