@@ -23,10 +23,26 @@ import tomllib
 from pathlib import Path
 from typing import Any, Iterable
 
-from .schema import BLOCKS, NUMERICS_BLOCKS, Case, Numerics
+from . import derived
+from .schema import (BLOCKS, MAX_DESCRIPTION_CHARS, MAX_LIST_ITEMS, MAX_NAME_CHARS, MAX_SNAPSHOTS, MAX_TEXT_CHARS,
+                     MAX_TIMESERIES_ROWS, NAME_PATTERN, NUMERICS_BLOCKS, Case, Numerics)
 
 LIBRARY = Path(__file__).resolve().parent / "library"
 TOP_KEYS = {"name", "description", "variants", "numerics", *BLOCKS}
+
+
+_NOVALUE = object()
+NO_VALUE = _NOVALUE     # CaseError(file, key, NO_VALUE, rule): an error about no one value
+_MAX_VALUE_REPR = 120   # a value longer than this is shown cut, with its length
+
+
+def _short_repr(value) -> str:
+    if isinstance(value, str) and len(value) > _MAX_VALUE_REPR:
+        return repr(value[:60]) + f"… ({len(value)} characters)"
+    if isinstance(value, (list, tuple, dict)) and len(value) > 20:
+        return f"<{type(value).__name__} of {len(value)} items>"
+    r = repr(value)
+    return r if len(r) <= _MAX_VALUE_REPR else r[:_MAX_VALUE_REPR] + f"… ({len(r)} characters)"
 
 
 class CaseError(ValueError):
@@ -35,11 +51,10 @@ class CaseError(ValueError):
     def __init__(self, file, key: str | None, value: Any, rule: str):
         self.file, self.key, self.value, self.rule = str(file), key, value, rule
         where = f"{self.file}" + (f": key '{key}'" if key else "")
-        val = "" if value is _NOVALUE else f" = {value!r}"
-        super().__init__(f"{where}{val}: {rule}")
-
-
-_NOVALUE = object()
+        val = "" if value is _NOVALUE else f" = {_short_repr(value)}"
+        # printable whatever came in: a lone surrogate (an undecodable byte of a command-line
+        # argument) is shown escaped
+        super().__init__(f"{where}{val}: {rule}".encode("utf-8", "backslashreplace").decode("utf-8"))
 
 
 # ----------------------------------------------------------------- locating
@@ -53,6 +68,8 @@ def resolve_path(spec: str) -> tuple[Path, str | None]:
     if p.suffix == ".toml" or "/" in spec or p.exists():
         if not p.exists():
             raise CaseError(spec, None, _NOVALUE, "no such case file")
+        if p.is_dir():
+            raise CaseError(spec, None, _NOVALUE, "is a directory, not a case file (a TOML file or a library name)")
         return p.resolve(), variant
     lib = LIBRARY / f"{spec}.toml"
     if not lib.exists():
@@ -67,12 +84,56 @@ def library_names() -> list[str]:
     return sorted(p.stem for p in LIBRARY.glob("*.toml"))
 
 
+MAX_CASE_FILE_BYTES = 64 * 2 ** 20   # far above any case (its text keys are bounded: cases.schema)
+
+
 def read_toml(path: Path) -> dict:
     try:
         with open(path, "rb") as f:
-            return tomllib.load(f)
+            data = f.read(MAX_CASE_FILE_BYTES + 1)
+            if len(data) > MAX_CASE_FILE_BYTES:
+                raise CaseError(path, None, _NOVALUE, f"larger than {MAX_CASE_FILE_BYTES // 2 ** 20} MiB: "
+                                                      "not a case file")
+    except IsADirectoryError:
+        raise CaseError(path, None, _NOVALUE, "is a directory, not a case file") from None
+    except OSError as e:
+        raise CaseError(path, None, _NOVALUE, f"cannot read the case file ({e.strerror or e})") from None
+    try:
+        text = data.decode("utf-8")
+    except UnicodeDecodeError as e:
+        raise CaseError(path, None, _NOVALUE, f"not a text file: byte 0x{data[e.start]:02x} at offset {e.start} "
+                                              "is not UTF-8 (a case file is TOML text)") from None
+    try:
+        return tomllib.loads(text)
     except tomllib.TOMLDecodeError as e:  # message carries "(at line N, column M)"
         raise CaseError(path, None, _NOVALUE, f"malformed TOML: {e}") from None
+    except RecursionError:
+        raise CaseError(path, None, _NOVALUE, "malformed TOML: arrays or tables nested too deeply") from None
+
+
+_NAME_RE = re.compile(rf"^{NAME_PATTERN}$")
+_NAME_RULE = (f"a name may use letters, digits, '_' and '-', must start with a letter or digit and have at most "
+              f"{MAX_NAME_CHARS} characters (it names a folder of the results and reports)")
+
+
+def _check_name(file, key: str, value):
+    if not isinstance(value, str):
+        raise CaseError(file, key, value, "required string")
+    if len(value) > MAX_NAME_CHARS or not _NAME_RE.match(value):
+        raise CaseError(file, key, value, _NAME_RULE)
+
+
+def _variant_tables(path, raw: dict) -> dict:
+    """The file's ``[variants]`` table, checked: every entry a table under a valid name."""
+    variants = raw.get("variants", {})
+    if not isinstance(variants, dict):
+        raise CaseError(path, "variants", variants, "expected a table of named variants ([variants.NAME])")
+    for name, table in variants.items():
+        _check_name(path, f"variants.{name}", name)
+        if not isinstance(table, dict):
+            raise CaseError(path, f"variants.{name}", table,
+                            "expected a table of blocks to merge ([variants.NAME.block] or NAME = { … })")
+    return variants
 
 
 # ----------------------------------------------------------------- merging
@@ -96,6 +157,8 @@ def parse_override(text: str, file) -> tuple[list[str], Any]:
         value = tomllib.loads(f"v = {raw}")["v"]
     except tomllib.TOMLDecodeError:
         value = raw  # a bare word such as release=velocity is a string
+    except RecursionError:
+        raise CaseError(file, key, raw, "the value is nested too deeply") from None
     return key.split("."), value
 
 
@@ -143,17 +206,39 @@ def _check_type(file, key, value, tname: str):
     if base == "str":
         if not isinstance(value, str):
             raise CaseError(file, key, value, "expected a string")
+        _check_text(file, key, value)
         return value
     if base == "tuple":
         if not isinstance(value, list) or not all(isinstance(v, str) for v in value):
             raise CaseError(file, key, value, "expected a list of strings")
+        for v in value:
+            _check_text(file, key, v)
         return tuple(value)
     raise AssertionError(f"schema type {tname} not handled")
+
+
+def _check_text(file, key, value: str):
+    try:
+        value.encode("utf-8")
+    except UnicodeEncodeError:  # a lone surrogate (an undecodable byte in a command-line override)
+        raise CaseError(file, key, value, "must be valid UTF-8 text") from None
+
+
+def _check_length(file, key, value: str, limit: int, what: str = "string"):
+    if len(value) > limit:
+        raise CaseError(file, key, value, f"too long: a {what} may have at most {limit:,} characters")
 
 
 def _check_range(file, key, value, md):
     if value is None:
         return
+    if isinstance(value, str):
+        _check_length(file, key, value, md.get("max_len") or MAX_TEXT_CHARS)
+    if isinstance(value, tuple):
+        if len(value) > MAX_LIST_ITEMS:
+            raise CaseError(file, key, value, f"a list of {len(value)} items; at most {MAX_LIST_ITEMS} are allowed")
+        for v in value:
+            _check_length(file, key, v, md.get("max_len") or MAX_TEXT_CHARS, "list item")
     if md.get("choices") is not None and value not in md["choices"]:
         raise CaseError(file, key, value, f"must be one of {', '.join(map(repr, md['choices']))}")
     for bound, op, word in (("gt", lambda v, b: v > b, ">"), ("ge", lambda v, b: v >= b, "≥"),
@@ -225,12 +310,43 @@ def _cross_checks(file, c: Case):
         v = getattr(c.output, k)
         if v > c.run.end_time_s:
             raise CaseError(file, f"output.{k}", v, f"must not exceed run.end_time_s = {c.run.end_time_s}")
+    _output_checks(file, c)
     if n.mpm.cell_size_m > 0.5 * min(g.gate_x_m, g.sample_height_m):
         raise CaseError(file, "numerics.mpm.cell_size_m", n.mpm.cell_size_m,
                         "the sample must span at least two cells in x and z")
     if n.mpm.slice_width_m is not None and n.mpm.slice_width_m > g.chute_width_m:
         raise CaseError(file, "numerics.mpm.slice_width_m", n.mpm.slice_width_m,
                         f"must not exceed geometry.chute_width_m = {g.chute_width_m}")
+
+
+def _output_checks(file, c: Case):
+    """The output schedule against the run: not more rows or snapshots than the bounds of the
+    schema (a row and a snapshot at t = 0 and at the end of every interval), and no interval
+    shorter than a time step (each output time costs at least one step, so a shorter interval
+    only slows the run down and writes more rows than steps). The DEM step is computed from the
+    case (:func:`cases.derived.dem_time_step`); MPM cuts its adaptive step to the output times, so
+    only an explicit ``numerics.mpm.dt_s`` bounds the interval."""
+    end = c.run.end_time_s
+    for k, bound, what in (("timeseries_interval_s", MAX_TIMESERIES_ROWS, "time-series rows"),
+                           ("snapshot_interval_s", MAX_SNAPSHOTS, "snapshots")):
+        v = getattr(c.output, k)
+        n = math.ceil(end / v - 1e-9) + 1
+        if n > bound:
+            raise CaseError(file, f"output.{k}", v, f"run.end_time_s = {end:g} s gives {n:.4g} {what}; at most "
+                                                    f"{bound:,} are allowed (interval ≥ {end / (bound - 1):.4g} s)")
+    steps = []
+    try:
+        dt, _, _ = derived.dem_time_step(c.material, c.contact, c.numerics.dem.dt_safety, c.numerics.dem.dt_s)
+        steps.append((dt, "the DEM time step"))
+    except ValueError:  # a configured dt above the stability bound: the DEM solver refuses it, naming it
+        pass
+    if c.numerics.mpm.dt_s is not None:
+        steps.append((c.numerics.mpm.dt_s, "numerics.mpm.dt_s"))
+    for k in ("timeseries_interval_s", "snapshot_interval_s"):
+        v = getattr(c.output, k)
+        for dt, what in steps:
+            if v < dt:
+                raise CaseError(file, f"output.{k}", v, f"must not be shorter than {what} ({dt:.4g} s)")
 
 
 def build_case(raw: dict, file, variant: str | None = None, overrides: tuple = ()) -> Case:
@@ -241,6 +357,11 @@ def build_case(raw: dict, file, variant: str | None = None, overrides: tuple = (
     for k in ("name", "description"):
         if not isinstance(raw.get(k), str):
             raise CaseError(file, k, raw.get(k, _NOVALUE), "required string")
+    _check_name(file, "name", raw["name"])
+    _check_text(file, "description", raw["description"])
+    _check_length(file, "description", raw["description"], MAX_DESCRIPTION_CHARS)
+    if variant is not None:
+        _check_name(file, "variant", variant)
     blocks = {}
     for b, cls in BLOCKS.items():
         if b not in raw:
@@ -264,9 +385,8 @@ def load_case(spec: str, overrides: Iterable[str] = ()) -> Case:
     """Load ``NAME[:variant]`` (library) or ``path.toml[:variant]`` with overrides."""
     path, variant = resolve_path(spec)
     raw = read_toml(path)
-    variants = raw.pop("variants", {})
-    if not isinstance(variants, dict):
-        raise CaseError(path, "variants", variants, "expected a table of named variants")
+    variants = _variant_tables(path, raw)
+    raw.pop("variants", None)
     if variant is not None:
         if variant not in variants:
             raise CaseError(path, f"variants.{variant}", _NOVALUE, "no such variant"
@@ -327,4 +447,4 @@ def case_from_json(text: str | bytes, file, overrides: Iterable[str] = ()) -> Ca
 
 def list_variants(spec: str) -> list[str]:
     path, _ = resolve_path(spec)
-    return sorted(read_toml(path).get("variants", {}))
+    return sorted(_variant_tables(path, read_toml(path)))

@@ -26,16 +26,35 @@ import numpy as np
 from .derived import G
 
 
+# Bounds on text and on output (the loader refuses beyond them, naming key, value and bound):
+NAME_PATTERN = r"[A-Za-z0-9][A-Za-z0-9_-]*"
+"""Case and variant names: letters, digits, ``_`` and ``-``, starting with a letter or digit (no path
+separators, no ``.``/``..``, not empty): a name becomes a folder of the results and reports."""
+MAX_NAME_CHARS = 64
+MAX_DESCRIPTION_CHARS = 10_000
+MAX_TEXT_CHARS = 2_000           # every other string key (citation, what was measured, …)
+MAX_LIST_ITEMS = 100             # list-of-strings keys (reference.reconstructed)
+MAX_TIMESERIES_ROWS = 1_000_000  # run.end_time_s / output.timeseries_interval_s + 1
+MAX_SNAPSHOTS = 10_000           # run.end_time_s / output.snapshot_interval_s + 1
+
+# numerics keys that are execution resources, not part of a result's identity: results are the
+# same for any value (DEM: bitwise across thread counts, tests/unit/test_dem_kernels.py; MPM: P2G
+# by slab colouring and serial wall sums, tests/unit/test_case_limits.py), so Case.solver_hash
+# leaves them out and changing them never makes a new target
+EXECUTION_KEYS = ("threads", "max_memory_GB")
+
+
 def spec(unit: str, doc: str, *, default: Any = dataclasses.MISSING, gt=None, ge=None,
-         lt=None, le=None, choices=None, required_if=None):
+         lt=None, le=None, choices=None, required_if=None, max_len=None):
     """Declare a case field: unit ("1" for dimensionless), doc, default, range.
 
     A field without ``default`` is required. ``default=None`` marks an optional
     field that the physics does not need unless another key asks for it
-    (``required_if=("key", value)`` makes that rule explicit).
+    (``required_if=("key", value)`` makes that rule explicit). ``max_len``: the
+    longest string (or list item) allowed, default :data:`MAX_TEXT_CHARS`.
     """
     md = dict(unit=unit, doc=doc, gt=gt, ge=ge, lt=lt, le=le, choices=choices,
-              required_if=required_if)
+              required_if=required_if, max_len=max_len)
     if default is dataclasses.MISSING:
         return field(metadata=md)
     return field(default=default, metadata=md)
@@ -161,8 +180,12 @@ class Preparation:
 class Output:
     """Output schedule for the result file."""
 
-    timeseries_interval_s: float = spec("s", "interval of time-series rows (forces are impulse/interval)", gt=0)
-    snapshot_interval_s: float = spec("s", "interval between point snapshots", gt=0)
+    timeseries_interval_s: float = spec(
+        "s", "interval of time-series rows (forces are impulse/interval); at least the DEM time step (and "
+        "numerics.mpm.dt_s if set), at most run.end_time_s, and at most 1 000 000 rows", gt=0)
+    snapshot_interval_s: float = spec(
+        "s", "interval between point snapshots; at least the DEM time step (and numerics.mpm.dt_s if set), "
+        "at most run.end_time_s, and at most 10 000 snapshots", gt=0)
     wall_pressure_bins: int = spec("1", "bins over the retaining-wall height for the pressure profile", ge=1)
 
 
@@ -181,10 +204,14 @@ class DemNumerics:
     dt_safety: float = spec("1", "dt = dt_safety × the smallest damped contact duration", default=0.05, gt=0, le=0.2)
     dt_s: Optional[float] = spec("s", "explicit time step (refused above the stability bound)", default=None, gt=0)
     skin_fraction: float = spec("1", "Verlet skin as a fraction of d_max", default=0.2, gt=0, le=2)
-    threads: int = spec("1", "numba threads (0 = all cores)", default=0, ge=0)
+    threads: int = spec("1", "numba threads (0 = all cores); not part of the result key (results are bitwise "
+                        "the same for any thread count)", default=0, ge=0)
     max_overlap_fraction: float = spec("1", "run stops if an overlap exceeds this fraction of the smaller diameter",
                                        default=0.2, gt=0, lt=1)
     max_speed_m_s: float = spec("m/s", "run stops if a grain moves faster than this", default=100.0, gt=0)
+    max_memory_GB: Optional[float] = spec(
+        "GB", "memory a DEM run may need (estimate: granbench show); none = half the machine's memory; "
+        "granbench run --max-memory overrides it; not part of the result key", default=None, gt=0)
 
 
 @dataclass(frozen=True, kw_only=True)
@@ -206,7 +233,11 @@ class MpmNumerics:
     lateral_boundary: str = spec("1", "lateral walls of the slice", default="smooth",
                                  choices=("smooth", "frictional"))
     max_speed_m_s: float = spec("m/s", "run stops if a point moves faster than this", default=50.0, gt=0)
-    threads: int = spec("1", "Taichi CPU threads (0 = all cores)", default=0, ge=0)
+    threads: int = spec("1", "Taichi CPU threads (0 = all cores); not part of the result key (results are "
+                        "bitwise the same for any thread count)", default=0, ge=0)
+    max_memory_GB: Optional[float] = spec(
+        "GB", "memory an MPM run may need (estimate: granbench show); none = half the machine's memory; "
+        "granbench run --max-memory overrides it; not part of the result key", default=None, gt=0)
 
 
 @dataclass(frozen=True, kw_only=True)
@@ -221,7 +252,8 @@ class Reference:
 
     citation: str = spec("1", "the source of the case")
     measured: str = spec("1", "what the source measured, in words")
-    reconstructed: tuple = spec("1", "list of values not given by the source and reconstructed here", default=())
+    reconstructed: tuple = spec("1", "list of values not given by the source and reconstructed here "
+                                "(at most 100 items)", default=())
     measured_peak_force_kN_m: Optional[float] = spec("kN/m", "measured maximum normal wall force per unit width",
                                                      default=None, ge=0)
 
@@ -265,10 +297,16 @@ class Case:
         return hashlib.sha256(self.to_json().encode()).hexdigest()[:16]
 
     def solver_hash(self, solver: str) -> str:
-        """Hash of what one solver reads: shared physics + its own numerics block."""
+        """Hash of what one solver reads: shared physics + its own numerics block, without the
+        execution resources (:data:`EXECUTION_KEYS`: thread count, memory limit)."""
         d = self.physics_dict()
         other = {"dem": "mpm", "mpm": "dem"}[solver]
         d["numerics"].pop(other)
+        own = d["numerics"][solver]
+        # max_memory_GB is dropped (it came after the keys already stored); threads is pinned to its
+        # default rather than dropped, so that the keys of existing results and baselines stay valid
+        own.pop("max_memory_GB", None)
+        own["threads"] = 0
         d.pop("contact" if solver == "mpm" else "continuum")
         d.pop("description"), d.pop("reference")
         return hashlib.sha256(json.dumps(d, sort_keys=True).encode()).hexdigest()[:16]

@@ -243,3 +243,36 @@ def test_physics_never_silently_defaulted():
 
 def test_library_files_are_where_the_loader_looks():
     assert (LIBRARY / "chute_40.toml").exists()
+
+
+# ---------------------------------------------------------------- issue 12 (loader part)
+def test_binary_file_and_directory_are_case_errors(tmp_path):
+    b = tmp_path / "b.toml"
+    b.write_bytes(b'name = "x"\n\xc3\x28\n')
+    e = _err(b, "not a text file", "byte 0xc3 at offset 11", "not UTF-8")
+    assert e.key is None
+    for p in (tmp_path / "d.toml", tmp_path / "d"):
+        p.mkdir()
+        _err(p, "is a directory, not a case file")
+
+
+def test_variant_entry_must_be_a_table_with_a_safe_name(case_text, write_case):
+    p = write_case(case_text + "\n[variants]\nbroken = 3\n")
+    e = _err(p, "key 'variants.broken' = 3", "expected a table")
+    assert e.key == "variants.broken" and e.value == 3
+    p = write_case(case_text + '\n[variants."a/b"]\nrun = { end_time_s = 1.0 }\n')
+    _err(p, "key 'variants.a/b'", "letters, digits")
+
+
+def test_name_rule(case_text, write_case):
+    for bad in ("..", ".", "", "a/b", "x" * 65, "_x"):
+        _err(write_case(_replace(case_text, 'name = "chute_40"', f"name = '{bad}'")), "key 'name'",
+             "letters, digits")
+    assert load_case(str(write_case(_replace(case_text, 'name = "chute_40"', 'name = "A-b_9"')))).name == "A-b_9"
+
+
+def test_long_values_are_shown_cut():
+    e = CaseError("f.toml", "description", "y" * 100_000, "too long")
+    assert len(str(e)) < 200 and "(100000 characters)" in str(e) and e.value == "y" * 100_000
+    assert str(CaseError("f.toml", "k", [1] * 1000, "r")) == "f.toml: key 'k' = <list of 1000 items>: r"
+    assert str(CaseError("f.toml", "k", 1.5, "r")) == "f.toml: key 'k' = 1.5: r"

@@ -146,3 +146,68 @@ def test_summary_lists_the_issue_numbers():
     assert s["restitution (until overlap vanishes)"][0] == pytest.approx(0.372, abs=5e-4)
     assert s["MPM wave speed c_p"][0] == pytest.approx(6.6, abs=0.01)
     assert np.isfinite(s["DEM dt"][0])
+
+
+# ------------------------------------------------------------------ memory estimate (issue 12, item 6)
+@pytest.mark.parametrize("spec, sets", [
+    ("chute_40:small", []), ("impact_block:small", []), ("column_collapse", []), ("bounce", []),
+    ("chute_40:small", ["numerics.mpm.dim=3", "numerics.mpm.cell_size_m=0.02"]),
+    ("chute_30", ["numerics.mpm.particles_per_cell=3", "numerics.mpm.slice_width_m=0.01"]),
+])
+def test_mpm_point_and_node_counts_are_the_models(spec, sets):
+    """The estimate counts what mpm/solver.py builds: fill_box's points and MpmSim's nodes."""
+    from mpm.sim import fill_box
+    from mpm.solver import _geometry
+    case = load_case(spec, sets)
+    dim, dx, width, lo, hi, box = _geometry(case)
+    x, _ = fill_box(box[0], box[1], dx, case.numerics.mpm.particles_per_cell, thickness=width, dim=dim)
+    nn = np.ceil((np.asarray(hi) - np.asarray(lo)) / dx).astype(int) + 2 * 3 + 1   # MpmSim, pad = 3
+    assert d.mpm_point_and_node_counts(case) == (len(x), int(np.prod(nn)))
+    est = d.mpm_memory_estimate(case)
+    floats = 2 * dim + 2 * dim * dim + 4                                          # mpm.kernels.layout(dim)["n"]
+    from mpm.kernels import layout, n_grid_cols
+    assert layout(dim)["n"] == floats
+    assert est["grid"] == est["nodes"] * n_grid_cols(dim) * 8
+    assert est["total"] == pytest.approx(sum(est[k] for k in ("state", "grid", "snapshots", "timeseries", "base")))
+
+
+def test_dem_grain_count_is_what_the_packing_draws():
+    """dem.packing.draw_diameters draws to the sample mass: its count matches the estimate."""
+    from dem.packing import draw_diameters
+    case = load_case("chute_40:small")
+    m, g = case.material, case.geometry
+    target = m.bulk_density_kg_m3 * g.sample_volume_m3
+    for seed in (1, 2, 3):
+        dd = draw_diameters(np.random.default_rng(seed), target, m.d_min_m, m.d_max_m, m.size_distribution,
+                            m.grain_density_kg_m3)
+        assert len(dd) == pytest.approx(d.dem_grain_count(case), rel=0.05)
+    assert d.dem_grain_count(load_case("bounce")) == 2
+
+
+def test_dem_bytes_per_grain_against_system_nbytes():
+    """The per-grain and per-pair figures reproduce dem.system.System.nbytes() of a small bed."""
+    from dem.system import System, box_walls
+    rng = np.random.default_rng(11)
+    n = 300
+    g = np.arange(7) * 0.02 + 0.012
+    pos = np.array([(x, y, z) for z in g for y in g for x in g])[:n] + rng.uniform(-3e-3, 3e-3, (n, 3))
+    walls = box_walls((0, 0, 0), (0.15, 0.15, 1), 0.466, 0.268)
+    s = System(pos, rng.uniform(0.0047, 0.0094, n), density=2650.0, kn=4e5, ks=1e5, beta=0.3, mu=1.3,
+               walls=walls, gravity=(0, 0, -9.81), dt=6e-6, skin=0.0038, nchunk=16)
+    s.step(5)
+    pairs = s.state["pair_i"].shape[0]
+    # the solver's own per-grain arrays (true mass, volume, id: 24 B) are not in System.nbytes
+    predicted = n * (d.DEM_GRAIN_BYTES - 24 + d.DEM_WALL_SPRING_BYTES * len(walls)) + pairs * d.DEM_PAIR_BYTES
+    assert s.nbytes() == pytest.approx(predicted, rel=0.05)
+
+
+def test_memory_estimate_scales_and_names_its_parts():
+    small = d.dem_memory_estimate(load_case("chute_40:small"))
+    big = d.dem_memory_estimate(load_case("chute_40:small", ["geometry.sample_height_m=0.3"]))
+    assert big["grains"] == pytest.approx(2 * small["grains"], rel=0.01)
+    assert big["state"] == pytest.approx(2 * small["state"], rel=0.01)
+    line = d.describe_memory(small)
+    assert line.startswith(f"{small['total'] / 1e9:.3g} GB (1,076 grains: state ")
+    assert "snapshots" in line and "pairs" in line
+    with pytest.raises(ValueError):
+        d.memory_estimate(load_case("chute_40:small"), "lbm")

@@ -80,7 +80,7 @@ def test_blow_up_stops_run_and_marks_file_incomplete(tmp_path):
 
 def test_explicit_dt_above_bound_is_an_error(tmp_path):
     from mpm.solver import run
-    case = load_case("chute_40:small", SHORT + ["numerics.mpm.dt_s=0.01"])
+    case = load_case("chute_40:small", SHORT + ["numerics.mpm.dt_s=0.001"])   # < the output interval, > the CFL bound
     with pytest.raises(ValueError, match="exceeds the CFL bound"):
         run(case, tmp_path / "d.h5")
 
