@@ -21,6 +21,15 @@ the normal component F·n (compression positive) and the tangential one F·t.
 A file is written as ``NAME.h5.tmp`` and renamed to ``NAME.h5`` on a completed
 close; a failed run is renamed to ``NAME.incomplete.h5`` with ``completed =
 False`` and the failure message; a killed run leaves only the ``.tmp`` file.
+
+Integrity (DESIGN §4): every dataset carries HDF5's fletcher32 checksum (the
+filter changes the file's bytes, never the values read back), and at close the
+writer stores a SHA-256 digest of every attribute and of the layout (object
+names, shapes, dtypes) as the root attribute ``integrity_sha256``; the
+``target_*`` attributes the runner's worker stamps afterwards are left out of
+it. :func:`verify_result` reads everything back and names what is damaged;
+:func:`read_result` raises :class:`ResultFormatError` naming the file when a
+checksum or the digest does not match.
 """
 
 from __future__ import annotations
@@ -88,6 +97,9 @@ SNAPSHOT_FIELDS: dict[str, tuple[str, str, tuple, bool]] = {
 }
 
 _CHUNK_ROWS = 256
+CHECKSUM = {"fletcher32": True}          # on every dataset the writer creates
+DIGEST_ATTR = "integrity_sha256"          # root attribute: digest of attributes + layout (see attrs_digest)
+UNSEALED_PREFIX = "target_"               # root attributes stamped after close, outside the digest
 
 
 class ResultFormatError(ValueError):
@@ -96,6 +108,69 @@ class ResultFormatError(ValueError):
 
 class IncompleteResultError(ResultFormatError):
     """A result file whose run did not complete (read it with allow_incomplete=True)."""
+
+
+def _attr_value_bytes(v) -> bytes:
+    if isinstance(v, bytes):
+        v = v.decode(errors="surrogateescape")
+    if isinstance(v, np.ndarray):
+        return f"{v.dtype.str}{v.shape}".encode() + np.ascontiguousarray(v).tobytes()
+    if isinstance(v, np.generic):
+        v = v.item()
+    return f"{type(v).__name__}:{v!r}".encode(errors="surrogateescape")
+
+
+def attrs_digest(f: h5py.File) -> str:
+    """SHA-256 of every attribute (root ones but ``target_*`` and the digest itself) and of the
+    layout (object names, dataset shapes and dtypes) of an open result file. Dataset values are
+    covered by their fletcher32 checksums instead."""
+    h = hashlib.sha256()
+
+    def attrs(obj, root=False):
+        for k in sorted(obj.attrs):
+            if root and (k == DIGEST_ATTR or k.startswith(UNSEALED_PREFIX)):
+                continue
+            h.update(k.encode() + b"=" + _attr_value_bytes(obj.attrs[k]) + b";")
+
+    attrs(f, root=True)
+    names = []
+    f.visit(names.append)
+    for name in sorted(names):
+        obj = f[name]
+        if isinstance(obj, h5py.Dataset):
+            h.update(f"D {name} {obj.shape} {obj.dtype.str};".encode())
+        else:
+            h.update(f"G {name};".encode())
+        attrs(obj)
+    return h.hexdigest()
+
+
+def verify_result(path) -> str | None:
+    """None when the file at ``path`` reads back whole: every dataset read (its fletcher32
+    checksum checked by HDF5) and the attribute digest matching; otherwise why not, one line:
+    "damaged: …", "written without checksums (…)" for a file of an older writer, "not sealed
+    (…)" for one its writer never closed."""
+    path = Path(path)
+    unchecked: list[str] = []
+    try:
+        with h5py.File(path, "r") as f:
+            def read(name, obj):
+                if isinstance(obj, h5py.Dataset):
+                    if not obj.fletcher32:
+                        unchecked.append(name)
+                    obj[()]  # OSError on a checksum mismatch (or a broken chunk index)
+            f.visititems(read)
+            stored = f.attrs.get(DIGEST_ATTR)
+            if unchecked:
+                return f"written without checksums (dataset /{unchecked[0]} has no fletcher32: an older writer)"
+            if stored is None:
+                return "not sealed (no integrity digest: the writer never closed it)"
+            stored = stored.decode() if isinstance(stored, bytes) else str(stored)
+            if attrs_digest(f) != stored:
+                return "damaged: the attribute digest does not match (an attribute or the layout changed)"
+    except Exception as e:  # noqa: BLE001 — whatever HDF5 raises on a damaged file
+        return f"damaged: {type(e).__name__}: {e}"
+    return None
 
 
 def package_source_hash(folder: Path | str, digits: int = 16) -> str:
@@ -159,7 +234,7 @@ class ResultWriter:
         self.path.parent.mkdir(parents=True, exist_ok=True)
         self.tmp = tmp_path(self.path)
         for p in (self.tmp, incomplete_path(self.path)):
-            if p.exists():
+            if p.is_symlink() or p.exists():  # a symlink is removed, never written through
                 p.unlink()
         self._t0 = time.time()
         self._f = h5py.File(self.tmp, "w")
@@ -238,7 +313,7 @@ class ResultWriter:
             if k not in ts:
                 unit, doc = (TIMESERIES.get(k) or DERIVED_TIMESERIES[k])[:2]
                 d = ts.create_dataset(k, shape=(0,) + v.shape[1:], maxshape=(None,) + v.shape[1:],
-                                      dtype="f8", chunks=(_CHUNK_ROWS,) + v.shape[1:])
+                                      dtype="f8", chunks=(_CHUNK_ROWS,) + v.shape[1:], **CHECKSUM)
                 d.attrs["unit"], d.attrs["doc"] = unit, doc
             d = ts[k]
             d.resize(self._rows + n_new, axis=0)
@@ -264,7 +339,8 @@ class ResultWriter:
             arr = np.asarray(v, dtype=np.int64 if k == "id" else float)
             if arr.shape != (n,) + shape:
                 raise ValueError(f"snapshot field {k} has shape {arr.shape}, expected {(n,) + shape}")
-            d = g.create_dataset(k, data=arr, compression="gzip", compression_opts=4, shuffle=True)
+            d = g.create_dataset(k, data=arr, compression="gzip", compression_opts=4, shuffle=True,
+                                 **CHECKSUM)
             d.attrs["unit"], d.attrs["doc"] = unit, doc
         self._nsnap += 1
         self._f.flush()
@@ -291,6 +367,7 @@ class ResultWriter:
         a["wall_seconds"] = time.time() - self._t0
         for k, v in (attrs or {}).items():
             a[k] = v if isinstance(v, (int, float, str, bool, np.ndarray)) else json.dumps(v, default=_json_default)
+        a[DIGEST_ATTR] = attrs_digest(self._f)
         self._f.close()
         self._closed = True
         dest = self.path if completed else incomplete_path(self.path)
@@ -376,36 +453,52 @@ class Result:
 
 def read_result(path, allow_incomplete: bool = False) -> Result:
     """Read a result file. Refuses unknown schema versions; an incomplete file
-    raises :class:`IncompleteResultError` unless ``allow_incomplete``."""
+    raises :class:`IncompleteResultError` unless ``allow_incomplete``; a damaged
+    one (a dataset checksum or the attribute digest not matching, a broken
+    structure) raises :class:`ResultFormatError` naming the file: ``FILE: damaged (…)``.
+    A file of an older writer (no checksums) is read without those checks."""
     path = Path(path)
     try:
         f = h5py.File(path, "r")
     except OSError as e:
         raise ResultFormatError(f"{path}: not a readable HDF5 file ({e})") from None
-    with f:
-        a = {k: (v.decode() if isinstance(v, bytes) else v) for k, v in f.attrs.items()}
-        ver = a.get("schema_version")
-        if ver not in SUPPORTED_VERSIONS:
-            raise ResultFormatError(f"{path}: schema version {ver!r} is not supported "
-                                    f"(this reader knows {', '.join(SUPPORTED_VERSIONS)})")
-        if not bool(a.get("completed", False)) and not allow_incomplete:
-            raise IncompleteResultError(f"{path}: the run did not complete ({a.get('failure') or 'no close'}); "
-                                        "pass allow_incomplete=True to read what it wrote")
-        if G_PROVENANCE not in f or "case_json" not in f[G_PROVENANCE].attrs:
-            raise ResultFormatError(f"{path}: no /{G_PROVENANCE} case_json (not a granbench result file)")
-        prov = f[G_PROVENANCE].attrs
-        case = _read_case(path, prov)
-        ts_g = f[G_TIMESERIES]
-        ts = {k: ts_g[k][()] for k in ts_g}
-        units = {k: ts_g[k].attrs["unit"] for k in ts_g}
-        edges = ts_g.attrs.get("wall_pressure_edges_m")
-        snaps = []
-        for k in sorted(f[G_SNAPSHOTS]):
-            g = f[G_SNAPSHOTS][k]
-            snaps.append(Snapshot(float(g.attrs["time_s"]), {n: g[n][()] for n in g}))
-        return Result(path=path, attrs=a, case=case,
-                      numerics=json.loads(prov["numerics_json"]), extra=json.loads(prov["extra_json"]),
-                      timeseries=ts, snapshots=tuple(snaps), wall_pressure_edges_m=edges, units=units)
+    try:
+        with f:
+            return _read(path, f, allow_incomplete)
+    except ResultFormatError:
+        raise
+    except (OSError, KeyError, ValueError, TypeError, RuntimeError) as e:
+        raise ResultFormatError(f"{path}: damaged ({type(e).__name__}: {e})") from None
+
+
+def _read(path: Path, f: h5py.File, allow_incomplete: bool) -> Result:
+    a = {k: (v.decode() if isinstance(v, bytes) else v) for k, v in f.attrs.items()}
+    ver = a.get("schema_version")
+    if ver not in SUPPORTED_VERSIONS:
+        raise ResultFormatError(f"{path}: schema version {ver!r} is not supported "
+                                f"(this reader knows {', '.join(SUPPORTED_VERSIONS)})")
+    if not bool(a.get("completed", False)) and not allow_incomplete:
+        raise IncompleteResultError(f"{path}: the run did not complete ({a.get('failure') or 'no close'}); "
+                                    "pass allow_incomplete=True to read what it wrote")
+    if G_PROVENANCE not in f or "case_json" not in f[G_PROVENANCE].attrs:
+        raise ResultFormatError(f"{path}: no /{G_PROVENANCE} case_json (not a granbench result file)")
+    prov = f[G_PROVENANCE].attrs
+    case = _read_case(path, prov)
+    stored = a.pop(DIGEST_ATTR, None)
+    if stored is not None and attrs_digest(f) != str(stored):
+        raise ResultFormatError(f"{path}: damaged (the attribute digest does not match: an attribute "
+                                "or the layout changed after the file was closed)")
+    ts_g = f[G_TIMESERIES]
+    ts = {k: ts_g[k][()] for k in ts_g}  # an OSError here is a fletcher32 checksum mismatch
+    units = {k: ts_g[k].attrs["unit"] for k in ts_g}
+    edges = ts_g.attrs.get("wall_pressure_edges_m")
+    snaps = []
+    for k in sorted(f[G_SNAPSHOTS]):
+        g = f[G_SNAPSHOTS][k]
+        snaps.append(Snapshot(float(g.attrs["time_s"]), {n: g[n][()] for n in g}))
+    return Result(path=path, attrs=a, case=case,
+                  numerics=json.loads(prov["numerics_json"]), extra=json.loads(prov["extra_json"]),
+                  timeseries=ts, snapshots=tuple(snaps), wall_pressure_edges_m=edges, units=units)
 
 
 def _read_case(path: Path, prov) -> Case:

@@ -1,7 +1,9 @@
 """``granbench baseline show|check|update CASE… [--solver dem|mpm|both] [--results DIR] [-j N]``
 
-The command runs the targets (nominal + variability runs, through the runner, so
-finished results are reused) and hands their result files to compare's pure
+``check`` compares the nominal result that is there and runs nothing unless
+``--run``: a missing, stale, failed or damaged result is an error (exit 2)
+naming the file. ``update`` runs the targets (nominal + variability runs,
+through the runner, so finished results are reused) and hands their result files to compare's pure
 baseline functions (:mod:`compare.baseline`: metrics, tolerances, comparison,
 the stored JSON and its changelog). The help text is compare.baseline's.
 """
@@ -13,7 +15,9 @@ import json
 import sys
 from pathlib import Path
 
+from ..loader import CaseError, load_case
 from ..runner import Target, default_results, run_targets, source_version
+from .options import folder_error, positive_int
 
 
 def _baseline():
@@ -46,14 +50,34 @@ def update(spec: str, solver: str, reason: str, **kw) -> dict:
     return B.store(spec, solver, measure(spec, solver, **kw), reason)
 
 
-def check(spec: str, solver: str, results_dir) -> list[str]:
-    """Run the nominal target; the messages of every metric outside its tolerance
-    (and of a case edited since the baseline), empty if all agree."""
+class CheckError(Exception):
+    """A baseline check that cannot compare: the nominal result is missing, stale, failed or damaged
+    (and ``--run`` was not given, or the run did not produce it)."""
+
+
+def check(spec: str, solver: str, results_dir, run: bool = False, quiet: bool = True) -> list[str]:
+    """Compare the nominal target's result with the baseline: the messages of every metric
+    outside its tolerance (and of a case edited since the baseline), empty if all agree.
+    Nothing runs unless ``run``: a result that is not up to date (missing, stale, failed,
+    damaged) raises :class:`CheckError` naming the file and why."""
+    from ..results import ResultFormatError
     B = _baseline()
     base = B.load_baseline(spec, solver)
     t = Target(spec, solver, (), results_dir)
-    run_targets([t], jobs=1, quiet=True)
-    bad = B.compare_to_baseline(B.metrics_of(t.path), base)
+    state, why = t.state()
+    if state != "done":
+        if not run:
+            raise CheckError(f"{t.path}: {state} ({why}); nothing was run: pass --run to run it "
+                             f"(or granbench run {spec} --solver {solver})")
+        print(f"running {t.name}: {state} ({why})", flush=True)
+        rec = run_targets([t], jobs=1, quiet=quiet)[0]
+        if rec["status"] not in ("done", "skipped"):
+            raise CheckError(f"{t.path}: the run {rec['status']}: {rec['why']}")
+    try:
+        metrics = B.metrics_of(t.path)
+    except ResultFormatError as e:   # "FILE: damaged (…)"
+        raise CheckError(str(e)) from None
+    bad = B.compare_to_baseline(metrics, base)
     why = B.provenance_mismatch(base, t.case, solver)
     return ([why] if why else []) + bad
 
@@ -62,13 +86,17 @@ def build_parser() -> argparse.ArgumentParser:
     ap = argparse.ArgumentParser(prog="granbench baseline", description=_baseline().__doc__,
                                  formatter_class=argparse.RawDescriptionHelpFormatter)
     sub = ap.add_subparsers(dest="action", required=True)
-    for name, hlp in (("show", "print the stored baseline"), ("check", "run the nominal target and compare"),
+    for name, hlp in (("show", "print the stored baseline"), ("check", "compare the nominal result (runs nothing unless --run)"),
                       ("update", "re-measure and store (needs --reason)")):
         p = sub.add_parser(name, help=hlp)
         p.add_argument("case", nargs="+")
         p.add_argument("--solver", choices=("dem", "mpm", "both"), default="both")
         p.add_argument("--results", default=None, help="results folder")
-        p.add_argument("-j", "--jobs", type=int, default=2)
+        p.add_argument("-j", "--jobs", type=positive_int, default=2, help="runs in parallel (default 2)")
+        if name == "check":
+            p.add_argument("--run", action="store_true",
+                           help="run the nominal target when its result is missing, stale or damaged "
+                                "(default: say so and exit 2)")
         if name == "update":
             p.add_argument("--reason", required=True, help="why the answer changed (goes in the changelog)")
     return ap
@@ -79,6 +107,21 @@ def main(argv=None) -> int:
     B = _baseline()
     solvers = ("dem", "mpm") if a.solver == "both" else (a.solver,)
     results = Path(a.results) if a.results else default_results()
+    # the folder update (and check --run) writes into, the one check reads
+    bad = None if a.action == "show" else folder_error(
+        "--results", results, write=a.action == "update" or getattr(a, "run", False))
+    try:  # bad input is refused before anything runs: a case, a missing baseline, an empty reason
+        for spec in a.case:
+            load_case(spec)
+            for s in solvers if a.action != "update" else ():
+                B.load_baseline(spec, s)
+        if a.action == "update":
+            B.require_reason(a.reason)
+    except (CaseError, FileNotFoundError, ValueError) as e:   # ValueError: require_reason
+        bad = bad or f"error: {e}"
+    if bad:
+        print(bad, file=sys.stderr)
+        return 2
     status = 0
     for spec in a.case:
         for s in solvers:
@@ -90,9 +133,14 @@ def main(argv=None) -> int:
                 for m, v in b["metrics"].items():
                     print(f"  {m:<20} {v['value']:.5g} {v['unit']}  spread {v['spread']:.3g}  tol ± {v['tolerance']:.3g}")
             else:
-                bad = check(spec, s, results)
+                try:
+                    bad = check(spec, s, results, run=a.run)
+                except CheckError as e:
+                    print(f"error: {e}", file=sys.stderr)
+                    status = 2
+                    continue
                 print("\n".join(bad) if bad else f"ok {spec} / {s}: all metrics within tolerance")
-                status |= bool(bad)
+                status = max(status, int(bool(bad)))
     return status
 
 

@@ -22,9 +22,9 @@ def build_parser() -> argparse.ArgumentParser:
 def main(argv=None) -> int:
     ap = build_parser()
     a = ap.parse_args(argv)
-    from compare.xdmf import write_xdmf
+    from compare.xdmf import sidecar_path, write_xdmf, xdmf_path
 
-    from ..results import ResultFormatError, read_result
+    from ..results import ResultFormatError, read_result, verify_result
     status = 0
     for p in map(Path, a.results):
         if not p.exists():
@@ -33,12 +33,30 @@ def main(argv=None) -> int:
             continue
         try:
             r = read_result(p, allow_incomplete=True)
-        except ResultFormatError as e:
+        except ResultFormatError as e:   # "FILE: damaged (…)", "FILE: not a readable HDF5 file (…)", …
             print(f"error: {e}", file=sys.stderr)
             status = 2
             continue
-        out = write_xdmf(p)
+        verdict = verify_result(p)
+        if verdict and verdict.startswith("damaged"):
+            print(f"error: {p}: {verdict}", file=sys.stderr)
+            status = 2
+            continue
+        links = [q for q in (xdmf_path(p), sidecar_path(p)) if q.is_symlink()]
+        if links:
+            print(f"error: {links[0]}: refusing symlinked output (symlinks in a results folder are never "
+                  "followed); remove it", file=sys.stderr)
+            status = 2
+            continue
+        try:
+            out = write_xdmf(p)
+        except (OSError, ValueError) as e:
+            print(f"error: {p}: could not write its XDMF ({type(e).__name__}: {e})", file=sys.stderr)
+            status = 2
+            continue
         note = "" if r.completed else " (run did not complete: partial snapshots)"
+        if verdict:  # an older writer's file: readable, its data unverifiable
+            note += f" (note: {verdict}, not verified)"
         print(f"wrote {out} ({len(r.snapshots)} snapshots; connectivity in {out.with_suffix('.xdmf.h5').name}){note}")
     return status
 

@@ -23,7 +23,9 @@ import sys
 from pathlib import Path
 
 from ..loader import CaseError
+from ..results import verify_result
 from ..runner import Target, default_results, run_targets
+from .options import folder_error, nonneg_float, positive_float, positive_int
 
 
 def build_parser() -> argparse.ArgumentParser:
@@ -32,15 +34,15 @@ def build_parser() -> argparse.ArgumentParser:
     ap.add_argument("case", nargs="+", metavar="CASE", help="library case or .toml path, optionally :variant")
     ap.add_argument("--solver", choices=("dem", "mpm", "both"), default="both",
                     help="which solvers to run and show (default both)")
-    ap.add_argument("-j", "--jobs", type=int, default=1, help="runs in parallel (default 1)")
+    ap.add_argument("-j", "--jobs", type=positive_int, default=1, help="runs in parallel (default 1)")
     ap.add_argument("--out", default="reports", help="report folder (default reports/)")
-    ap.add_argument("--cutoff-hz", type=float, default=None,
+    ap.add_argument("--cutoff-hz", type=nonneg_float, default=None,
                     help="low-pass cut-off of the force filter, Hz (default 20; 0 = no filter)")
     ap.add_argument("--results", default=None, help="results folder (default $GRANBENCH_RESULTS or ./results)")
     ap.add_argument("--set", action="append", default=[], dest="overrides", metavar="KEY=VALUE",
                     help="case override applied to every case (as in granbench run)")
     ap.add_argument("--no-run", action="store_true", help="do not run anything; report on existing results only")
-    ap.add_argument("--timeout", type=float, default=None, help="seconds before a run is killed")
+    ap.add_argument("--timeout", type=positive_float, default=None, help="seconds before a run is killed")
     ap.add_argument("-q", "--quiet", action="store_true", help="no progress lines from the runs")
     return ap
 
@@ -52,10 +54,11 @@ def _results_dir(a) -> Path:
 def main(argv=None) -> int:
     ap = build_parser()
     a = ap.parse_args(argv)
-    if a.jobs < 1:
-        ap.error("-j/--jobs must be at least 1")
-    if a.cutoff_hz is not None and a.cutoff_hz < 0:
-        ap.error("--cutoff-hz must be ≥ 0 (0 = no filter)")
+    # the folders written (the report; the results when runs may start), before anything runs
+    bad = folder_error("--out", a.out) or (None if a.no_run else folder_error("--results", _results_dir(a)))
+    if bad:
+        print(bad, file=sys.stderr)
+        return 2
     from compare import metrics, report
     from compare.signals import DEFAULT_CUTOFF_HZ, FilterSpec
 
@@ -93,6 +96,10 @@ def main(argv=None) -> int:
             if state == "done":
                 paths[s] = t.path
                 continue
+            damaged = (verify_result(t.path) if state == "stale" and t.path.is_file() and not t.path.is_symlink()
+                       else None)
+            if damaged:  # a damaged result is never read; the report names it (the state's why says it)
+                print(f"warning: {t.path}: {damaged}; not used in the report", file=sys.stderr)
             others = t.other_results() if hasattr(t, "other_results") else []
             if state == "stale" and others and a.no_run:
                 paths[s] = others[0]

@@ -33,7 +33,12 @@ exactly when that file exists and reads as completed; nothing relies on
 modification times. A result of the same target for another key makes the
 target *stale*; ``state()`` names what changed (case keys, solver source).
 
-Beside the result: ``.log`` (the worker's output), ``.failed.json`` (failure
+The worker receives the validated, canonical case as JSON on its standard input
+(``--case-json -``) with the hash it must have, never a path to re-read: it
+simulates exactly what was validated and keyed, whatever its working directory.
+
+Beside the result: ``.log`` (the worker's output; the previous runs' logs rotate
+to ``.log.1`` … ``.log.5``), ``.failed.json`` (failure
 record: exit status, error, log tail), ``.lock`` (held while a runner writes it),
 the checkpoint (:class:`cases.checkpoint.Checkpoints`: JSON manifest ``.ckpt`` +
 ``.ckpt.<gen>.state.npz`` + ``.ckpt.<gen>.h5``) and ``.partial.h5[.tmp]`` (in

@@ -9,9 +9,22 @@ stamped ``.partial.h5`` → final rename) and a target is never written twice.
 Requirements on the cluster: every dask worker sees the same results folder
 (a shared filesystem) and the same granbench source — the task carries the key
 the client computed and is refused (a failed record naming both keys) if the
-dask worker computes another one. The client's ``$GRANBENCH_*`` variables (the
-solver-module seam, checkpoint interval, the fake solver's switches) travel with
-the task; the results folder travels as an absolute path.
+dask worker computes another one. The results folder travels as an absolute
+path. Of the client's environment only :data:`FORWARD` (the checkpoint interval)
+travels with a task; test seams (``$GRANBENCH_SOLVER_MODULE_*``, the fake
+solver's ``$GRANBENCH_FAKE_*``) and anything else only when the client names
+them in ``$GRANBENCH_DASK_FORWARD_ENV`` (comma-separated names or ``fnmatch``
+patterns of ``GRANBENCH_*`` variables). A dask worker applies forwarded
+variables to its process environment (the key it computes depends on them) and
+removes them again when no task carrying them runs; it never removes its own.
+
+Security model: dask pickles tasks and results and, over ``tcp://``, neither
+authenticates nor encrypts; whoever can reach the scheduler can run code on
+the workers and the client unpickles what comes back. Use ``--scheduler`` only
+with a trusted cluster on a trusted network, or a ``tls://`` address with
+dask's TLS certificates configured (``distributed.comm.tls.*``,
+``distributed.comm.require-encryption``). The runner warns when a ``tcp://``
+scheduler is not on this machine.
 
 Progress: the task forwards the worker's progress lines to the client through
 dask's event log (topic ``granbench-progress``), at most one a second per task.
@@ -21,10 +34,12 @@ worker runs to its end (its result is kept, it holds the lock meanwhile).
 
 from __future__ import annotations
 
+import fnmatch
 import os
 import threading
 import time
 from pathlib import Path
+from urllib.parse import urlparse
 
 from .execute import run_target
 from .records import Interrupted, report
@@ -33,12 +48,26 @@ from .targets import Target
 TOPIC = "granbench-progress"
 
 
+FORWARD = ("GRANBENCH_CHECKPOINT_INTERVAL_S",)   # what always travels with a task (no code is named by it)
+OPT_IN = "GRANBENCH_DASK_FORWARD_ENV"               # the client's explicit list of further variables to forward
+
+
 def _env() -> dict:
-    """The GRANBENCH_* variables that travel with a task (all but the results folder, which is explicit)."""
-    return {k: v for k, v in os.environ.items() if k.startswith("GRANBENCH_") and k != "GRANBENCH_RESULTS"}
+    """The client's variables that travel with a task: :data:`FORWARD` and the ``GRANBENCH_*``
+    names or patterns listed in ``$GRANBENCH_DASK_FORWARD_ENV`` (never the results folder,
+    which is explicit, nor the opt-in list itself)."""
+    pats = [p.strip() for p in os.environ.get(OPT_IN, "").split(",") if p.strip()]
+    out = {}
+    for k, v in os.environ.items():
+        if not k.startswith("GRANBENCH_") or k in ("GRANBENCH_RESULTS", OPT_IN):
+            continue
+        if k in FORWARD or any(fnmatch.fnmatchcase(k, p) for p in pats):
+            out[k] = v
+    return out
 
 
 _ENV_LOCK = threading.Lock()
+_APPLIED: dict = {}      # variable → (value, tasks running with it, the worker's own value before)
 
 
 def payload(target, *, force=False, timeout=None, checkpoint_interval=None) -> dict:
@@ -49,13 +78,40 @@ def payload(target, *, force=False, timeout=None, checkpoint_interval=None) -> d
             "env": _env()}
 
 
-def execute(task: dict) -> dict:
-    """Run one task on a dask worker (also callable locally); returns the runner's record."""
-    with _ENV_LOCK:  # the seam variables are process-wide; every task of one run carries the same
-        for k in set(_env()) - set(task["env"]):
-            os.environ.pop(k, None)
-        os.environ.update(task["env"])
+def _apply(env: dict):
+    with _ENV_LOCK:
+        for k, v in env.items():
+            val, n, before = _APPLIED.get(k, (None, 0, os.environ.get(k)))
+            _APPLIED[k] = (v, n + 1, before)
+            os.environ[k] = v
 
+
+def _unapply(env: dict):
+    with _ENV_LOCK:
+        for k in env:
+            val, n, before = _APPLIED.get(k, (None, 1, None))
+            if n > 1:
+                _APPLIED[k] = (val, n - 1, before)
+                continue
+            _APPLIED.pop(k, None)
+            if before is None:
+                os.environ.pop(k, None)
+            else:
+                os.environ[k] = before
+
+
+def execute(task: dict) -> dict:
+    """Run one task on a dask worker (also callable locally); returns the runner's record.
+    The variables the task forwards are set for its duration (see the module docstring)."""
+    env = dict(task.get("env") or {})
+    _apply(env)
+    try:
+        return _execute(task)
+    finally:
+        _unapply(env)
+
+
+def _execute(task: dict) -> dict:
     try:
         from distributed import get_worker
         worker = get_worker()
@@ -81,6 +137,16 @@ def execute(task: dict) -> dict:
     return rec
 
 
+def insecure(scheduler: str) -> str | None:
+    """A warning when ``scheduler`` is a plain ``tcp://`` address off this machine (see the docstring)."""
+    u = urlparse(scheduler if "://" in scheduler else f"tcp://{scheduler}")
+    if u.scheme != "tcp" or (u.hostname or "") in ("localhost", "127.0.0.1", "::1"):
+        return None
+    return (f"warning: {scheduler} is plain tcp://: dask neither authenticates nor encrypts it, and runs "
+            "what it unpickles; use it only on a trusted network, or a tls:// scheduler (README: "
+            "security model of --scheduler)")
+
+
 def run_on_cluster(targets, scheduler: str, *, force=False, timeout=None, progress=None,
                    checkpoint_interval=None) -> list[dict]:
     """Run targets on the dask cluster at ``scheduler``; one record per target, in order."""
@@ -103,6 +169,9 @@ def run_on_cluster(targets, scheduler: str, *, force=False, timeout=None, progre
             todo.append((i, t, state, why))
     if not todo:
         return recs
+    warn = insecure(scheduler)
+    if warn and progress is not None:
+        progress.log(warn, important=True)
     client = Client(scheduler, timeout=30)
     try:
         if progress is not None:
@@ -138,8 +207,13 @@ def run_on_cluster(targets, scheduler: str, *, force=False, timeout=None, progre
                     report(progress, rec)
         except KeyboardInterrupt:
             client.cancel([f for f in futs if not f.done()])
-            recs = [r or {"target": t.name, "status": "interrupted", "why": "cancelled (interrupted)", "path": "",
-                          "seconds": 0.0} for r, t in zip(recs, targets)]
+            for i, t in enumerate(targets):
+                if recs[i] is None:
+                    recs[i] = {"target": t.name, "status": "interrupted", "path": "", "seconds": 0.0,
+                               "why": "cancelled (interrupted): a task already running on a dask worker "
+                                      "finishes there and keeps its result"}
+                    if progress:
+                        report(progress, recs[i])
             raise Interrupted(recs) from None
     finally:
         try:

@@ -8,10 +8,26 @@ while it runs; the worker's output goes to ``<target>.log`` and to ``on_line``
 tail). Checkpoints are :class:`cases.checkpoint.Checkpoints` at ``<target>.ckpt``
 (JSON manifest + ``.ckpt.<gen>.state.npz`` + ``.ckpt.<gen>.h5``), written and
 resumed by the worker; ``--force`` removes them first.
+
+The worker gets the case the runner validated and keyed as canonical JSON on
+its stdin (``--case-json -`` with the expected solver hash), never a path it
+would resolve from its own working directory.
+
+Each run keeps its log: the previous ``<target>.log`` is rotated to ``.log.1``
+(… ``.log.5``, the oldest dropped) before a new run starts, so an interrupted
+rerun never overwrites the log of the complete result it would have replaced.
+The runner's own files (log, failure record, lock) are opened with
+``O_NOFOLLOW``, and a target with a symlink among its files is refused (a
+``failed`` record with ``refused``, no failure record written). An ``OSError``
+of the runner's own writes (disk full, permissions) becomes a ``failed`` record
+naming it (the failure record is still attempted; the record says when that
+failed too), and the other targets go on.
 """
 
 from __future__ import annotations
 
+import collections
+import errno
 import json
 import os
 import signal
@@ -24,7 +40,7 @@ from pathlib import Path
 from ..checkpoint import Checkpoints
 from .locks import Lock, Locked
 from .sources import ROOT
-from .targets import Target
+from .targets import LOG_KEEP, Target
 
 DEFAULT_CHECKPOINT_INTERVAL_S = float(os.environ.get("GRANBENCH_CHECKPOINT_INTERVAL_S", 300))
 
@@ -40,6 +56,8 @@ class RunControl:
         self._procs: dict = {}        # Popen → target name
         self._lock = threading.Lock()
         self._cancel = threading.Event()
+        self.reason = "Ctrl-C"        # what stopped the run ("SIGTERM" when the pool got one)
+        self.stopped: dict = {}       # result path → record of a target stopped while it ran
 
     @property
     def cancelled(self) -> bool:
@@ -68,11 +86,85 @@ class RunControl:
                 pass
 
 
-def _tail(path: Path, n: int = 40) -> str:
+def _oserror(e: OSError) -> str:
+    hint = " (disk full?)" if e.errno in (errno.ENOSPC, errno.EDQUOT) else ""
+    return f"OSError: {e}{hint}"
+
+
+class _Log:
+    """A target's log, opened without following a symlink (an OSError here is raised: no run
+    starts without its log). A write that fails later (disk full) is remembered in ``error``,
+    not raised, and the run goes on; the last lines are kept in memory (``tail``) for the
+    failure record, whether or not they reached the file."""
+
+    def __init__(self, path: Path, header: str, n: int = 40):
+        self.path, self.error, self._f = path, None, None
+        self.lines = collections.deque(maxlen=n)
+        fd = os.open(path, os.O_WRONLY | os.O_CREAT | os.O_TRUNC | os.O_NOFOLLOW, 0o644)
+        self._f = os.fdopen(fd, "w")
+        self.write(header)
+
+    def write(self, line: str):
+        self.lines.append(line.rstrip("\n"))
+        if self._f is None:
+            return
+        try:
+            self._f.write(line)
+            self._f.flush()
+        except OSError as e:
+            self.error = self.error or e
+            self.close()
+
+    def close(self):
+        f, self._f = self._f, None
+        if f is not None:
+            try:
+                f.close()
+            except OSError as e:
+                self.error = self.error or e
+
+    @property
+    def tail(self) -> str:
+        return "\n".join(self.lines)
+
+
+def rotate_logs(log_path: Path, keep: int = LOG_KEEP):
+    """``NAME.log`` → ``NAME.log.1`` → … → ``NAME.log.KEEP`` (the oldest dropped): each run keeps its log."""
+    if not os.path.lexists(log_path):
+        return
+    for i in range(keep, 0, -1):
+        src = log_path if i == 1 else log_path.with_name(f"{log_path.name}.{i - 1}")
+        if os.path.lexists(src):
+            os.replace(src, log_path.with_name(f"{log_path.name}.{i}"))
+
+
+def write_record(path: Path, record: dict):
+    """Write a failure record atomically (``NAME.tmp`` → rename), never through a symlink."""
+    tmp = path.with_name(path.name + ".tmp")
     try:
-        return "\n".join(path.read_text(errors="replace").splitlines()[-n:])
-    except OSError:
-        return ""
+        fd = os.open(tmp, os.O_WRONLY | os.O_CREAT | os.O_TRUNC | os.O_NOFOLLOW, 0o644)
+        with os.fdopen(fd, "w") as f:
+            f.write(json.dumps(record, indent=2))
+        os.replace(tmp, path)
+    except BaseException:
+        try:
+            tmp.unlink()
+        except OSError:
+            pass
+        raise
+
+
+def _stopped_why(path: Path, key: str, ck_path: Path, reason: str) -> str:
+    """What an interrupted run stopped and what it kept."""
+    stopped = f"stopped while running ({reason})"
+    if path.exists():  # a forced rerun of a complete result: that result stays
+        return f"{stopped}; the complete {path.name} written before is kept (still up to date)"
+    ck = Checkpoints(ck_path, key=key)
+    if ck.exists():
+        t = (ck.meta() or {}).get("sim_t")
+        kept = f"its checkpoint at t = {t:.4g} s is kept" if t is not None else "its checkpoint is kept"
+        return f"{stopped}; {kept} and the next run resumes it"
+    return f"{stopped}; no checkpoint yet: the next run starts over"
 
 
 def _describe_exit(rc: int, timed_out: bool, timeout) -> str:
@@ -129,14 +221,43 @@ def run_target(target: Target, *, force: bool = False, timeout: float | None = N
         return {**rec, "status": "failed", "exit_status": None,
                 "why": f"this machine computes key {key}, the runner {expected_key}: its source or case "
                        "files differ from the runner's"}
+    links = target.symlinked(key)
+    if links:
+        return {**rec, "status": "failed", "exit_status": None, "refused": True,
+                "why": f"refusing symlinked {', '.join(map(str, links))}: symlinks in a results folder are "
+                       "never followed; remove them (no failure record written)"}
     state, why = target.state()
     if state == "done" and not force:
         return {**rec, "status": "skipped", "why": why}
     if control.cancelled:
         return {**rec, "status": "interrupted", "why": "not started (interrupted)"}
     t0 = time.time()
+    fail_path, ck_path = path.with_suffix(".failed.json"), path.with_suffix(".ckpt")
+    cmd: list = []
+    log: list = []   # _run appends its _Log, for the tail when the runner's own writes fail
+    try:
+        return _run(target, key, path, rec, why, t0, force=force, timeout=timeout, on_line=on_line,
+                    checkpoint_interval=checkpoint_interval, threads=threads, control=control, cmd=cmd,
+                    logs=log)
+    except OSError as e:
+        # the runner's own writes failed (disk full, permissions): record it, never crash the run
+        error = f"the runner could not write the target's files: {_oserror(e)}"
+        tail = log[0].tail if log else ""
+        fail = {"target": target.name, "spec": target.spec, "solver": target.solver,
+                "overrides": list(target.overrides), "key": key, "status": "failed", "exit_status": None,
+                "timed_out": False, "error": error, "seconds": time.time() - t0, "host": os.uname().nodename,
+                "finished": time.strftime("%Y-%m-%dT%H:%M:%S%z"), "log": str(path.with_suffix(".log")),
+                "log_tail": tail, "checkpoint": None, "command": cmd}
+        return _recorded_failure({**rec, "status": "failed", "why": error, "exit_status": None,
+                                  "log_tail": tail, "seconds": time.time() - t0}, fail_path, fail)
+
+
+def _run(target: Target, key: str, path: Path, rec: dict, why: str, t0: float, *, force, timeout, on_line,
+         checkpoint_interval, threads, control: RunControl, cmd: list, logs: list) -> dict:
+    """run_target past its checks: lock, worker process, log, failure record (OSError propagates)."""
     fail_path, log_path = path.with_suffix(".failed.json"), path.with_suffix(".log")
     ck_path = path.with_suffix(".ckpt")
+    path.parent.mkdir(parents=True, exist_ok=True)
     try:
         ident = json.dumps({"spec": target.spec, "solver": target.solver, "overrides": list(target.overrides)})
         lock = Lock(path.with_suffix(".lock"), ident).__enter__()
@@ -150,20 +271,31 @@ def run_target(target: Target, *, force: bool = False, timeout: float | None = N
         if force:
             Checkpoints(ck_path).remove()
         fail_path.unlink(missing_ok=True)
-        cmd = [sys.executable, "-u", "-m", "cases.runner.worker", "--case", target.spec, "--solver", target.solver,
-               "--out", str(path), "--key", key, "--checkpoint", str(ck_path),
-               "--checkpoint-interval", str(checkpoint_interval or DEFAULT_CHECKPOINT_INTERVAL_S),
-               "--stamp-json", json.dumps(target.stamp())]
+        cmd += [sys.executable, "-u", "-m", "cases.runner.worker", "--case", target.spec, "--solver", target.solver,
+                "--case-json", "-", "--solver-hash", target.case_hash,
+                "--out", str(path), "--key", key, "--checkpoint", str(ck_path),
+                "--checkpoint-interval", str(checkpoint_interval or DEFAULT_CHECKPOINT_INTERVAL_S),
+                "--stamp-json", json.dumps(target.stamp())]
         for o in target.overrides:
             cmd += ["--set", o]
         env = worker_env(threads)
-        path.parent.mkdir(parents=True, exist_ok=True)
-        with open(log_path, "w") as log:
-            log.write(f"# {target.name}  key {key}  (python -m cases.runner.worker …)\n")
-            log.flush()
-            proc = subprocess.Popen(cmd, stdout=subprocess.PIPE, stderr=subprocess.STDOUT, text=True, env=env,
-                                    cwd=ROOT, start_new_session=True)
-            control.add(proc, target.name)
+        rotate_logs(log_path)
+        log = _Log(log_path, f"# {target.name}  key {key}  started {time.strftime('%Y-%m-%dT%H:%M:%S%z')}  "
+                             "(python -m cases.runner.worker …)\n")
+        logs.append(log)
+        try:
+            proc = subprocess.Popen(cmd, stdin=subprocess.PIPE, stdout=subprocess.PIPE, stderr=subprocess.STDOUT,
+                                    text=True, env=env, cwd=ROOT, start_new_session=True)
+        except BaseException:
+            log.close()
+            raise
+        control.add(proc, target.name)
+        try:
+            try:  # the case the runner validated and keyed, as canonical JSON
+                proc.stdin.write(target.case.to_json())
+                proc.stdin.close()
+            except OSError:  # the worker died before reading it: its exit status tells why
+                pass
             timer = None
             if timeout:
                 def _kill():
@@ -175,7 +307,6 @@ def run_target(target: Target, *, force: bool = False, timeout: float | None = N
             try:
                 for line in proc.stdout:
                     log.write(line)
-                    log.flush()
                     if on_line:
                         on_line(target, line.rstrip("\n"))
                 rc = proc.wait()
@@ -187,31 +318,47 @@ def run_target(target: Target, *, force: bool = False, timeout: float | None = N
                 except subprocess.TimeoutExpired:
                     proc.kill()
                     proc.wait()
+                control.stopped[path] = {**rec, "status": "interrupted", "exit_status": proc.returncode,
+                                         "seconds": time.time() - t0,
+                                         "why": _stopped_why(path, key, ck_path, control.reason)}
                 raise
             finally:
                 if timer:
                     timer.cancel()
-                control.discard(proc)
+        finally:
+            control.discard(proc)
+            log.close()
     finally:
         lock.__exit__(None, None, None)
     seconds = time.time() - t0
     rec["seconds"] = seconds
+    log_note = f" (the log is incomplete: {_oserror(log.error)})" if log.error else ""
     if rc == 0 and path.exists():
-        return {**rec, "status": "done", "why": why}
+        return {**rec, "status": "done", "why": why + log_note}
     if control.cancelled and not timed_out.is_set():
-        return {**rec, "status": "interrupted", "why": "stopped by Ctrl-C"
-                + ("; its checkpoint will be resumed" if Checkpoints(ck_path, key=key).exists() else ""),
-                "exit_status": rc}
+        return {**rec, "status": "interrupted", "exit_status": rc,
+                "why": _stopped_why(path, key, ck_path, control.reason)}
     error = _describe_exit(rc, timed_out.is_set(), timeout)
     if rc == 0:
         error = "worker exited 0 but wrote no result"
-    tail = _tail(log_path)
+    error += log_note
+    tail = log.tail
     fail = {"target": target.name, "spec": target.spec, "solver": target.solver,
             "overrides": list(target.overrides), "key": key, "status": "failed", "exit_status": rc,
             "timed_out": timed_out.is_set(), "error": error, "seconds": seconds, "host": os.uname().nodename,
             "finished": time.strftime("%Y-%m-%dT%H:%M:%S%z"), "log": str(log_path), "log_tail": tail,
             "checkpoint": str(ck_path) if Checkpoints(ck_path, key=key).exists() else None,
             "command": cmd}
-    fail_path.write_text(json.dumps(fail, indent=2))
-    return {**rec, "status": "failed", "why": error, "record": str(fail_path), "exit_status": rc,
-            "log_tail": tail}
+    return _recorded_failure({**rec, "status": "failed", "why": error, "exit_status": rc, "log_tail": tail},
+                             fail_path, fail)
+
+
+def _recorded_failure(out: dict, fail_path: Path, fail: dict) -> dict:
+    """Write the failure record ``fail`` at ``fail_path`` and return the run record ``out``
+    naming it; a record that cannot be written (disk full) is said in ``out['why']``."""
+    try:
+        write_record(fail_path, fail)
+        out["record"] = str(fail_path)
+    except OSError as e:
+        out["why"] += f"; the failure record could not be written either ({_oserror(e)})"
+    return out

@@ -1,8 +1,10 @@
 """Target locks: ``flock`` on the target's ``.lock`` file, so two runners (threads,
-processes or dask workers) never write the same target."""
+processes or dask workers) never write the same target. The lock file is opened
+with ``O_NOFOLLOW``: a symlinked ``.lock`` is refused, never written through."""
 
 from __future__ import annotations
 
+import errno
 import fcntl
 import os
 from pathlib import Path
@@ -28,7 +30,13 @@ class Lock:
     def __enter__(self):
         self.path.parent.mkdir(parents=True, exist_ok=True)
         for _ in range(20):
-            fd = os.open(self.path, os.O_CREAT | os.O_RDWR, 0o644)
+            try:
+                fd = os.open(self.path, os.O_CREAT | os.O_RDWR | os.O_NOFOLLOW, 0o644)
+            except OSError as e:
+                if e.errno == errno.ELOOP:
+                    raise OSError(errno.ELOOP, f"refusing symlinked lock {self.path} (symlinks in a results "
+                                               "folder are never followed)") from None
+                raise
             try:
                 fcntl.flock(fd, fcntl.LOCK_EX | fcntl.LOCK_NB)
             except BlockingIOError:
@@ -40,8 +48,11 @@ class Lock:
             except FileNotFoundError:
                 same = False
             if same:
-                os.ftruncate(fd, 0)
-                os.write(fd, f"{os.getpid()}@{os.uname().nodename}\n{self.info}".encode())
+                try:
+                    os.ftruncate(fd, 0)
+                    os.write(fd, f"{os.getpid()}@{os.uname().nodename}\n{self.info}".encode())
+                except OSError:  # disk full: the flock holds all the same; only the holder's name is lost
+                    pass
                 self._fd = fd
                 return self
             os.close(fd)
@@ -59,7 +70,7 @@ class Lock:
         """``pid@host`` of a live holder of the lock at ``path``, or None if it is free."""
         path = Path(path)
         try:
-            fd = os.open(path, os.O_RDONLY)
+            fd = os.open(path, os.O_RDONLY | os.O_NOFOLLOW)
         except OSError:
             return None
         try:

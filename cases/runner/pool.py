@@ -7,7 +7,8 @@ the record. ``run_targets(scheduler=ADDR)`` hands the same task list to a
 dask.distributed cluster (:mod:`cases.runner.distributed`). Ctrl-C (or SIGTERM
 in the main thread) terminates the workers, keeps finished results and
 checkpoints, releases the locks and raises :class:`Interrupted` carrying the
-records.
+records; every target gets its line (``stop NAME: stopped while running (SIGTERM);
+its checkpoint … is kept`` or ``not started``) and the summary counts them.
 """
 
 from __future__ import annotations
@@ -26,11 +27,19 @@ from .records import Interrupted, not_started, report
 
 def run_targets(targets, *, jobs: int = 1, force: bool = False, timeout: float | None = None,
                 quiet: bool = False, out=None, scheduler: str | None = None,
-                checkpoint_interval: float | None = None, progress=None) -> list[dict]:
+                checkpoint_interval: float | None = None, progress=None,
+                max_memory_GB: float | None = None) -> list[dict]:
     """Run targets, ``jobs`` at a time (or on the dask cluster at ``scheduler``);
     one record per target, in order. Raises :class:`Interrupted` on Ctrl-C after
-    stopping the workers (finished results and checkpoints are kept, locks released)."""
+    stopping the workers (finished results and checkpoints are kept, locks released).
+
+    Before any worker starts, every target is checked against the memory limit
+    (:meth:`Target.check_memory`; ``max_memory_GB`` overrides the case key and the
+    default): a run that cannot fit raises :class:`cases.loader.CaseError`, whatever
+    command (run, report, sweep, baseline) asked for it."""
     all_targets = list(targets)
+    for t in all_targets:
+        t.check_memory(max_memory_GB)
     # targets with equal result paths (e.g. sweep points differing only in another solver's keys)
     # run once; the others share that record
     first: dict = {}
@@ -92,7 +101,7 @@ def run_targets(targets, *, jobs: int = 1, force: bool = False, timeout: float |
         return rec
 
     recs: list = [None] * len(targets)
-    old_term = _sigterm_as_interrupt()
+    old_term = _sigterm_as_interrupt(control)
     try:
         if jobs <= 1:
             for i, t in enumerate(targets):
@@ -119,8 +128,12 @@ def run_targets(targets, *, jobs: int = 1, force: bool = False, timeout: float |
                     raise
     except KeyboardInterrupt:
         control.terminate_all()
-        recs = [r or not_started(t) for r, t in zip(recs, targets)]
-        prog.log("interrupted: finished results and checkpoints are kept, locks released", important=True)
+        for i, t in enumerate(targets):  # those whose thread did not report: stopped while running, or never started
+            if recs[i] is None:
+                recs[i] = control.stopped.get(t.path) or not_started(t)
+                report(prog, recs[i])
+        prog.log(f"interrupted ({control.reason}): finished results and checkpoints are kept, locks released",
+                 important=True)
         if progress is None:
             prog.close()
         raise Interrupted(_expand(recs)) from None
@@ -131,12 +144,14 @@ def run_targets(targets, *, jobs: int = 1, force: bool = False, timeout: float |
     return _expand(recs)
 
 
-def _sigterm_as_interrupt():
+def _sigterm_as_interrupt(control=None):
     """In the main thread, SIGTERM (CI cancel, ``timeout``) stops a run like Ctrl-C does."""
     if threading.current_thread() is not threading.main_thread():
         return None
 
     def _raise(signum, frame):
+        if control is not None:
+            control.reason = "SIGTERM"
         raise KeyboardInterrupt
 
     try:

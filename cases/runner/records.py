@@ -1,7 +1,8 @@
 """What a run returns: one record per target, how it is shown, and the Ctrl-C exception.
 
 A record is a dict ``{target, key, status, why, path, seconds[, record, log_tail,
-exit_status, shared_with, host]}``; ``status`` is one of :data:`STATUSES`. The
+exit_status, shared_with, host, refused]}`` (``refused``: a failed target that was not
+run because a symlink is among its files); ``status`` is one of :data:`STATUSES`. The
 local pool (:mod:`cases.runner.pool`) and the dask executor
 (:mod:`cases.runner.distributed`) both report records with :func:`report` and
 raise :class:`Interrupted` on Ctrl-C.
@@ -27,6 +28,8 @@ def report(progress, rec: dict) -> None:
         progress.finish(rec["target"], "done", f"{rec['seconds']:.1f} s → {rec['path']}")
     elif s == "skipped":
         progress.finish(rec["target"], "skipped", "")
+    elif s == "failed" and rec.get("refused"):  # nothing ran, no failure record (a symlink among its files)
+        progress.finish(rec["target"], "failed", rec["why"])
     elif s == "failed":
         progress.finish(rec["target"], "failed", f"{rec['why']} (record: {rec.get('record', '—')})")
     else:

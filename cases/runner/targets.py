@@ -6,8 +6,15 @@ version (:mod:`cases.runner.sources`) and the result schema version. A target
 lives in ``<results>/<case label>/<solver>-<key>.h5``; it is up to date exactly
 when that file exists, carries the key (``target_key``, stamped by the worker)
 and reads as completed. A completed result of the same target for another key
-makes it *stale*; :meth:`Target.state` names what changed. :func:`discover`
-finds the targets a results folder holds (sweep points, …).
+makes it *stale*; :meth:`Target.state` names what changed. A completed file
+that does not read back whole (:func:`cases.results.verify_result`: a dataset
+checksum, the attribute digest, or a file of an older writer without checksums)
+is *stale* too, so a run replaces it; a symlink among the target's files is
+never followed (the target is reported stale and the runner refuses it).
+:func:`discover` finds the targets a results folder holds (sweep points, …).
+
+The files a target owns are exactly :meth:`Target.owned_files` (``granbench
+clean`` removes those and nothing else that shares the name prefix).
 """
 
 from __future__ import annotations
@@ -23,9 +30,10 @@ from pathlib import Path
 
 import h5py
 
+from .. import derived
 from ..checkpoint import Checkpoints
-from ..loader import load_case
-from ..results import SCHEMA_VERSION
+from ..loader import LIBRARY, NO_VALUE, CaseError, load_case, resolve_path
+from ..results import SCHEMA_VERSION, verify_result
 from .locks import Lock
 from .sources import ROOT, SOLVERS, source_version
 
@@ -47,13 +55,87 @@ def read_attrs(path: Path) -> dict | None:
                 cj = f["provenance"].attrs.get("case_json")
                 a["_case_json"] = cj.decode() if isinstance(cj, bytes) else cj
             return a
-    except (OSError, KeyError):
+    except Exception:  # noqa: BLE001 — OSError, KeyError, RuntimeError…: whatever a damaged file raises
         return None
 
 
-# case blocks a solver does not read (they never make its target stale)
-_SOLVER_DROPS = {"dem": ("continuum", "numerics.mpm", "description", "reference"),
-                 "mpm": ("contact", "numerics.dem", "description", "reference")}
+class _Verdicts:
+    """verify_result verdicts cached on the file's (path, inode, mtime_ns, size): status and
+    run query every target's state, and reading a whole file back is the costly part."""
+
+    def __init__(self):
+        self._cache: dict[tuple, str | None] = {}
+        self._lock = threading.Lock()
+
+    def __call__(self, path: Path) -> str | None:
+        try:
+            st = path.stat()
+        except OSError as e:
+            return f"damaged: {e}"
+        sig = (str(path), st.st_ino, st.st_mtime_ns, st.st_size)
+        with self._lock:
+            if sig in self._cache:
+                return self._cache[sig]
+        verdict = verify_result(path)
+        with self._lock:
+            self._cache[sig] = verdict
+        return verdict
+
+
+VERIFY = _Verdicts()
+
+# rotated logs kept beside the current one: <stem>.log.1 (the previous run) … <stem>.log.LOG_KEEP
+LOG_KEEP = 5
+
+
+# case blocks a solver does not read (they never make its target stale), and its execution keys
+_SOLVER_DROPS = {"dem": ("continuum", "numerics.mpm", "description", "reference",
+                         "numerics.dem.threads", "numerics.dem.max_memory_GB"),
+                 "mpm": ("contact", "numerics.dem", "description", "reference",
+                         "numerics.mpm.threads", "numerics.mpm.max_memory_GB")}
+
+
+# ------------------------------------------------------------------ memory
+MEMORY_FRACTION = 0.5   # of this machine's memory, the default limit of a run's estimate
+
+
+def machine_memory() -> tuple[float, str]:
+    """(bytes, what) of the memory this process can have: the physical memory
+    (``os.sysconf``), or the cgroup's ``memory.max`` where that is lower."""
+    total = float(os.sysconf("SC_PAGE_SIZE") * os.sysconf("SC_PHYS_PAGES"))
+    what = "physical memory"
+    try:
+        raw = Path("/sys/fs/cgroup/memory.max").read_text().strip()
+        if raw != "max" and 0 < float(raw) < total:
+            total, what = float(raw), "the cgroup memory limit"
+    except (OSError, ValueError):
+        pass
+    return total, what
+
+
+def memory_limit(case, solver: str, max_memory_GB: float | None = None) -> tuple[float, str]:
+    """(bytes, where it comes from) of the memory a run may need: ``max_memory_GB`` (the
+    command line's ``--max-memory``), else the case's ``numerics.<solver>.max_memory_GB``, else
+    :data:`MEMORY_FRACTION` of :func:`machine_memory`."""
+    if max_memory_GB is not None:
+        return max_memory_GB * 1e9, f"--max-memory {max_memory_GB:g}"
+    own = getattr(case.numerics, solver).max_memory_GB
+    if own is not None:
+        return own * 1e9, f"numerics.{solver}.max_memory_GB = {own:g}"
+    total, what = machine_memory()
+    return MEMORY_FRACTION * total, f"{MEMORY_FRACTION:g} × {total / 1e9:.3g} GB {what}"
+
+
+def memory_error(case, solver: str, max_memory_GB: float | None = None) -> str | None:
+    """Why a run of ``case`` by ``solver`` is refused for memory, or None if its estimate
+    (:func:`cases.derived.memory_estimate`) fits under :func:`memory_limit`."""
+    est = derived.memory_estimate(case, solver)
+    limit, how = memory_limit(case, solver, max_memory_GB)
+    if est["total"] <= limit:
+        return None
+    return (f"{solver}: estimated memory {derived.describe_memory(est)} exceeds the limit {limit / 1e9:.3g} GB "
+            f"({how}); raise it with numerics.{solver}.max_memory_GB in the case (or --set "
+            f"numerics.{solver}.max_memory_GB=GB) or granbench run --max-memory GB")
 
 
 def _flatten(d, prefix=""):
@@ -99,7 +181,7 @@ class ResultIndex:
             with h5py.File(p, "r") as f:
                 raw = f["provenance"].attrs.get("overrides_json", "[]") if "provenance" in f else "[]"
                 return sorted(json.loads(raw.decode() if isinstance(raw, bytes) else raw))
-        except (OSError, KeyError, ValueError):
+        except Exception:  # noqa: BLE001 — a damaged file: not listed
             return None
 
     def completed(self, folder: Path, solver: str) -> list[tuple[Path, str, list]]:
@@ -154,6 +236,7 @@ class Target:
     def __post_init__(self):
         object.__setattr__(self, "overrides", tuple(self.overrides))
         object.__setattr__(self, "results_dir", Path(self.results_dir))
+        object.__setattr__(self, "spec", _absolute_spec(self.spec))
         if self.solver not in SOLVERS:
             raise ValueError(f"solver must be one of {SOLVERS}, got {self.solver!r}")
 
@@ -164,6 +247,15 @@ class Target:
     @property
     def case_hash(self) -> str:
         return self.case.solver_hash(self.solver)
+
+    def check_memory(self, max_memory_GB: float | None = None):
+        """Raise :class:`cases.loader.CaseError` (naming the case file, the estimate, the limit and
+        how to raise it) if this run would need more memory than :func:`memory_limit` allows;
+        called for every target before any worker starts."""
+        why = memory_error(self.case, self.solver, max_memory_GB)
+        if why:
+            origin = self.case.source + (f" (--set {', '.join(self.overrides)})" if self.overrides else "")
+            raise CaseError(origin, None, NO_VALUE, why)
 
     @property
     def source(self) -> str:
@@ -222,13 +314,37 @@ class Target:
         mine = sorted(self.overrides)
         return [p for p, k, ov in INDEX.completed(self.folder, self.solver) if k != key and ov == mine]
 
-    def outputs(self, key: str | None = None) -> list[Path]:
-        """Every file this target has for ``key`` (default: current): result, log, records, checkpoints, partials."""
+    def owned_names(self, key: str | None = None) -> list[str]:
+        """The names of every file the runner may write for ``key`` (default: current), exactly:
+        the result and its in-progress and failed forms, the log and its rotations, the failure
+        record, the lock, the XDMF pair ``granbench export`` writes beside the result (the
+        checkpoint's files come from :class:`cases.checkpoint.Checkpoints`)."""
+        stem = self.path_for(key or self.key).stem  # "<solver>-<key>"
+        return [f"{stem}{suffix}" for suffix in (
+            ".h5", ".h5.tmp", ".incomplete.h5",                                 # ResultWriter on the final name
+            ".partial.h5", ".partial.h5.tmp", ".partial.incomplete.h5",           # the worker's unstamped file
+            ".log", *(f".log.{i}" for i in range(1, LOG_KEEP + 1)),               # this run's log, earlier runs'
+            ".failed.json", ".failed.json.tmp", ".lock",
+            ".xdmf", ".xdmf.h5")]                                                 # granbench export's, beside it
+
+    def owned_files(self, key: str | None = None) -> list[Path]:
+        """The files (symlinks included, never followed) this target has for ``key``
+        (default: current): :meth:`owned_names` that exist and the checkpoint's files."""
         p = self.path_for(key or self.key)
-        if not p.parent.exists():
+        if not p.parent.is_dir():
             return []
-        stem = p.stem  # "<solver>-<key>"
-        return sorted(q for q in p.parent.iterdir() if q.name.startswith(stem + "."))
+        ck = re.compile(rf"^{re.escape(p.stem)}\.ckpt(\.part|\.\d+\.(h5|h5\.part|state\.npz))?$")
+        files = [p.parent / n for n in self.owned_names(key) if os.path.lexists(p.parent / n)]
+        files += [q for q in Checkpoints(p.with_suffix(".ckpt")).files() if ck.match(q.name)]
+        return sorted(set(files))
+
+    def outputs(self, key: str | None = None) -> list[Path]:
+        """Every file this target has for ``key`` (default: current): :meth:`owned_files`."""
+        return self.owned_files(key)
+
+    def symlinked(self, key: str | None = None) -> list[Path]:
+        """Those of the target's files that are symlinks (the runner refuses to write through them)."""
+        return [q for q in self.owned_files(key) if q.is_symlink()]
 
     def _stale_reason(self, other: Path) -> str:
         a = read_attrs(other) or {}
@@ -246,11 +362,18 @@ class Target:
         """('done' | 'stale' | 'missing' | 'failed' | 'running', why)."""
         key = self.key
         path = self.path_for(key)
+        links = self.symlinked(key)
+        if links:
+            return "stale", (f"refusing symlinked {', '.join(q.name for q in links)} (symlinks in a results "
+                             "folder are never followed; remove them)")
         if path.exists():
             a = read_attrs(path)
             if a is None:
-                return "stale", f"{path.name} is not a readable HDF5 file"
+                return "stale", f"{path.name}: damaged: not a readable HDF5 file"
             if a.get("target_key") == key and bool(a.get("completed", False)):
+                bad = VERIFY(path)
+                if bad:  # "damaged: …", "written without checksums (…)"
+                    return "stale", f"{path.name}: {bad}"
                 return "done", f"{path.name} is complete"
             return "stale", f"{path.name} is incomplete or carries another key"
         holder = Lock.holder(path.with_suffix(".lock"))
@@ -276,6 +399,18 @@ class Target:
         if resume:
             return "missing", "interrupted run" + resume
         return "missing", "no result yet"
+
+
+def _absolute_spec(spec: str) -> str:
+    """``path.toml[:variant]`` with the path made absolute (a library name stays as it is), so a
+    target's spec names one file whatever the working directory of whoever reads it."""
+    try:
+        path, variant = resolve_path(spec)
+    except (CaseError, OSError):  # a spec that does not resolve keeps its text for the error
+        return spec
+    if path == LIBRARY / f"{path.stem}.toml" and spec.split(":", 1)[0] == path.stem:
+        return spec  # a library name
+    return f"{path}:{variant}" if variant else str(path)
 
 
 # ------------------------------------------------------------------ discovery

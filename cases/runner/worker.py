@@ -1,7 +1,15 @@
 """Worker process: run one solver on one case through the run driver, write one result file.
 
 ``python -m cases.runner.worker --case SPEC --solver NAME --out PATH [--key KEY] [--set k=v ...]
-[--checkpoint CKPT --checkpoint-interval S] [--stamp-json JSON]``
+[--case-json -|FILE --solver-hash HASH] [--checkpoint CKPT --checkpoint-interval S] [--stamp-json JSON]``
+
+The runner passes the case it validated and keyed as its canonical JSON on
+stdin (``--case-json -``) with the solver hash it computed: the worker rebuilds
+the Case from that JSON (:func:`cases.loader.case_from_json`, the same
+validation) and refuses (exit 2) when its ``solver_hash`` is not the expected
+one, so it simulates exactly what was validated and hashed, whatever its
+working directory (``--case`` then only names the case in messages). Without
+``--case-json`` it loads ``--case`` itself (manual use).
 
 The solver module comes from the registry (:mod:`cases.runner.solvers`); its
 ``make_model(case, log)`` builds the model and :func:`cases.driver.run` runs it.
@@ -32,7 +40,7 @@ import h5py
 
 from .. import driver
 from ..checkpoint import Checkpoints
-from ..loader import CaseError, load_case
+from ..loader import CaseError, case_from_json, load_case
 from ..results import final_path, incomplete_path
 from .solvers import solver_module_name
 
@@ -76,6 +84,20 @@ def _log(msg: str):
     print(msg, flush=True)
 
 
+def _load(a):
+    """The Case to simulate: the canonical JSON the runner hands over, else ``--case`` loaded here."""
+    if a.case_json is None:
+        return load_case(a.case, a.overrides)
+    src = a.case if a.case_json == "-" else a.case_json
+    text = sys.stdin.read() if a.case_json == "-" else Path(a.case_json).read_text()
+    case = case_from_json(text, src, a.overrides)
+    have = case.solver_hash(a.solver)
+    if a.solver_hash and have != a.solver_hash:
+        raise CaseError(src, "solver_hash", have, f"the runner keyed {a.solver_hash} ({a.solver}): refusing "
+                        "to simulate a case other than the one it validated")
+    return case
+
+
 def main(argv=None) -> int:
     ap = argparse.ArgumentParser(prog="python -m cases.runner.worker", description=__doc__,
                                  formatter_class=argparse.RawDescriptionHelpFormatter)
@@ -84,13 +106,16 @@ def main(argv=None) -> int:
     ap.add_argument("--out", required=True)
     ap.add_argument("--key", default="")
     ap.add_argument("--set", action="append", default=[], dest="overrides")
+    ap.add_argument("--case-json", default=None, metavar="-|FILE",
+                    help="the canonical case JSON to simulate ('-': read it from stdin)")
+    ap.add_argument("--solver-hash", default="", help="the case's expected solver hash (with --case-json)")
     ap.add_argument("--checkpoint", default=None, help="checkpoint file of this target")
     ap.add_argument("--checkpoint-interval", type=float, default=None, help="wall seconds between checkpoints")
     ap.add_argument("--stamp-json", default="{}", help="extra root attributes for the result (JSON object)")
     a = ap.parse_args(argv)
     _die_with_parent()
     try:
-        case = load_case(a.case, a.overrides)
+        case = _load(a)
     except CaseError as e:
         print(f"error: {e}", file=sys.stderr)
         return 2

@@ -12,7 +12,8 @@ import pytest
 
 from cases.runner import Target, run_targets
 
-VOLATILE = {"start_time", "end_time", "wall_seconds", "git_commit"}
+# the integrity digest covers the clock attributes too, so it is as volatile as they are
+VOLATILE = {"start_time", "end_time", "wall_seconds", "git_commit", "integrity_sha256"}
 
 
 def _volatile(name: str) -> bool:

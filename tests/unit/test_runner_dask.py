@@ -18,6 +18,12 @@ def cluster():
         yield c
 
 
+@pytest.fixture(autouse=True)
+def forward_seams(monkeypatch):
+    """The test seams reach the dask workers only because the client names them (opt-in)."""
+    monkeypatch.setenv("GRANBENCH_DASK_FORWARD_ENV", "GRANBENCH_SOLVER_MODULE_*,GRANBENCH_FAKE_*")
+
+
 def test_targets_run_on_a_local_cluster(tmp_path, monkeypatch, cluster):
     use_fake(monkeypatch, mode="nan@geometry.inclination_deg=45")
     case, res = case_copy(tmp_path), tmp_path / "res"
