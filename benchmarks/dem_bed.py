@@ -28,6 +28,8 @@ import time
 
 import numpy as np
 
+from ._args import nonneg_int, positive_int
+
 D_MIN, D_MAX, RHO = 0.0094, 0.0188, 2650.0
 KN, KS, BETA, MU = 400e3, 100e3, 0.3, math.tan(math.radians(53.0))
 MU_BASE, MU_SIDE = 0.466, 0.268
@@ -134,9 +136,9 @@ def run_bench(n, steps, threads=0, json_out=False, log=print, driver="compiled")
 
 def main(argv=None):
     ap = argparse.ArgumentParser(prog="granbench bench dem-bed", description=__doc__.splitlines()[0])
-    ap.add_argument("--n", type=int, default=20000)
-    ap.add_argument("--steps", type=int, default=200)
-    ap.add_argument("--threads", type=int, default=0, help="numba threads (0 = all cores)")
+    ap.add_argument("--n", type=positive_int, default=20000, help="grains (default 20000)")
+    ap.add_argument("--steps", type=positive_int, default=200, help="timed steps (default 200)")
+    ap.add_argument("--threads", type=nonneg_int, default=0, help="numba threads (0 = all cores)")
     ap.add_argument("--json", action="store_true", help="print one JSON object")
     ap.add_argument("--driver", choices=("compiled", "python"), default="compiled",
                     help="step loop: compiled driver (default) or the kernel-by-kernel Python loop")

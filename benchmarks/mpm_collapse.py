@@ -28,6 +28,8 @@ import time
 
 import numpy as np
 
+from ._args import nonneg_int, positive_int
+
 
 def setup(n_particles: int, dim: int):
     from mpm.sim import MpmSim, SimConfig, fill_box
@@ -69,11 +71,11 @@ def setup(n_particles: int, dim: int):
 def main(argv=None) -> int:
     ap = argparse.ArgumentParser(prog="granbench bench mpm-collapse", description=__doc__,
                                  formatter_class=argparse.RawDescriptionHelpFormatter)
-    ap.add_argument("--particles", type=int, default=40000)
-    ap.add_argument("--threads", type=int, default=0, help="Taichi CPU threads (0 = all cores)")
+    ap.add_argument("--particles", type=positive_int, default=40000)
+    ap.add_argument("--threads", type=nonneg_int, default=0, help="Taichi CPU threads (0 = all cores)")
     ap.add_argument("--dim", type=int, choices=(2, 3), default=2)
-    ap.add_argument("--steps", type=int, default=0, help="timed steps (default: ~1e7 particle-steps, 50..400)")
-    ap.add_argument("--warmup", type=int, default=20)
+    ap.add_argument("--steps", type=nonneg_int, default=0, help="timed steps (default: ~1e7 particle-steps, 50..400)")
+    ap.add_argument("--warmup", type=nonneg_int, default=20)
     ap.add_argument("--precision", choices=("f64", "f32"), default="f64")
     ap.add_argument("--arch", choices=("cpu", "gpu"), default="cpu")
     ap.add_argument("--json", action="store_true", help="print one JSON object")

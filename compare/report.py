@@ -526,12 +526,29 @@ def discrepancy_frame(cr: CaseReport) -> pd.DataFrame | None:
 
 
 # ------------------------------------------------------------------ pages
+_MD_INLINE = re.compile(r"([\\`*_{}\[\]()#+!|~])")
+_MD_LINE_START = re.compile(r"^(?:[-=](?=[-=\s]|$)|\d+(?=[.)](?:\s|$)))")   # list item, rule, ordered list
+
+
+def md_escape(text) -> str:
+    """Case-provided text (description, citation, reference notes, label, overrides, failure
+    messages) made inert in Markdown: one line; ``&``, ``<``, ``>`` as HTML entities (no raw HTML,
+    no autolink); every inline Markdown character backslash-escaped (no emphasis, link, image,
+    code, table cell or strike-through); a leading list, heading, quote or rule marker escaped."""
+    s = " ".join(str(text).split())
+    s = s.replace("&", "&amp;").replace("<", "&lt;").replace(">", "&gt;")
+    s = _MD_INLINE.sub(r"\\\1", s)
+    m = _MD_LINE_START.match(s)
+    if m:  # "1." → "1\.", "-" → "\-"
+        s = s[:m.end()] + "\\" + s[m.end():] if s[0].isdigit() else "\\" + s
+    return s
+
+
 def _md_table(df: pd.DataFrame) -> str:
     cols = list(df.columns)
-    esc = lambda s: str(s).replace("|", "\\|").replace("\n", " ")  # noqa: E731
-    lines = ["| " + " | ".join(esc(c) for c in cols) + " |", "|" + "---|" * len(cols)]
+    lines = ["| " + " | ".join(md_escape(c) for c in cols) + " |", "|" + "---|" * len(cols)]
     for _, r in df.iterrows():
-        lines.append("| " + " | ".join(esc(r[c]) for c in cols) + " |")
+        lines.append("| " + " | ".join(md_escape(r[c]) for c in cols) + " |")
     return "\n".join(lines)
 
 
@@ -676,21 +693,22 @@ def build_case_report(cr: CaseReport, out_dir: Path) -> Path:
              "Metrics as CSV: metrics.csv.</small></p></body></html>")
     (folder / "report.html").write_text("\n".join(h), encoding="utf-8")
     # ---- Markdown
-    md = [f"# {title}", "", desc, ""]
+    # every text of the page but our own markup goes through md_escape (case-provided text)
+    md = [f"# {md_escape(title)}", "", md_escape(desc), ""]
     for line, ok in status:
-        md.append(("" if ok else "**") + line + ("" if ok else "**"))
+        md.append(("" if ok else "**") + md_escape(line) + ("" if ok else "**"))
         md.append("")
     if hl:
-        md += [f"**{hl}**", ""]
-    md += [f"- {n}" for n in notes] + [""]
+        md += [f"**{md_escape(hl)}**", ""]
+    md += [f"- {md_escape(n)}" for n in notes] + [""]
     for name, df in tables:
         if name in order:
             md += [f"## {name}", "", _md_table(df), ""]
     for name, png, caption in figs:
         if png is None:
-            md += [f"**{caption}**", ""]
+            md += [f"**{md_escape(caption)}**", ""]
         else:
-            md += [f"![{name}](fig_{name}.png)", "", f"*{caption}*", ""]
+            md += [f"![{name}](fig_{name}.png)", "", f"*{md_escape(caption)}*", ""]
     for name, df in tables:
         if name not in order:
             md += [f"## {name}", "", _md_table(df), ""]
@@ -730,7 +748,7 @@ def build_index(reports: list[CaseReport], out_dir: Path) -> Path:
         "<p><small>Peak = maximum of the filtered normal force on the retaining wall per unit width; static = "
         "its plateau mean. Experiment values belong to the full-size tests.</small></p></body></html>",
         encoding="utf-8")
-    links_m = "\n".join(f"- [{cr.label}]({folder_name(cr.label)}/report.md)" for cr in reports)
+    links_m = "\n".join(f"- [{md_escape(cr.label)}]({folder_name(cr.label)}/report.md)" for cr in reports)
     (out_dir / "index.md").write_text(f"# granbench comparison reports\n\n{links_m}\n\n{_md_table(df)}\n",
                                       encoding="utf-8")
     return out_dir / "index.html"

@@ -24,10 +24,12 @@ optional ``:variant``. Exit status: 0 success, 1 a run failed, 2 bad input.
 from __future__ import annotations
 
 import argparse
+import os
 import sys
 import textwrap
 
 from ..loader import CaseError, library_names, list_variants, load_case
+from .options import folder_error, positive_float, positive_int
 
 
 def _fmt(v) -> str:
@@ -54,6 +56,41 @@ def _print_schema():
         print(f"{key:<42} {t:<8} {unit:<7} {'yes' if req else 'no':<9} {d}{doc}")
 
 
+def _wrap(text: str, width: int = 100, indent: str = "  ") -> str:
+    """Greedy word wrap in linear time (textwrap's handling of very long words is not);
+    a word longer than the line is cut into pieces of the line's length."""
+    room = max(width - len(indent), 1)
+    lines, line, n = [], [], 0
+    for word in text.split():
+        while len(word) > room:  # a long word: flush the line, cut the word
+            if line:
+                lines.append(" ".join(line))
+                line, n = [], 0
+            lines.append(word[:room])
+            word = word[room:]
+        if line and n + 1 + len(word) > room:
+            lines.append(" ".join(line))
+            line, n = [], 0
+        n += len(word) + (1 if line else 0)
+        line.append(word)
+    if line:
+        lines.append(" ".join(line))
+    return "\n".join(indent + ln for ln in lines)
+
+
+def _print_memory(case):
+    from ..derived import describe_memory, memory_estimate
+    from ..runner.targets import memory_limit
+    print("\nmemory (estimate; granbench run refuses a solver above its limit)")
+    for solver in ("dem", "mpm"):
+        est = memory_estimate(case, solver)
+        limit, how = memory_limit(case, solver)
+        verdict = "within" if est["total"] <= limit else "ABOVE"
+        print(f"  {solver}: {describe_memory(est)}")
+        print(f"       {verdict} the limit {limit / 1e9:.3g} GB ({how}; raise it with "
+              f"numerics.{solver}.max_memory_GB or granbench run --max-memory GB)")
+
+
 def cmd_show(a) -> int:
     if a.schema:
         _print_schema()
@@ -66,7 +103,7 @@ def cmd_show(a) -> int:
     from ..derived import summary
     case = load_case(a.case, a.overrides)
     print(f"case {case.label}  (hash {case.content_hash}, file {case.source})")
-    print(textwrap.fill(case.description, 100, initial_indent="  ", subsequent_indent="  "))
+    print(_wrap(case.description, 100, "  "))
     if case.overrides:
         print(f"  overrides: {', '.join(case.overrides)}")
     from ..schema import BLOCKS
@@ -81,6 +118,7 @@ def cmd_show(a) -> int:
     print("\nderived quantities")
     for k, (v, unit) in summary(case).items():
         print(f"  {k:<42} {_fmt(v):<24} {'' if unit == '1' else unit}")
+    _print_memory(case)
     return 0
 
 
@@ -98,21 +136,26 @@ def _solvers(name):
 def cmd_run(a) -> int:
     from ..runner import Interrupted, run_targets
     targets = _targets(a, _solvers(a.solver))
-    for t in targets:  # validate every case before anything runs
+    for t in targets:  # validate every case, and its memory estimate, before anything runs
         t.case
+        t.check_memory(a.max_memory)
     try:
         recs = run_targets(targets, jobs=a.jobs, force=a.force, timeout=a.timeout, quiet=a.quiet,
+                           max_memory_GB=a.max_memory,
                            scheduler=a.scheduler, checkpoint_interval=a.checkpoint_interval)
     except Interrupted:
         return 130
-    failed = [r for r in recs if r["status"] == "failed"]
+    refused = [r for r in recs if r.get("refused")]
+    for r in refused:  # a symlink among the target's files: bad input, nothing was written
+        print(f"error: {r['target']}: {r['why']}", file=sys.stderr)
+    failed = [r for r in recs if r["status"] == "failed" and not r.get("refused")]
     for r in failed:
         print(f"failed: {r['target']}: {r['why']}\n{textwrap.indent(r.get('log_tail', ''), '    | ')}",
               file=sys.stderr)
     locked = [r for r in recs if r["status"] == "locked"]
     for r in locked:
         print(f"not run: {r['target']}: {r['why']}", file=sys.stderr)
-    return 1 if failed or locked else 0
+    return 2 if refused else 1 if failed or locked else 0
 
 
 def cmd_status(a) -> int:
@@ -149,8 +192,8 @@ def cmd_clean(a) -> int:
             for other in t.other_results():
                 files += t.outputs(other.stem.split("-", 1)[1])
         removed = []
-        for p in files:
-            if p.exists():  # a .lock here is a dead runner's (held ones were skipped above)
+        for p in sorted(set(files)):  # exactly the files the runner owns (Target.owned_files); a symlink
+            if os.path.lexists(p):    # is removed itself, never followed; a .lock here is a dead runner's
                 p.unlink()
                 removed.append(p.name)
         print(f"clean {t.name}: {', '.join(removed) if removed else 'nothing to remove'}")
@@ -196,6 +239,16 @@ def cmd_baseline(rest) -> int:
 OWN_PARSER = {"sweep": cmd_sweep, "report": cmd_report, "export": cmd_export, "baseline": cmd_baseline}
 
 
+def _option_errors(a) -> str | None:
+    """Checks of parsed options beyond their argparse types (see cases/cli/options.py), made
+    before any case is loaded or any run starts: the folder a run writes into must be writable;
+    the one status and clean read must not be a file (or lie under one)."""
+    if a.cmd in ("run", "status", "clean"):
+        from ..runner import default_results
+        return folder_error("--results", a.results or default_results(), write=a.cmd == "run")
+    return None
+
+
 def build_parser() -> argparse.ArgumentParser:
     ap = argparse.ArgumentParser(prog="granbench", description=__doc__,
                                  formatter_class=argparse.RawDescriptionHelpFormatter)
@@ -217,14 +270,17 @@ def build_parser() -> argparse.ArgumentParser:
 
     p = sub.add_parser("run", help="run targets that are stale or missing")
     runlike(p)
-    p.add_argument("-j", "--jobs", type=int, default=1, help="targets run in parallel (default 1)")
+    p.add_argument("-j", "--jobs", type=positive_int, default=1, help="targets run in parallel (default 1)")
     p.add_argument("--force", action="store_true", help="rerun even if up to date")
-    p.add_argument("--timeout", type=float, default=None, help="seconds before a worker is killed")
+    p.add_argument("--timeout", type=positive_float, default=None, help="seconds before a worker is killed")
     p.add_argument("-q", "--quiet", action="store_true", help="no progress lines")
     p.add_argument("--scheduler", default=None, metavar="ADDRESS",
                    help="hand the targets to a dask.distributed scheduler (e.g. tcp://host:8786)")
-    p.add_argument("--checkpoint-interval", type=float, default=None, metavar="S",
+    p.add_argument("--checkpoint-interval", type=positive_float, default=None, metavar="S",
                    help="wall seconds between checkpoints of solvers that support them (default 300)")
+    p.add_argument("--max-memory", type=positive_float, default=None, metavar="GB",
+                   help="memory a run may need (its estimate: granbench show); default: the case's "
+                        "numerics.<solver>.max_memory_GB, else half of this machine's memory")
 
     p = sub.add_parser("status", help="list done / stale / missing / failed / running targets")
     p.add_argument("case", nargs="*", help="default: every library case and variant + what the results folder holds")
@@ -256,6 +312,10 @@ def main(argv=None) -> int:
         rest = argv[2:] if argv[0] == "bench" else argv[1:]
     else:
         a, rest = ap.parse_args(argv), []
+    bad = _option_errors(a)
+    if bad:
+        print(bad, file=sys.stderr)
+        return 2
     try:
         if a.cmd == "bench":
             return cmd_bench(a, rest)

@@ -35,6 +35,7 @@ from pathlib import Path
 
 from ..loader import CaseError, load_case
 from ..runner import Interrupted, Target, default_results, run_targets, slug, sweep
+from .options import folder_error, positive_float, positive_int
 
 
 def sweep_metrics(path) -> dict:
@@ -58,10 +59,11 @@ def build_parser() -> argparse.ArgumentParser:
     ap.add_argument("--set", action="append", default=[], dest="overrides", metavar="KEY=VALUE",
                     help="a fixed override for every point")
     ap.add_argument("--solver", choices=("dem", "mpm", "both"), default="both")
-    ap.add_argument("-j", "--jobs", type=int, default=1, help="targets run in parallel locally (default 1)")
+    ap.add_argument("-j", "--jobs", type=positive_int, default=1, help="targets run in parallel locally (default 1)")
     ap.add_argument("--scheduler", default=None, metavar="ADDRESS", help="run on this dask.distributed scheduler")
-    ap.add_argument("--timeout", type=float, default=None, metavar="S", help="seconds before a worker is killed")
-    ap.add_argument("--checkpoint-interval", type=float, default=None, metavar="S")
+    ap.add_argument("--timeout", type=positive_float, default=None, metavar="S", help="seconds before a worker is killed")
+    ap.add_argument("--checkpoint-interval", type=positive_float, default=None, metavar="S",
+                    help="wall seconds between checkpoints (default 300)")
     ap.add_argument("--dry-run", action="store_true", help="list the targets with their state; run nothing")
     ap.add_argument("--force", action="store_true", help="rerun points that are up to date")
     ap.add_argument("--results", default=None, help="results folder (default: ./results or $GRANBENCH_RESULTS)")
@@ -94,6 +96,11 @@ def main(argv=None, metrics_fn=None) -> int:
         return 2
     solvers = ("dem", "mpm") if a.solver == "both" else (a.solver,)
     results = Path(a.results) if a.results else default_results()
+    if not a.dry_run:  # the folders a sweep writes into, checked before anything runs
+        bad = folder_error("--results", results) or folder_error("--out", Path(a.out) if a.out else results / "sweeps")
+        if bad:
+            print(bad, file=sys.stderr)
+            return 2
     targets = [Target(a.case, s, p.overrides, results_dir=results) for p in points for s in solvers]
     keys = [k for k, _ in grid]
     sizes = " × ".join(str(len(v)) for _, v in grid)

@@ -189,3 +189,52 @@ def test_centroid_metrics_follow_the_synthetic_motion(pair):
                    / r.snapshots[-1]["mass_kg"].sum())
         assert m["centroid_travel_m"] == pytest.approx(x1 - x0, rel=1e-12) and m["centroid_travel_m"] > 0
         assert 0 < m["deposit_centroid_z_m"] < cr.case.geometry.wall_height_m
+
+
+EVIL = "<script>alert(1)</script> **bold** [link](javascript:x) | pipe"
+
+
+def test_case_text_is_inert_in_markdown_and_html(tmp_path, case_text):
+    """Issue 12 item 13: description, citation, reference notes, label, overrides and failure
+    messages are the case's (or a log's) text: escaped in report.md / index.md as in the HTML."""
+    from markdown_it import MarkdownIt   # CommonMark renderer (installed with taichi → rich)
+
+    text = case_text.replace('description = "Reduced', f'description = "{EVIL} Reduced', 1)
+    text = text.replace('citation = "Impact', f'citation = "{EVIL} Impact', 1)
+    text = text.replace('reconstructed = [', f'reconstructed = [\n  "{EVIL}",', 1)
+    (tmp_path / "evil.toml").write_text(text)
+    spec = f"{tmp_path / 'evil.toml'}:small"
+    p, _ = write_synthetic(tmp_path / "dem-evil.h5", "dem", spec=spec, seed=1)
+    label = f"evil:small [run.seed=2] {EVIL}"
+    cr = report.case_report_from_paths(label, {"dem": p, "mpm": None},
+                                       {"mpm": ("failed", f"the run failed: {EVIL}")})
+    assert EVIL in cr.case.description
+    page = report.build_case_report(cr, tmp_path / "out")
+    report.build_index([cr], tmp_path / "out")
+    md_files = [page.with_name("report.md"), tmp_path / "out" / "index.md"]
+    for f in [page, tmp_path / "out" / "index.html"]:
+        h = f.read_text()
+        assert "<script" not in h and "&lt;script&gt;" in h and "href='javascript" not in h, f
+    for f in md_files:
+        md = f.read_text()
+        assert "<script" not in md and "**bold**" not in md and "[link](" not in md, f
+        assert r"\*\*bold\*\*" in md and r"\[link\]\(javascript:x\)" in md and r"\| pipe" in md, f
+        rendered = MarkdownIt("commonmark").enable("table").render(md)
+        assert "<script" not in rendered and "<strong>bold" not in rendered, f
+        assert 'href="javascript' not in rendered, f
+        assert "&lt;script&gt;alert(1)&lt;/script&gt; **bold** [link](javascript:x) | pipe" in rendered, f
+    md = md_files[0].read_text()
+    assert md.count(r"\*\*bold\*\*") == 4      # title (label), description, failure note, reconstructed
+    # the Markdown tables keep their shape: a '|' in a cell does not add a column
+    rendered = MarkdownIt("commonmark").enable("table").render(md_files[1].read_text())
+    assert rendered.count("<th>") == 6 and "pipe</td>" in rendered and "<td>0.8 (full size)</td>" in rendered
+
+
+def test_md_escape_leaves_plain_text_readable():
+    assert report.md_escape("peak force (filtered)") == r"peak force \(filtered\)"
+    assert report.md_escape("0.25 kN/m") == "0.25 kN/m"
+    assert report.md_escape("1. not a list") == r"1\. not a list"
+    assert report.md_escape("- not an item\n# nor a heading") == r"\- not an item \# nor a heading"
+    assert report.md_escape("a & b < c") == "a &amp; b &lt; c"
+    assert report.md_escape("-5 m") == "-5 m" and report.md_escape("0.8079") == "0.8079"
+    assert report.md_escape("---") == r"\---" and report.md_escape("2) x") == r"2\) x"
