@@ -25,8 +25,11 @@ Method choices (also written into each result file's numerics):
     compressed back to V <= m / rho (cf. Dunatunga & Kamrin 2015). Without it a separated,
     inflated point (V/V0 ~ 50 after the impact_block rebound) re-stressed with a force
     V sigma, i.e. a wave speed c_p sqrt(V rho / m), and the c_p-based CFL step diverged;
-  - the grid update loop is serial so that wall-impulse sums are in node order:
-    repeated and checkpoint-resumed runs are bitwise equal;
+  - wall-impulse sums are added in node order by a short serial pass over the node rows
+    that can touch a wall, then the grid update runs in parallel; points are binned into
+    x-slabs by a parallel stable counting sort (order within a slab = point index order)
+    and each colour's slabs are split into runs of equal point counts for P2G: repeated,
+    checkpoint-resumed and any-thread-count runs are bitwise equal;
   - walls as grid-node Coulomb contact: base, back wall (x = 0), retaining wall (a plate
     two cells thick), gate (preparation only), lateral walls of a 3-D slice (smooth or
     frictional); a 2-D slice is plane strain and its lateral force is -sum(s_yy V)/w;

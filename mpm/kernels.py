@@ -31,6 +31,24 @@ from mpm.constitutive import DILUTE, ELASTIC, stress_update_3d, stress_update_ps
 
 SLAB = 2              # slab width in cells (>= 2 keeps same-colour slabs apart)
 MAX_BINS = 64         # retaining-wall pressure bins at most
+# Parallel work decomposition (fixed numbers, independent of the thread count, so that
+# the results are too). Taichi's CPU backend splits a parallel range-for statically into
+# one contiguous chunk per thread, so work is cut into many equal pieces:
+BIN_BLOCKS = 64       # particle blocks of the parallel counting sort (one histogram each)
+P2G_GROUPS = 64       # per colour: runs of same-colour slabs with about equal point counts
+G2P_CHUNKS = 256      # particle chunks of G2P (health statistics reduced per chunk)
+GRID_CHUNKS = 256     # node chunks of the parallel grid update
+# A thread's contiguous share of the chunk loop visits the chunks in the scattered order
+# (CHUNK_STRIDE c) mod CHUNKS (a bijection, CHUNKS a power of two, the stride odd), so that
+# the shares stay balanced where the work is concentrated in part of the index range
+# (the material in a corner of the grid, the points of a column in index order).
+CHUNK_STRIDE = 37
+
+
+def ibuf_size(n_slabs, n_particles):
+    """Length of the int32 work buffer ``I`` of ``step`` (layout: ``_bin``)."""
+    return (2 * (n_slabs + 1) + 2 * max(n_particles, 1) + BIN_BLOCKS * n_slabs
+            + 2 * (P2G_GROUPS + 1))
 
 
 def _offsets(prefix, entries):
@@ -220,10 +238,19 @@ def _add_node(dim: ti.template(), mode: ti.template(), G: ti.template(), n, weig
 
 @ti.func
 def _bin(dim: ti.template(), P: ti.template(), prm: ti.template(), I: ti.template()):
-    """Counting sort of the active particles into x-slabs of SLAB cells (by the first node
-    column of their stencil); serial and therefore deterministic.
-    I layout: [0, ns] slab starts, [ns+1, 2ns+1] counts, then the sorted particle ids
-    (N), then each particle's slab id (N, -1 if inactive)."""
+    """Stable counting sort of the active particles into x-slabs of SLAB cells (by the
+    first node column of their stencil): within a slab the particles are in ascending
+    index order, exactly as a serial counting sort leaves them (the P2G sums, in that
+    order, do not depend on the thread count). Parallel: BIN_BLOCKS contiguous particle
+    blocks each count their points per slab (one histogram row per block, plain adds),
+    one serial exclusive prefix sum in (slab, block) order gives every (block, slab) its
+    first output slot, and the blocks scatter their points in index order.
+    Also splits the slabs of each colour into P2G_GROUPS runs of about equal point
+    counts (``_p2g``).
+    I layout: [0, ns] slab starts, [ns+1, 2ns+1] per-slab counts, then the sorted
+    particle ids (N), each particle's slab id (N, -1 if inactive), the block histograms /
+    offsets (BIN_BLOCKS x ns) and, per colour, the first slab rank of each P2G group
+    (P2G_GROUPS + 1)."""
     L = _LAY[dim]
     inv_dx = prm[P_INV_DX]
     ox = prm[P_ORIGIN]
@@ -232,32 +259,59 @@ def _bin(dim: ti.template(), P: ti.template(), prm: ti.template(), I: ti.templat
     cnt0 = ns + 1
     ord0 = 2 * (ns + 1)
     sid0 = ord0 + np_
-    for p in range(np_):  # parallel: slab id of every particle
-        s = -1
-        if P[p, L["active"]] != 0.0:
-            bx = ti.cast(ti.floor((P[p, L["x"]] - ox) * inv_dx - 0.5), ti.i32)
-            s = ti.min(ti.max(bx // SLAB, 0), ns - 1)
-        I[sid0 + p] = s
+    h0 = sid0 + np_
+    g0 = h0 + BIN_BLOCKS * ns
+    bsz = (np_ + BIN_BLOCKS - 1) // BIN_BLOCKS
+    for b in range(BIN_BLOCKS):  # parallel: slab ids and per-block histograms
+        for s in range(ns):
+            I[h0 + b * ns + s] = 0
+        for p in range(b * bsz, ti.min(b * bsz + bsz, np_)):
+            s = -1
+            if P[p, L["active"]] != 0.0:
+                bx = ti.cast(ti.floor((P[p, L["x"]] - ox) * inv_dx - 0.5), ti.i32)
+                s = ti.min(ti.max(bx // SLAB, 0), ns - 1)
+                I[h0 + b * ns + s] = I[h0 + b * ns + s] + 1
+            I[sid0 + p] = s
     ti.loop_config(serialize=True)
-    for _k in range(1):
-        for s in range(ns + 1):
-            I[cnt0 + s] = 0
-        for p in range(np_):
-            s = I[sid0 + p]
-            if s >= 0:
-                I[cnt0 + s] = I[cnt0 + s] + 1
+    for _k in range(1):  # serial: prefix sums (ns x BIN_BLOCKS) and the P2G groups
         acc = 0
         for s in range(ns):
             I[s] = acc
-            acc += I[cnt0 + s]
-            I[cnt0 + s] = 0
+            for b in range(BIN_BLOCKS):
+                c = I[h0 + b * ns + s]
+                I[h0 + b * ns + s] = acc
+                acc += c
+            I[cnt0 + s] = acc - I[s]
         I[ns] = acc
-        for p in range(np_):
+        for colour in ti.static(range(2)):
+            nk = (ns + 1 - colour) // 2
+            tot = 0
+            for k in range(nk):
+                tot += I[cnt0 + 2 * k + colour]
+            gb = g0 + colour * (P2G_GROUPS + 1)
+            nxt = 0
+            cum = 0
+            for k in range(nk):
+                # slab rank k goes to group floor(cum NG / tot): monotone in k, so every
+                # group is a run of consecutive slabs
+                gk = 0
+                if tot > 0:
+                    gk = ti.min(ti.cast(ti.cast(cum, ti.i64) * P2G_GROUPS // ti.cast(tot, ti.i64),
+                                        ti.i32), P2G_GROUPS - 1)
+                while nxt <= gk:
+                    I[gb + nxt] = k
+                    nxt += 1
+                cum += I[cnt0 + 2 * k + colour]
+            while nxt <= P2G_GROUPS:
+                I[gb + nxt] = nk
+                nxt += 1
+    for b in range(BIN_BLOCKS):  # parallel: scatter in index order
+        for p in range(b * bsz, ti.min(b * bsz + bsz, np_)):
             s = I[sid0 + p]
             if s >= 0:
-                c = I[cnt0 + s]
-                I[ord0 + I[s] + c] = p
-                I[cnt0 + s] = c + 1
+                j = I[h0 + b * ns + s]
+                I[ord0 + j] = p
+                I[h0 + b * ns + s] = j + 1
 
 
 @ti.func
@@ -266,7 +320,10 @@ def _p2g(dim: ti.template(), mode: ti.template(), P: ti.template(), G: ti.templa
     """P2G without atomics: slabs of one colour (even, then odd) touch disjoint node
     columns (a particle whose stencil starts in slab s writes columns
     [s SLAB, s SLAB + SLAB + 1], so slabs s and s + 2 never overlap), and each slab is
-    scattered by one thread."""
+    scattered by one thread, its points in sorted order. The slabs of a colour are run in
+    P2G_GROUPS groups of consecutive slabs with about equal point counts (the parallel
+    loop is split statically by thread): which thread scatters a slab changes nothing in
+    the sums."""
     dt = prm[P_DT]
     dx = prm[P_DX]
     inv_dx = prm[P_INV_DX]
@@ -274,22 +331,27 @@ def _p2g(dim: ti.template(), mode: ti.template(), P: ti.template(), G: ti.templa
     nnv = _nn(prm, dim)
     ns = ti.cast(prm[P_NSLAB] + 0.5, ti.i32)
     ord0 = 2 * (ns + 1)
+    g0 = ord0 + 2 * P.shape[0] + BIN_BLOCKS * ns
     _bin(dim, P, prm, I)
     for colour in ti.static(range(2)):
-        for k in range((ns + 1 - colour) // 2):
-            s = 2 * k + colour
-            for j in range(I[s], I[s + 1]):
-                _p2g_one(dim, mode, P, G, I[ord0 + j], dt, dx, inv_dx, o, nnv)
+        gb = g0 + colour * (P2G_GROUPS + 1)
+        for g in range(P2G_GROUPS):
+            for k in range(I[gb + g], I[gb + g + 1]):
+                s = 2 * k + colour
+                for j in range(I[s], I[s + 1]):
+                    _p2g_one(dim, mode, P, G, I[ord0 + j], dt, dx, inv_dx, o, nnv)
 
 
 @ti.func
-def _wall(dim: ti.template(), acc: ti.template(), wid: ti.template(), v, m, nrm, mu):
+def _wall(dim: ti.template(), acc: ti.template(), wid: ti.template(), v, m, nrm, mu,
+          accumulate: ti.template()):
     vn = coulomb_contact(v, nrm, mu)
     imp = m * (v - vn)
-    acc[A_WALL + wid * 3 + 0] += imp[0]
-    acc[A_WALL + wid * 3 + 2] += imp[dim - 1]
-    if ti.static(dim == 3):
-        acc[A_WALL + wid * 3 + 1] += imp[1]
+    if ti.static(accumulate):
+        acc[A_WALL + wid * 3 + 0] += imp[0]
+        acc[A_WALL + wid * 3 + 2] += imp[dim - 1]
+        if ti.static(dim == 3):
+            acc[A_WALL + wid * 3 + 1] += imp[1]
     return vn, imp
 
 
@@ -301,23 +363,75 @@ def _axis(dim: ti.template(), a: ti.template(), sgn):
 
 
 @ti.func
+def _node_velocity(dim: ti.template(), G: ti.template(), prm: ti.template(),
+                   acc: ti.template(), accumulate: ti.template(), n, m, dt, dx, o, g,
+                   nz, ny, eps, nbins):
+    """New velocity of grid node n (mass m > 0): momentum / mass + dt g, the prescribed
+    rotation (verification), then the wall contacts in their fixed order. With
+    ``accumulate`` the impulses on the walls (and the retaining-wall pressure bins) are
+    added to acc; the caller then runs it serially in node order (``_grid_update``)."""
+    v = _ld_vec(G, n, 1, dim) / m + dt * g
+    k = n % nz
+    pos = ti.Vector([0.0 for _ in ti.static(range(dim))])
+    if ti.static(dim == 2):
+        i = n // nz
+        pos = o + dx * ti.Vector([ti.cast(i, float), ti.cast(k, float)])
+    else:
+        j = (n // nz) % ny
+        i = n // (nz * ny)
+        pos = o + dx * ti.Vector([ti.cast(i, float), ti.cast(j, float), ti.cast(k, float)])
+    px = pos[0]
+    pz = pos[dim - 1]
+    if ti.static(dim == 2):
+        if prm[P_ROT_ON] != 0.0:
+            # verification only: grid velocity prescribed as a rigid rotation
+            # about (cx, cz) with rate w about +y: v = (w (z - cz), -w (x - cx))
+            wr = prm[P_ROT_W]
+            v = ti.Vector([wr * (pz - prm[P_ROT_CZ]), -wr * (px - prm[P_ROT_CX])])
+    if prm[P_BASE_ON] != 0.0 and pz <= eps:
+        v, _imp = _wall(dim, acc, BASE, v, m, _axis(dim, dim - 1, 1.0), prm[P_MU_BASE], accumulate)
+    if prm[P_BACK_ON] != 0.0 and px <= eps:
+        v, _imp = _wall(dim, acc, BACK, v, m, _axis(dim, 0, 1.0), prm[P_MU_BACK], accumulate)
+    ret_x = prm[P_RET_X]
+    ret_h = prm[P_RET_H]
+    if (prm[P_RET_ON] != 0.0 and px >= ret_x - eps and px <= ret_x + prm[P_RET_T] + eps
+            and pz <= ret_h + eps):
+        v, imp = _wall(dim, acc, RETAINING, v, m, _axis(dim, 0, -1.0), prm[P_MU_RET], accumulate)
+        if ti.static(accumulate):
+            if nbins > 0:
+                b = ti.cast(ti.floor(pz / ret_h * nbins), ti.i32)
+                b = ti.min(ti.max(b, 0), nbins - 1)
+                acc[A_PRES + b] += imp[0]
+    if prm[P_GATE_ON] != 0.0 and px >= prm[P_GATE_X] - eps:
+        v, _imp = _wall(dim, acc, GATE, v, m, _axis(dim, 0, -1.0), prm[P_MU_GATE], accumulate)
+    if ti.static(dim == 3):
+        if prm[P_LAT_ON] != 0.0:
+            hw = prm[P_LAT_HW]
+            py = pos[1]
+            if py <= -hw + eps:
+                v, _imp = _wall(dim, acc, LAT_LEFT, v, m, _axis(dim, 1, 1.0), prm[P_MU_LAT], accumulate)
+            if py >= hw - eps:
+                v, _imp = _wall(dim, acc, LAT_RIGHT, v, m, _axis(dim, 1, -1.0), prm[P_MU_LAT], accumulate)
+    return v
+
+
+@ti.func
 def _grid_update(dim: ti.template(), mode: ti.template(), G: ti.template(),
                  prm: ti.template(), acc: ti.template()):
+    """Grid update in two loops. (1) Serial, in node order, over the nodes that can touch
+    a wall (the rows of nodes along z whose x (and y) lie at a wall, and the bottom rows
+    over the base, with a cell of slack): their wall impulses and pressure-bin impulses
+    are summed into acc in the same order as a serial loop over all nodes would, so a run,
+    its repetition, a checkpoint-resumed run and a run with another thread count give
+    bitwise equal wall forces (parallel atomic adds would sum in a thread-dependent
+    order). Nodes off the walls contribute nothing, so skipping them changes no sum.
+    (2) Parallel over all nodes: the same velocity computation (same function, same
+    arithmetic), stored. The serial loop only reads the grid, so it runs first."""
     dt = prm[P_DT]
     dx = prm[P_DX]
     o = _pvec(prm, P_ORIGIN, dim)
     g = _pvec(prm, P_GRAV, dim)
     damp = 1.0 / (1.0 + prm[P_DAMP] * dt)
-    base_on = prm[P_BASE_ON]
-    back_on = prm[P_BACK_ON]
-    ret_on = prm[P_RET_ON]
-    gate_on = prm[P_GATE_ON]
-    lat_on = prm[P_LAT_ON]
-    ret_x = prm[P_RET_X]
-    ret_h = prm[P_RET_H]
-    ret_t = prm[P_RET_T]
-    gate_x = prm[P_GATE_X]
-    hw = prm[P_LAT_HW]
     nbins = ti.cast(prm[P_NBINS] + 0.5, ti.i32)
     eps = 1e-6 * dx
     nnv = _nn(prm, dim)
@@ -325,55 +439,48 @@ def _grid_update(dim: ti.template(), mode: ti.template(), G: ti.template(),
     ny = 1
     if ti.static(dim == 3):
         ny = nnv[1]
-    # serial: the wall impulses are summed into acc in node order, so that a run and
-    # the same run resumed from a checkpoint (or repeated) give bitwise equal wall forces
-    # (parallel atomic adds sum in a thread-dependent order)
+    n_rows = nnv[0] * ny
+    # bottom rows over the base (pz <= eps), one cell of slack
+    kb = 0
+    if prm[P_BASE_ON] != 0.0:
+        kb = ti.min(nz, ti.cast(ti.floor((eps + dx - o[dim - 1]) / dx), ti.i32) + 1)
     ti.loop_config(serialize=True)
-    for n in range(G.shape[0]):
-        m = G[n, 0]
-        if m > 0.0:
-            v = _ld_vec(G, n, 1, dim) / m + dt * g
-            if ti.static(mode == T_FLIP):
-                _st_vec(G, n, 1 + dim, dim, _ld_vec(G, n, 1 + dim, dim) / m)
-            k = n % nz
-            pos = ti.Vector([0.0 for _ in ti.static(range(dim))])
-            if ti.static(dim == 2):
-                i = n // nz
-                pos = o + dx * ti.Vector([ti.cast(i, float), ti.cast(k, float)])
-            else:
-                j = (n // nz) % ny
-                i = n // (nz * ny)
-                pos = o + dx * ti.Vector([ti.cast(i, float), ti.cast(j, float), ti.cast(k, float)])
-            px = pos[0]
-            pz = pos[dim - 1]
-            if ti.static(dim == 2):
-                if prm[P_ROT_ON] != 0.0:
-                    # verification only: grid velocity prescribed as a rigid rotation
-                    # about (cx, cz) with rate w about +y: v = (w (z - cz), -w (x - cx))
-                    wr = prm[P_ROT_W]
-                    v = ti.Vector([wr * (pz - prm[P_ROT_CZ]), -wr * (px - prm[P_ROT_CX])])
-            if base_on != 0.0 and pz <= eps:
-                v, _imp = _wall(dim, acc, BASE, v, m, _axis(dim, dim - 1, 1.0), prm[P_MU_BASE])
-            if back_on != 0.0 and px <= eps:
-                v, _imp = _wall(dim, acc, BACK, v, m, _axis(dim, 0, 1.0), prm[P_MU_BACK])
-            if ret_on != 0.0 and px >= ret_x - eps and px <= ret_x + ret_t + eps and pz <= ret_h + eps:
-                v, imp = _wall(dim, acc, RETAINING, v, m, _axis(dim, 0, -1.0), prm[P_MU_RET])
-                if nbins > 0:
-                    b = ti.cast(ti.floor(pz / ret_h * nbins), ti.i32)
-                    b = ti.min(ti.max(b, 0), nbins - 1)
-                    acc[A_PRES + b] += imp[0]
-            if gate_on != 0.0 and px >= gate_x - eps:
-                v, _imp = _wall(dim, acc, GATE, v, m, _axis(dim, 0, -1.0), prm[P_MU_GATE])
-            if ti.static(dim == 3):
-                if lat_on != 0.0:
-                    py = pos[1]
-                    if py <= -hw + eps:
-                        v, _imp = _wall(dim, acc, LAT_LEFT, v, m, _axis(dim, 1, 1.0), prm[P_MU_LAT])
-                    if py >= hw - eps:
-                        v, _imp = _wall(dim, acc, LAT_RIGHT, v, m, _axis(dim, 1, -1.0), prm[P_MU_LAT])
-            # viscous damping (preparation only) after the contacts, so that a resting
-            # node's wall reaction (the static load) is not reduced by it
-            _st_vec(G, n, 1, dim, v * damp)
+    for r in range(n_rows):
+        px = o[0] + dx * ti.cast(r // ny, float)
+        full = 0
+        if prm[P_BACK_ON] != 0.0 and px <= eps + dx:
+            full = 1
+        if (prm[P_RET_ON] != 0.0 and px >= prm[P_RET_X] - eps - dx
+                and px <= prm[P_RET_X] + prm[P_RET_T] + eps + dx):
+            full = 1
+        if prm[P_GATE_ON] != 0.0 and px >= prm[P_GATE_X] - eps - dx:
+            full = 1
+        if ti.static(dim == 3):
+            py = o[1] + dx * ti.cast(r % ny, float)
+            hw = prm[P_LAT_HW]
+            if prm[P_LAT_ON] != 0.0 and (py <= -hw + eps + dx or py >= hw - eps - dx):
+                full = 1
+        kmax = kb
+        if full != 0:
+            kmax = nz
+        for k in range(kmax):
+            n = r * nz + k
+            m = G[n, 0]
+            if m > 0.0:
+                _v = _node_velocity(dim, G, prm, acc, True, n, m, dt, dx, o, g, nz, ny, eps, nbins)
+    nnodes = G.shape[0]
+    csz = (nnodes + GRID_CHUNKS - 1) // GRID_CHUNKS
+    for cc in range(GRID_CHUNKS):  # parallel
+        c = (cc * CHUNK_STRIDE) % GRID_CHUNKS
+        for n in range(c * csz, ti.min(c * csz + csz, nnodes)):
+            m = G[n, 0]
+            if m > 0.0:
+                v = _node_velocity(dim, G, prm, acc, False, n, m, dt, dx, o, g, nz, ny, eps, nbins)
+                if ti.static(mode == T_FLIP):
+                    _st_vec(G, n, 1 + dim, dim, _ld_vec(G, n, 1 + dim, dim) / m)
+                # viscous damping (preparation only) after the contacts, so that a resting
+                # node's wall reaction (the static load) is not reduced by it
+                _st_vec(G, n, 1, dim, v * damp)
 
 
 @ti.func
@@ -396,90 +503,106 @@ def _g2p(dim: ti.template(), mode: ti.template(), P: ti.template(), G: ti.templa
     blend = prm[P_FLIP]
     rho0 = prm[P_RHO]
     nnv = _nn(prm, dim)
-    for p in range(P.shape[0]):
-        if P[p, L["active"]] != 0.0:
-            xp = _ld_vec(P, p, L["x"], dim)
-            base, fx, w = _weights(xp, o, inv_dx)
-            new_v = ti.Vector([0.0 for _ in ti.static(range(dim))])
-            dv = ti.Vector([0.0 for _ in ti.static(range(dim))])
-            new_C = ti.Matrix([[0.0 for _ in ti.static(range(dim))] for _ in ti.static(range(dim))])
-            if ti.static(dim == 2):
-                for offs in ti.static(ti.grouped(ti.ndrange(3, 3))):
-                    dpos = (ti.cast(offs, float) - fx) * dx
-                    weight = w[offs[0]][0] * w[offs[1]][1]
-                    n = _flat(dim, base + offs, nnv)
-                    gv = _ld_vec(G, n, 1, dim)
-                    new_v += weight * gv
-                    new_C += (4.0 * inv_dx * inv_dx * weight) * gv.outer_product(dpos)
-                    if ti.static(mode == T_FLIP):
-                        dv += weight * (gv - _ld_vec(G, n, 1 + dim, dim))
-            else:
-                Wm = ti.Matrix([[w[i][d] for d in ti.static(range(dim))] for i in ti.static(range(3))])
-                for i, j in ti.ndrange(3, 3):
-                    wij = Wm[i, 0] * Wm[j, 1]
-                    for k in ti.static(range(3)):
-                        offs = ti.Vector([i, j, k])
+    np_ = P.shape[0]
+    csz = (np_ + G2P_CHUNKS - 1) // G2P_CHUNKS
+    # parallel over fixed particle chunks; the health statistics (max speed, NaN and
+    # plastic counts) are reduced per chunk and added once per chunk: exact (a max and
+    # integer counts), so independent of the order, and no per-point atomics on the
+    # one shared cache line of acc
+    for cc in range(G2P_CHUNKS):
+        c = (cc * CHUNK_STRIDE) % G2P_CHUNKS
+        vmax = 0.0
+        n_nan = 0
+        n_pl = 0
+        for p in range(c * csz, ti.min(c * csz + csz, np_)):
+            if P[p, L["active"]] != 0.0:
+                xp = _ld_vec(P, p, L["x"], dim)
+                base, fx, w = _weights(xp, o, inv_dx)
+                new_v = ti.Vector([0.0 for _ in ti.static(range(dim))])
+                dv = ti.Vector([0.0 for _ in ti.static(range(dim))])
+                new_C = ti.Matrix([[0.0 for _ in ti.static(range(dim))] for _ in ti.static(range(dim))])
+                if ti.static(dim == 2):
+                    for offs in ti.static(ti.grouped(ti.ndrange(3, 3))):
                         dpos = (ti.cast(offs, float) - fx) * dx
-                        weight = wij * w[k][2]
+                        weight = w[offs[0]][0] * w[offs[1]][1]
                         n = _flat(dim, base + offs, nnv)
                         gv = _ld_vec(G, n, 1, dim)
                         new_v += weight * gv
                         new_C += (4.0 * inv_dx * inv_dx * weight) * gv.outer_product(dpos)
                         if ti.static(mode == T_FLIP):
                             dv += weight * (gv - _ld_vec(G, n, 1 + dim, dim))
-            vp = new_v
-            if ti.static(mode == T_FLIP):
-                vp = blend * (_ld_vec(P, p, L["v"], dim) + dv) + (1.0 - blend) * new_v
-            xn = xp + dt * new_v
-            kind = ELASTIC
-            F = ti.Matrix.identity(float, dim) + dt * new_C
-            vol_new = P[p, L["vol"]] * F.determinant()
-            # Disconnected (dilute) points: a cohesionless point whose stress is exactly
-            # zero (at the tension cut-off apex) and whose volume exceeds its mass over the
-            # bulk density (J = V rho / m > 1: grains apart, looser than the packing the
-            # continuum describes) carries no stress until it is compressed back to J <= 1.
-            # Without this, a point that has separated and expanded (J >> 1) builds stress
-            # from the first compressive strain increment, with a force V sigma that is J
-            # times that of a packed point of the same mass: its wave speed is c_p sqrt(J)
-            # and the CFL step set from c_p is unstable (impact_block blew up this way).
-            sig_old = _ld_mat(P, p, L["sig"], dim)
-            syy_old = 0.0
-            if ti.static(dim == 2):
-                syy_old = P[p, L["syy"]]
-            dilute = 0
-            if plastic != 0 and kc == 0.0 and vol_new * rho0 > P[p, L["mass"]]:
-                if sig_old.norm_sqr() == 0.0 and syy_old == 0.0:
-                    dilute = 1
-            if dilute != 0:
-                kind = DILUTE
-            elif ti.static(dim == 2):
-                s2, sy, kind = stress_update_ps(sig_old, syy_old,
-                                                new_C, dt, K, Gm, sphi, spsi, kc, papex, plastic)
-                _st_mat(P, p, L["sig"], dim, s2)
-                P[p, L["syy"]] = sy
-            else:
-                s3, kind = stress_update_3d(sig_old, new_C, dt, K, Gm,
-                                            sphi, spsi, kc, papex, plastic)
-                _st_mat(P, p, L["sig"], dim, s3)
-            if kind != ELASTIC:   # a return (PLANE .. APEX) or a DILUTE point
-                acc[A_STATS + S_NPLASTIC] += 1.0
-            P[p, L["vol"]] = vol_new
-            _st_vec(P, p, L["v"], dim, vp)
-            _st_mat(P, p, L["C"], dim, new_C)
-            _st_vec(P, p, L["x"], dim, xn)
-            sp = vp.norm()
-            if not (sp == sp):
-                acc[A_STATS + S_NAN] += 1.0
-            else:
-                ti.atomic_max(acc[A_STATS + S_VMAX], sp)
-            out = 0
-            for d in ti.static(range(dim)):
-                if xn[d] < lo[d] or xn[d] > hi[d]:
-                    out = 1
-            if out != 0:
-                P[p, L["active"]] = 0.0
-                acc[A_STATS + S_MLOST] += P[p, L["mass"]]
-                acc[A_STATS + S_NLOST] += 1.0
+                else:
+                    Wm = ti.Matrix([[w[i][d] for d in ti.static(range(dim))] for i in ti.static(range(3))])
+                    for i, j in ti.ndrange(3, 3):
+                        wij = Wm[i, 0] * Wm[j, 1]
+                        for k in ti.static(range(3)):
+                            offs = ti.Vector([i, j, k])
+                            dpos = (ti.cast(offs, float) - fx) * dx
+                            weight = wij * w[k][2]
+                            n = _flat(dim, base + offs, nnv)
+                            gv = _ld_vec(G, n, 1, dim)
+                            new_v += weight * gv
+                            new_C += (4.0 * inv_dx * inv_dx * weight) * gv.outer_product(dpos)
+                            if ti.static(mode == T_FLIP):
+                                dv += weight * (gv - _ld_vec(G, n, 1 + dim, dim))
+                vp = new_v
+                if ti.static(mode == T_FLIP):
+                    vp = blend * (_ld_vec(P, p, L["v"], dim) + dv) + (1.0 - blend) * new_v
+                xn = xp + dt * new_v
+                kind = ELASTIC
+                F = ti.Matrix.identity(float, dim) + dt * new_C
+                vol_new = P[p, L["vol"]] * F.determinant()
+                # Disconnected (dilute) points: a cohesionless point whose stress is exactly
+                # zero (at the tension cut-off apex) and whose volume exceeds its mass over the
+                # bulk density (J = V rho / m > 1: grains apart, looser than the packing the
+                # continuum describes) carries no stress until it is compressed back to J <= 1.
+                # Without this, a point that has separated and expanded (J >> 1) builds stress
+                # from the first compressive strain increment, with a force V sigma that is J
+                # times that of a packed point of the same mass: its wave speed is c_p sqrt(J)
+                # and the CFL step set from c_p is unstable (impact_block blew up this way).
+                sig_old = _ld_mat(P, p, L["sig"], dim)
+                syy_old = 0.0
+                if ti.static(dim == 2):
+                    syy_old = P[p, L["syy"]]
+                dilute = 0
+                if plastic != 0 and kc == 0.0 and vol_new * rho0 > P[p, L["mass"]]:
+                    if sig_old.norm_sqr() == 0.0 and syy_old == 0.0:
+                        dilute = 1
+                if dilute != 0:
+                    kind = DILUTE
+                elif ti.static(dim == 2):
+                    s2, sy, kind = stress_update_ps(sig_old, syy_old,
+                                                    new_C, dt, K, Gm, sphi, spsi, kc, papex, plastic)
+                    _st_mat(P, p, L["sig"], dim, s2)
+                    P[p, L["syy"]] = sy
+                else:
+                    s3, kind = stress_update_3d(sig_old, new_C, dt, K, Gm,
+                                                sphi, spsi, kc, papex, plastic)
+                    _st_mat(P, p, L["sig"], dim, s3)
+                if kind != ELASTIC:   # a return (PLANE .. APEX) or a DILUTE point
+                    n_pl += 1
+                P[p, L["vol"]] = vol_new
+                _st_vec(P, p, L["v"], dim, vp)
+                _st_mat(P, p, L["C"], dim, new_C)
+                _st_vec(P, p, L["x"], dim, xn)
+                sp = vp.norm()
+                if not (sp == sp):
+                    n_nan += 1
+                else:
+                    vmax = ti.max(vmax, sp)
+                out = 0
+                for d in ti.static(range(dim)):
+                    if xn[d] < lo[d] or xn[d] > hi[d]:
+                        out = 1
+                if out != 0:
+                    P[p, L["active"]] = 0.0
+                    acc[A_STATS + S_MLOST] += P[p, L["mass"]]
+                    acc[A_STATS + S_NLOST] += 1.0
+        if n_pl > 0:
+            acc[A_STATS + S_NPLASTIC] += ti.cast(n_pl, float)
+        if n_nan > 0:
+            acc[A_STATS + S_NAN] += ti.cast(n_nan, float)
+        ti.atomic_max(acc[A_STATS + S_VMAX], vmax)
 
 
 _nd = ti.types.ndarray()

@@ -97,7 +97,7 @@ class MpmSim:
         self.prm = ti.ndarray(f, K.N_PARAMS)
         self.acc = ti.ndarray(f, K.N_ACC)
         self.n_slabs = int(nn[0] // K.SLAB + 1)
-        self.Ibuf = ti.ndarray(ti.i32, 2 * (self.n_slabs + 1) + 2 * N)
+        self.Ibuf = ti.ndarray(ti.i32, K.ibuf_size(self.n_slabs, N))
         self.acc.fill(0)
         self.dt = 0.0
         self.time = 0.0

@@ -324,9 +324,10 @@ def _datasets(path):
 
 
 def test_mpm_results_do_not_depend_on_the_thread_count(tmp_path):
-    """Why numerics.mpm.threads may leave the key: P2G scatters x-slabs of one colour, one slab
-    per thread, and the wall sums run serially, so the sums never depend on the thread count
-    (also seen on chute_40:small, 1 vs 3 threads, 1.5 s: every dataset equal)."""
+    """Why numerics.mpm.threads may leave the key: P2G scatters x-slabs of one colour (which
+    thread takes a slab changes no sum), points keep their index order within a slab (stable
+    counting sort) and the wall sums run in node order in a serial pass, so no sum depends on
+    the thread count (also seen on chute_40:small, 1 vs 3 threads, 1.5 s: every dataset equal)."""
     from cases.runner import run_target
     sets = ("run.end_time_s=0.1", "output.snapshot_interval_s=0.05")
     paths = []

@@ -281,3 +281,41 @@ def test_dilute_point_carries_no_stress_until_recompacted():
         assert (np.abs(sig).max() > 0) == stressed, (J, sig)
         if stressed:
             assert np.all(np.trace(sig, axis1=1, axis2=2) < 0)
+
+
+def test_parallel_slab_binning_keeps_the_serial_stable_order():
+    """The parallel counting sort of the P2G (per-block histograms + one prefix sum) must
+    leave the points of each x-slab in ascending index order, as a serial stable sort
+    does: the P2G sums are taken in that order. Points in shuffled order, some inactive,
+    more points than blocks and some blocks empty of active points."""
+    from mpm import kernels as K
+    from mpm.sim import MpmSim, SimConfig
+    rng = np.random.default_rng(3)
+    cfg = SimConfig(dim=2, dx=0.01, lo=(0.0, 0.0), hi=(0.6, 0.2), gravity=(0.0, -9.81),
+                    density=1500.0, E=1e5, nu=0.3, phi=math.radians(30), psi=0.0, cohesion=0.0,
+                    mu_base=0.3, mu_back=0.0, mu_retaining=0.3, retaining_x=0.45,
+                    retaining_h=0.1, retaining_thickness=0.02, pressure_bins=4)
+    n = 3001
+    x = np.column_stack([rng.uniform(0.0, 0.6, n), rng.uniform(0.0, 0.2, n)])
+    x[: n // 3, 0] = rng.uniform(0.0, 0.1, n // 3)          # crowded slabs
+    active = rng.random(n) > 0.2
+    active[1000:1100] = False                                 # a block with no active point
+    sim = MpmSim(cfg, n)
+    sim.set_particles(x, 0.01 ** 2 / 4, active=active.astype(float))
+    sim.set_dt(1e-5)
+    xs = sim.get("x")[:, 0]
+    sim.step(1)
+    I = sim.Ibuf.to_numpy()
+    ns = sim.n_slabs
+    bx = np.floor((xs - sim.origin[0]) / cfg.dx - 0.5).astype(int)
+    sid = np.where(active, np.clip(bx // K.SLAB, 0, ns - 1), -1)
+    want = np.nonzero(active)[0][np.argsort(sid[active], kind="stable")]
+    ord0 = 2 * (ns + 1)
+    assert I[ns] == active.sum()
+    assert np.array_equal(I[ord0:ord0 + active.sum()], want)
+    assert np.array_equal(I[:ns + 1], np.concatenate([[0], np.cumsum(np.bincount(sid[active], minlength=ns))]))
+    # every same-colour slab lies in exactly one P2G group, in order
+    g0 = ord0 + 2 * n + K.BIN_BLOCKS * ns
+    for colour in range(2):
+        starts = I[g0 + colour * (K.P2G_GROUPS + 1): g0 + (colour + 1) * (K.P2G_GROUPS + 1)]
+        assert starts[0] == 0 and starts[-1] == (ns + 1 - colour) // 2 and np.all(np.diff(starts) >= 0)
