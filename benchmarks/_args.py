@@ -24,3 +24,14 @@ def _at_least(lo: int):
 
 positive_int = _at_least(1)
 nonneg_int = _at_least(0)
+
+
+def positive_float(text: str) -> float:
+    """A finite number > 0 (durations)."""
+    try:
+        v = float(text)
+    except ValueError:
+        v = float("nan")
+    if not (v == v and v > 0 and v != float("inf")):
+        raise argparse.ArgumentTypeError(f"{text!r} is not allowed: must be a finite number > 0")
+    return v

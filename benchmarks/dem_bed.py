@@ -21,14 +21,14 @@ from __future__ import annotations
 import argparse
 import json
 import math
-import os
 import resource
 import sys
 import time
 
 import numpy as np
 
-from ._args import nonneg_int, positive_int
+from ._args import nonneg_int, positive_float, positive_int
+from .harness import add_common_arguments
 
 D_MIN, D_MAX, RHO = 0.0094, 0.0188, 2650.0
 KN, KS, BETA, MU = 400e3, 100e3, 0.3, math.tan(math.radians(53.0))
@@ -86,12 +86,20 @@ def settled_bed(n, seed=0, log=print):
     return st["pos"].copy(), st["radius"].copy(), st["vel"].copy(), st["omega"].copy(), side
 
 
-def run_bench(n, steps, threads=0, json_out=False, log=print, driver="compiled"):
-    """Time ``steps`` steps of a settled bed of ``n`` grains; returns the result dict.
+def run_bench(n, steps, threads=0, json_out=False, log=print, driver="compiled", seconds=5.0, repeat=1, busy=0):
+    """Time windows of at least ``seconds`` of a settled bed of ``n`` grains (each window
+    starts at ``steps`` steps and doubles until it lasts ``seconds``); ``repeat`` windows,
+    with ``busy`` competing processes holding a core each. Returns the result dict
+    (``particle_steps_per_s`` is the median window; ``windows`` lists them all).
 
     ``driver``: "compiled" (dem.stepper, what the solver uses) or "python" (the
     earlier kernel-by-kernel loop, System.step_python, kept as the before figure)."""
     import numba
+
+    from dem import THREADING_LAYER
+
+    from .harness import busy as busy_load
+    from .harness import load_avg, summarize, window
     if threads:
         numba.set_num_threads(int(threads))
     threads = numba.get_num_threads()
@@ -103,22 +111,28 @@ def run_bench(n, steps, threads=0, json_out=False, log=print, driver="compiled")
     s.step(3)                                   # JIT (or cache load) of every kernel
     stepf(3)
     t_jit = time.perf_counter() - t0
-    r0 = s.scalars["rebuilds"]
-    load0 = os.getloadavg()[0]
-    c0 = time.process_time()
-    t0 = time.perf_counter()
-    stepf(steps)
-    wall = time.perf_counter() - t0
-    cpu = time.process_time() - c0
+    wins = []
+    load0 = load_avg()
+    with busy_load(busy):
+        for _ in range(int(repeat)):
+            r0, k0 = s.scalars["rebuilds"], s.steps
+            w = window(stepf, n, seconds, calls=steps)
+            w.update(rate=w["units"] / w["wall_s"], rate_cpu=w["units"] / max(w["cpu_s"], 1e-9),
+                     rebuilds_per_1000_steps=1000.0 * (s.scalars["rebuilds"] - r0) / max(s.steps - k0, 1))
+            wins.append(w)
+            steps = w["calls"]
     rss1 = resource.getrusage(resource.RUSAGE_SELF).ru_maxrss
+    stat = summarize([w["rate"] for w in wins])
     res = {
-        "n": int(n), "steps": int(steps), "threads": int(threads), "driver": driver,
-        "particle_steps_per_s": n * steps / wall,
-        "wall_s": wall, "cpu_s": cpu, "particle_steps_per_cpu_s": n * steps / max(cpu, 1e-9),
-        "load_avg_1min": max(load0, os.getloadavg()[0]), "jit_and_setup_s": t_jit,
+        "workload": "dem-bed", "n": int(n), "steps_per_window": int(wins[-1]["calls"]), "threads": int(threads),
+        "threading_layer": numba.threading_layer(), "layer_requested": THREADING_LAYER, "driver": driver,
+        "busy": int(busy), "particle_steps_per_s": stat["median"], "particle_steps_per_s_min": stat["min"],
+        "particle_steps_per_s_max": stat["max"], "windows": [{k: v for k, v in w.items()} for w in wins],
+        "particle_steps_per_cpu_s": summarize([w["rate_cpu"] for w in wins])["median"],
+        "load_avg_1min": max(load0, load_avg()), "jit_and_setup_s": t_jit,
         "contacts_per_particle": s.contacts_per_particle(),
         "pairs_per_particle": s.state["pair_i"].shape[0] / n,
-        "rebuilds": s.scalars["rebuilds"] - r0,
+        "rebuilds_per_1000_steps": summarize([w["rebuilds_per_1000_steps"] for w in wins])["median"],
         "state_bytes_per_particle": s.nbytes() / n,
         "peak_rss_MiB": rss1 / 1024.0,
         "peak_rss_growth_bytes_per_particle": (rss1 - rss0) * 1024.0 / n,
@@ -127,23 +141,28 @@ def run_bench(n, steps, threads=0, json_out=False, log=print, driver="compiled")
     if json_out:
         print(json.dumps(res))
     else:
-        log(f"dem-bed n={n} steps={steps} threads={threads} driver={driver}: {res['particle_steps_per_s']:.3e} particle-steps/s "
-            f"({wall:.2f} s; {res['particle_steps_per_cpu_s']:.3e} per CPU-s, load {res['load_avg_1min']:.1f}), JIT/setup {t_jit:.2f} s, contacts/particle {res['contacts_per_particle']:.2f}, "
-            f"rebuilds {res['rebuilds']}, state {res['state_bytes_per_particle']:.0f} B/particle, "
-            f"peak RSS {res['peak_rss_MiB']:.0f} MiB")
+        log(f"dem-bed n={n} threads={threads} layer={res['threading_layer']} busy={busy} driver={driver}: "
+            f"{stat['median']:.3e} particle-steps/s median of {stat['n']} window(s) of "
+            f"{wins[-1]['calls']} steps ≥ {seconds:g} s (min {stat['min']:.3e}, max {stat['max']:.3e}; "
+            f"{res['particle_steps_per_cpu_s']:.3e} per CPU-s, load {res['load_avg_1min']:.1f}), "
+            f"JIT/setup {t_jit:.2f} s, contacts/particle {res['contacts_per_particle']:.2f}, "
+            f"rebuilds/1000 steps {res['rebuilds_per_1000_steps']:.2f}, "
+            f"state {res['state_bytes_per_particle']:.0f} B/particle, peak RSS {res['peak_rss_MiB']:.0f} MiB")
     return res
 
 
 def main(argv=None):
     ap = argparse.ArgumentParser(prog="granbench bench dem-bed", description=__doc__.splitlines()[0])
     ap.add_argument("--n", type=positive_int, default=20000, help="grains (default 20000)")
-    ap.add_argument("--steps", type=positive_int, default=200, help="timed steps (default 200)")
+    ap.add_argument("--steps", type=positive_int, default=200,
+                    help="steps of the first timed window, doubled until it lasts --seconds (default 200)")
     ap.add_argument("--threads", type=nonneg_int, default=0, help="numba threads (0 = all cores)")
     ap.add_argument("--json", action="store_true", help="print one JSON object")
     ap.add_argument("--driver", choices=("compiled", "python"), default="compiled",
                     help="step loop: compiled driver (default) or the kernel-by-kernel Python loop")
+    add_common_arguments(ap, positive_int, nonneg_int, positive_float)
     a = ap.parse_args(argv)
-    run_bench(a.n, a.steps, a.threads, a.json, driver=a.driver)
+    run_bench(a.n, a.steps, a.threads, a.json, driver=a.driver, seconds=a.seconds, repeat=a.repeat, busy=a.busy)
     return 0
 
 

@@ -21,14 +21,14 @@ from __future__ import annotations
 import argparse
 import json
 import math
-import os
 import resource
 import sys
 import time
 
 import numpy as np
 
-from ._args import nonneg_int, positive_int
+from ._args import nonneg_int, positive_float, positive_int
+from .harness import add_common_arguments, busy, load_avg, summarize, window
 
 
 def setup(n_particles: int, dim: int):
@@ -74,11 +74,14 @@ def main(argv=None) -> int:
     ap.add_argument("--particles", type=positive_int, default=40000)
     ap.add_argument("--threads", type=nonneg_int, default=0, help="Taichi CPU threads (0 = all cores)")
     ap.add_argument("--dim", type=int, choices=(2, 3), default=2)
-    ap.add_argument("--steps", type=nonneg_int, default=0, help="timed steps (default: ~1e7 particle-steps, 50..400)")
+    ap.add_argument("--steps", type=nonneg_int, default=0,
+                    help="steps of the first timed window, doubled until it lasts --seconds "
+                         "(default: ~1e7 particle-steps, 50..400)")
     ap.add_argument("--warmup", type=nonneg_int, default=20)
     ap.add_argument("--precision", choices=("f64", "f32"), default="f64")
     ap.add_argument("--arch", choices=("cpu", "gpu"), default="cpu")
     ap.add_argument("--json", action="store_true", help="print one JSON object")
+    add_common_arguments(ap, positive_int, nonneg_int, positive_float)
     a = ap.parse_args(argv)
 
     from mpm import runtime
@@ -94,34 +97,45 @@ def main(argv=None) -> int:
     sim.step(max(0, a.warmup - 1))
     sim.read_stats()
     steps = a.steps or int(min(400, max(50, 1e7 / n)))
-    t0 = time.perf_counter()
-    c0 = time.process_time()
-    done = 0
-    while done < steps:  # the solver's own pattern: chunks of 64 steps, then a stats read
-        c = min(64, steps - done)
-        sim.step(c)
-        sim.read_stats()
-        done += c
-    elapsed = time.perf_counter() - t0
-    cpu = time.process_time() - c0
-    rate = n * steps / elapsed
+
+    def advance(k):  # the solver's own pattern: chunks of 64 steps, then a stats read
+        done = 0
+        while done < k:
+            c = min(64, k - done)
+            sim.step(c)
+            sim.read_stats()
+            done += c
+
+    wins = []
+    load0 = load_avg()
+    with busy(a.busy):
+        for _ in range(a.repeat):
+            w = window(advance, n, a.seconds, calls=steps)
+            wins.append(dict(w, rate=w["units"] / w["wall_s"], rate_cpu=w["units"] / max(w["cpu_s"], 1e-9)))
+            steps = w["calls"]
+    stat = summarize([w["rate"] for w in wins])
+    last = wins[-1]
     peak_mb = resource.getrusage(resource.RUSAGE_SELF).ru_maxrss / 1024.0
     out = {
-        "benchmark": "mpm-collapse", "particle_steps_per_s": rate, "particles": n,
-        "dim": a.dim, "steps": steps, "threads": rt["threads"], "precision": a.precision,
-        "arch": a.arch, "seconds": elapsed, "steps_per_s": steps / elapsed,
-        "cpu_s": cpu, "particle_steps_per_cpu_s": n * steps / cpu,
-        "load_avg_1min": os.getloadavg()[0], "compile_s": t_compile, "init_s": t_init, "peak_rss_MB": peak_mb,
+        "benchmark": "mpm-collapse", "particle_steps_per_s": stat["median"],
+        "particle_steps_per_s_min": stat["min"], "particle_steps_per_s_max": stat["max"], "particles": n,
+        "dim": a.dim, "steps": last["calls"], "threads": rt["threads"], "precision": a.precision,
+        "arch": a.arch, "seconds": last["wall_s"], "steps_per_s": last["calls"] / last["wall_s"],
+        "cpu_s": last["cpu_s"], "particle_steps_per_cpu_s": summarize([w["rate_cpu"] for w in wins])["median"],
+        "busy": a.busy, "windows": wins,
+        "load_avg_1min": max(load0, load_avg()), "compile_s": t_compile, "init_s": t_init, "peak_rss_MB": peak_mb,
         "grid_nodes": info["cells"], "dt_s": info["dt_s"], "warmup_steps": a.warmup,
     }
+    rate, elapsed, steps = stat["median"], last["wall_s"], last["calls"]
     if a.json:
         print(json.dumps(out))
     else:
-        print(f"mpm-collapse dim={a.dim} particles={n} threads={rt['threads']} {a.precision}: "
-              f"{rate:.3e} particle-steps/s ({steps} steps in {elapsed:.2f} s, "
+        print(f"mpm-collapse dim={a.dim} particles={n} threads={rt['threads']} {a.precision} busy={a.busy}: "
+              f"{rate:.3e} particle-steps/s median of {stat['n']} window(s) (min {stat['min']:.3e}, max "
+              f"{stat['max']:.3e}; last: {steps} steps in {elapsed:.2f} s, "
               f"{steps / elapsed:.1f} steps/s); compile+first step {t_compile:.2f} s; "
               f"grid {info['cells']}; peak RSS {peak_mb:.0f} MB; "
-              f"{n * steps / cpu:.3e} particle-steps per CPU-second; load {os.getloadavg()[0]:.1f}")
+              f"{out['particle_steps_per_cpu_s']:.3e} particle-steps per CPU-second; load {out['load_avg_1min']:.1f}")
     return 0
 
 

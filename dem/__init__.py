@@ -43,7 +43,9 @@ def _pin_threading_layer() -> str:
     under which our many short parallel regions per step ran 100× slower (issue 16:
     ``impact_block:small`` at 94 vs 12 900 steps/s). OpenMP (GNU libgomp, shipped with
     the numba wheels' omppool) is as fast as TBB here when the machine is idle, and
-    workqueue is the fallback. ``$NUMBA_THREADING_LAYER`` set by the user wins.
+    workqueue is the fallback. ``$NUMBA_THREADING_LAYER`` set by the user wins. With OpenMP
+    the spin before a waiting thread sleeps is shortened (``GOMP_SPINCOUNT=1000``) unless the
+    user set ``OMP_WAIT_POLICY`` or ``GOMP_SPINCOUNT``.
     Returns the layer asked for (numba reports the one in use after the first
     parallel call: ``numba.threading_layer()``).
     """
@@ -51,13 +53,25 @@ def _pin_threading_layer() -> str:
 
     if _os.environ.get("NUMBA_THREADING_LAYER"):
         return numba.config.THREADING_LAYER
+    spin = not (_os.environ.get("OMP_WAIT_POLICY") or _os.environ.get("GOMP_SPINCOUNT"))
+    if spin:
+        # A thread waiting at the end of a parallel region spins GOMP_SPINCOUNT times before it
+        # sleeps (libgomp's default 300 000, about a millisecond: as long as one DEM step). When
+        # another process holds a core, the spinning thread steals the time the descheduled one
+        # needs: 0.24-0.30 x the idle throughput (benchmarks/README.md). 1 000 spins keep idle
+        # throughput within the run-to-run spread and give 0.59 x with one core busy. libgomp
+        # reads it when it is loaded, i.e. by the omppool import below: set it first.
+        _os.environ["GOMP_SPINCOUNT"] = "1000"
     try:
         from numba.np.ufunc import omppool  # noqa: F401
         layer = "omp"
     except ImportError:
         layer = "workqueue"
+        if spin:
+            del _os.environ["GOMP_SPINCOUNT"]
     numba.config.THREADING_LAYER = layer
     return layer
 
 
 THREADING_LAYER = _pin_threading_layer()
+

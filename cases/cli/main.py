@@ -7,7 +7,7 @@
     granbench status [CASE…]             done / stale / missing / failed / running targets
     granbench clean CASE… [--solver …]   remove a target's outputs
     granbench sweep CASE --grid K=a,b …  parameter sweep (granbench sweep --help)
-    granbench bench dem-bed|mpm-collapse …
+    granbench bench dem-bed|dem-chute|mpm-collapse …
     granbench report CASE… [--out reports/]
     granbench export RESULT.h5           XDMF beside the file for ParaView
     granbench baseline show|check|update CASE…   regression baselines
@@ -200,13 +200,15 @@ def cmd_clean(a) -> int:
     return 1 if busy else 0
 
 
-BENCHES = ("dem-bed", "mpm-collapse")
+BENCHES = ("dem-bed", "dem-chute", "mpm-collapse")
 
 
 def cmd_bench(a, rest) -> int:
     try:
         if a.name == "dem-bed":
             from benchmarks import dem_bed as bench
+        elif a.name == "dem-chute":
+            from benchmarks import dem_chute as bench
         else:
             from benchmarks import mpm_collapse as bench
     except ModuleNotFoundError as e:

@@ -232,7 +232,7 @@ def run_target(target: Target, *, force: bool = False, timeout: float | None = N
     if control.cancelled:
         return {**rec, "status": "interrupted", "why": "not started (interrupted)"}
     t0 = time.time()
-    fail_path, ck_path = path.with_suffix(".failed.json"), path.with_suffix(".ckpt")
+    fail_path = path.with_suffix(".failed.json")
     cmd: list = []
     log: list = []   # _run appends its _Log, for the tail when the runner's own writes fail
     try:
