@@ -36,8 +36,10 @@ paper: install
 	$(GB) report chute_30 chute_40 --solver both -j $(JOBS) --out reports/
 
 bench: install
-	$(GB) bench dem-bed --n 20000 --steps 400 --threads 2
-	$(GB) bench mpm-collapse --particles 40000 --dim 2 --threads 2
+	$(GB) bench dem-bed --n 20000 --threads 2 --repeat 3
+	$(GB) bench dem-bed --n 20000 --threads 2 --repeat 3 --busy 1
+	$(GB) bench dem-chute --threads 2 --repeat 2
+	$(GB) bench mpm-collapse --particles 40000 --dim 2 --threads 2 --repeat 3
 
 status: install
 	$(GB) status
