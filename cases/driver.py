@@ -136,6 +136,15 @@ def _quiet(*_a, **_k):
     return None
 
 
+def run_case(make_model, case, out_path, *, progress=None, log=None, checkpoint_path=None,
+             checkpoint_interval_s=None, resume=False) -> Path:
+    """``run(make_model(case, log), case, out_path, ...)`` with checkpoints at ``checkpoint_path``
+    every ``checkpoint_interval_s`` wall seconds: what a solver's ``run`` convenience is (tests,
+    scripts); the runner's worker builds its Checkpoints and calls :func:`run` itself."""
+    ck = Checkpoints(checkpoint_path, checkpoint_interval_s) if checkpoint_path else None
+    return run(make_model(case, log=log), case, out_path, progress=progress, log=log, checkpoints=ck, resume=resume)
+
+
 def run(model, case, out_path, *, progress=None, log=None, checkpoints: Checkpoints | None = None,
         resume: bool = False) -> Path:
     """Run ``model`` (built for ``case``) and write its result file at ``out_path``.

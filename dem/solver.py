@@ -27,7 +27,6 @@ from pathlib import Path
 import numpy as np
 
 from cases import driver
-from cases.checkpoint import Checkpoints
 from cases.derived import G, bulk_density, dem_time_step
 from cases.driver import Setup, TimeStep
 from cases.walls import wall as _wall
@@ -322,13 +321,11 @@ def make_model(case, log=None) -> DemModel:
 
 
 def run(case, out_path, progress=None, log=None, checkpoint_path=None, checkpoint_interval_s=None,
-        resume=False):
-    """Run the DEM model of ``case`` through :func:`cases.driver.run`; returns the result path.
-
-    A convenience for tests and scripts (the runner's worker calls the driver itself)."""
-    ck = Checkpoints(checkpoint_path, checkpoint_interval_s) if checkpoint_path else None
-    return driver.run(make_model(case, log=log), case, out_path, progress=progress, log=log,
-                      checkpoints=ck, resume=resume)
+        resume=False) -> Path:
+    """Run the DEM model of ``case`` through the driver (:func:`cases.driver.run_case`); returns
+    the result path. A convenience for tests and scripts."""
+    return driver.run_case(make_model, case, out_path, progress=progress, log=log, checkpoint_path=checkpoint_path,
+                           checkpoint_interval_s=checkpoint_interval_s, resume=resume)
 
 
 # ------------------------------------------------------------------ checkpoints

@@ -45,40 +45,25 @@ def _integer(text: str, rule: str) -> int:
         _refuse(text, rule)
 
 
-def positive_float(text: str) -> float:
-    """A finite number > 0 (seconds, intervals)."""
-    rule = "must be a finite number > 0"
-    v = _number(text, rule)
-    if v <= 0:
-        _refuse(text, rule)
-    return v
+def _checked(parse, ok, rule: str, doc: str):
+    """An argparse type: ``parse`` the text (``_number`` or ``_integer``), refuse it unless ``ok(v)``."""
+    def check(text: str):
+        v = parse(text, rule)
+        if not ok(v):
+            _refuse(text, rule)
+        return v
+    check.__doc__ = doc
+    return check
 
 
-def nonneg_float(text: str) -> float:
-    """A finite number ≥ 0 (where 0 has a meaning, e.g. --cutoff-hz 0 = no filter)."""
-    rule = "must be a finite number ≥ 0"
-    v = _number(text, rule)
-    if v < 0:
-        _refuse(text, rule)
-    return v
-
-
-def positive_int(text: str) -> int:
-    """An integer ≥ 1 (job counts, particle and step counts)."""
-    rule = "must be an integer ≥ 1"
-    v = _integer(text, rule)
-    if v < 1:
-        _refuse(text, rule)
-    return v
-
-
-def nonneg_int(text: str) -> int:
-    """An integer ≥ 0 (where 0 has a meaning, e.g. --threads 0 = all cores)."""
-    rule = "must be an integer ≥ 0"
-    v = _integer(text, rule)
-    if v < 0:
-        _refuse(text, rule)
-    return v
+positive_float = _checked(_number, lambda v: v > 0, "must be a finite number > 0",
+                          "A finite number > 0 (seconds, intervals).")
+nonneg_float = _checked(_number, lambda v: v >= 0, "must be a finite number ≥ 0",
+                        "A finite number ≥ 0 (where 0 has a meaning, e.g. --cutoff-hz 0 = no filter).")
+positive_int = _checked(_integer, lambda v: v >= 1, "must be an integer ≥ 1",
+                        "An integer ≥ 1 (job counts, particle and step counts).")
+nonneg_int = _checked(_integer, lambda v: v >= 0, "must be an integer ≥ 0",
+                      "An integer ≥ 0 (where 0 has a meaning, e.g. --threads 0 = all cores).")
 
 
 def folder_problem(path, write: bool = True) -> str | None:
