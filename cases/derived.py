@@ -9,6 +9,8 @@ from __future__ import annotations
 
 import math
 
+import numpy as np
+
 G = 9.81
 """Gravitational acceleration, m/s² (the value used by both solvers)."""
 
@@ -116,6 +118,11 @@ def restitution_clamped(beta: float) -> float:
     return math.exp(-r * phi) * abs(math.cos(phi) - r * math.sin(phi))
 
 
+MIN_RESTITUTION_CLAMPED = 0.1353352832366127
+"""e^−2: the restitution of the clamped linear spring-dashpot as β → 1 (critical damping); the
+visco-elastic contact form cannot give less (:func:`restitution_clamped`)."""
+
+
 def damping_ratio_from_restitution(e: float, clamped: bool = False) -> float:
     """Inverse of the restitution functions: β such that e(β) = e.
 
@@ -126,6 +133,9 @@ def damping_ratio_from_restitution(e: float, clamped: bool = False) -> float:
         raise ValueError(f"restitution must lie in (0, 1], got {e}")
     if e == 1.0:
         return 0.0
+    if clamped and e < MIN_RESTITUTION_CLAMPED:
+        raise ValueError(f"restitution {e:g} is below {MIN_RESTITUTION_CLAMPED:.4f}, the least a linear "
+                         "spring-dashpot with the force clamped at zero can give (β → 1)")
     if not clamped:
         le = math.log(e)
         return -le / math.sqrt(math.pi ** 2 + le * le)
@@ -148,17 +158,93 @@ def dem_critical_dt(k: float, m_eff: float, beta: float) -> float:
     return 2.0 / math.sqrt(k / m_eff) * (math.sqrt(1.0 + beta * beta) - beta)
 
 
-def dem_time_step(material, contact, dt_safety: float, dt_explicit: float | None = None):
+def viscoelastic_normal(t_c: float, e_n: float) -> tuple[float, float]:
+    """(ω0² = k_n/m_eff in 1/s², β) of the visco-elastic form's normal spring-dashpot.
+
+    The DEM normal force is clamped at zero, so the contact ends when the force (not the
+    overlap) returns to zero: β solves :func:`restitution_clamped` (β) = e_n and ω0 makes
+    the clamped duration φ(β)/(ω0√(1−β²)) equal t_c. Then k_n = m_eff ω0² and
+    c_n = 2β√(m_eff k_n) for each contact's own m_eff (= m1 m2/(m1 + m2); = m for a body, a
+    fixed grain counts as a body): every contact lasts t_c and restitutes e_n whatever the
+    grains' masses (YADE's ViscElMat does the same without the clamping; its k_n for the
+    same (t_c, e_n) is m_eff (π² + ln² e_n)/t_c², which differs from ours through φ)."""
+    beta = damping_ratio_from_restitution(e_n, clamped=True)
+    w0 = _clamped_phase(beta) / (t_c * math.sqrt(1.0 - beta * beta))  # β = 0: φ = π, half a period
+    return w0 * w0, beta
+
+
+def viscoelastic_tangential(t_c: float, e_t: float) -> tuple[float, float]:
+    """(k_s/m_eff in 1/s², the dashpot factor g_t with c_s = g_t √(m_eff k_s)) of the
+    visco-elastic form's tangential spring-dashpot, YADE's definition: the tangential spring
+    acts on 2/7 m_eff (a sphere's contact point with its rotation), oscillates with damped
+    half-period t_c and restitutes e_t (no clamping tangentially): ζ_t = −ln e_t/√(π² + ln² e_t),
+    k_s = (2/7) m_eff π²/(t_c² (1 − ζ_t²)), c_s = 2 ζ_t √((2/7) m_eff k_s)."""
+    zeta = damping_ratio_from_restitution(e_t, clamped=False)
+    w0 = math.pi / (t_c * math.sqrt(1.0 - zeta * zeta))
+    return (2.0 / 7.0) * w0 * w0, 2.0 * zeta * math.sqrt(2.0 / 7.0)
+
+
+def contact_parameters(contact, grain_materials=()) -> dict:
+    """The DEM contact law's parameters per pair of grain materials, arrays of shape (M, M)
+    (M = 1 + len(grain_materials); material 0 is the contact block itself):
+
+    ``kn_c`` (N/m), ``kn_m`` (1/s²): k_n = kn_c + kn_m·m_eff; ``ks_c``, ``ks_m`` likewise;
+    ``gn``, ``gt`` (1): c_n = gn √(m_eff k_n), c_t = gt √(m_eff k_s); ``mu`` (1).
+
+    Stiffness form: kn_c = k_n, ks_c = k_s, gn = gt = 2β (kn_m = ks_m = 0). Visco-elastic form:
+    :func:`viscoelastic_normal` and :func:`viscoelastic_tangential`; a contact between two
+    materials uses the mean of their restitutions and the smaller friction coefficient (our
+    rule: the seed gives none). A body contact uses the grain's own material (a, a) with the
+    body's friction.
+    """
+    mats = [(contact.restitution_normal, contact.restitution_tangential, contact.friction)]
+    mats += [(gm.restitution_normal, gm.restitution_tangential, gm.friction) for gm in grain_materials]
+    M = len(mats)
+    out = {k: np.zeros((M, M)) for k in ("kn_c", "kn_m", "ks_c", "ks_m", "gn", "gt", "mu")}
+    for a in range(M):
+        for b in range(M):
+            out["mu"][a, b] = min(mats[a][2], mats[b][2])
+            if contact.form == "stiffness":
+                out["kn_c"][a, b], out["ks_c"][a, b] = contact.kn_N_m, contact.ks_N_m
+                out["gn"][a, b] = out["gt"][a, b] = 2.0 * contact.damping_ratio
+                continue
+            en = 0.5 * (mats[a][0] + mats[b][0])
+            et = 0.5 * (mats[a][1] + mats[b][1])
+            w2, beta = viscoelastic_normal(contact.contact_time_s, en)
+            out["kn_m"][a, b], out["gn"][a, b] = w2, 2.0 * beta
+            out["ks_m"][a, b], out["gt"][a, b] = viscoelastic_tangential(contact.contact_time_s, et)
+    return out
+
+
+def dem_time_step(material, contact, dt_safety: float, dt_explicit: float | None = None, grain_materials=()):
     """DEM time step and the constraint that set it.
 
-    Candidates: the damped contact durations t_c of the smallest particle
-    against the smallest particle (m_eff = m_min/2) and against a wall
-    (m_eff = m_min), normal (k_n) and tangential with rotation (k_s acting on
-    m_eff·2/7 for solid spheres); dt = dt_safety · min t_c. The explicit step
-    must also stay below :func:`dem_critical_dt` for the stiffest pair.
-    Returns (dt, reason, bound) with ``bound`` the stability limit; raises
-    ValueError if the configured dt exceeds it.
+    Stiffness form — candidates: the damped contact durations t_c of the smallest particle
+    against the smallest particle (m_eff = m_min/2) and against a wall (m_eff = m_min),
+    normal (k_n) and tangential with rotation (k_s acting on m_eff·2/7 for solid spheres);
+    dt = dt_safety · min t_c. Visco-elastic form — every contact lasts t_c by construction
+    (:func:`contact_parameters`): dt = dt_safety · t_c. The explicit step must also stay below
+    :func:`dem_critical_dt` for the stiffest spring (visco-elastic: ω0 does not depend on the
+    mass, the tangential spring on 2/7 m_eff oscillates at its own ω). Returns (dt, reason,
+    bound) with ``bound`` the stability limit; raises ValueError if the configured dt exceeds it.
     """
+    if contact.form == "visco-elastic":
+        p = contact_parameters(contact, grain_materials)
+        bound = math.inf
+        for w2, g in zip(p["kn_m"].ravel(), p["gn"].ravel()):
+            bound = min(bound, dem_critical_dt(w2, 1.0, 0.5 * g))
+        for w2, g in zip(p["ks_m"].ravel(), p["gt"].ravel()):
+            # tangential: k_s/m_t = ks_m·7/2 on m_t = 2/7 m_eff, damping ratio g/(2√(2/7))
+            bound = min(bound, dem_critical_dt(w2 * 3.5, 1.0, 0.5 * g / math.sqrt(2.0 / 7.0)))
+        if dt_explicit is not None:
+            dt, reason = dt_explicit, "explicit numerics.dem.dt_s"
+        else:
+            dt = dt_safety * contact.contact_time_s
+            reason = f"dt_safety {dt_safety:g} × contact.contact_time_s = {contact.contact_time_s:.4g} s"
+        if dt > bound:
+            raise ValueError(f"DEM dt {dt:.4g} s exceeds the stability bound {bound:.4g} s "
+                             f"(2/ω0·(√(1+β²)−β) of the stiffest contact spring)")
+        return dt, reason, bound
     m_min, _ = particle_mass_range(material.d_min_m, material.d_max_m, material.grain_density_kg_m3)
     beta = contact.damping_ratio
     cands = {
@@ -275,7 +361,7 @@ def slip_time_on_flat(v0: float, mu: float, g: float = G) -> float:
 #  * a process base of 0.25 GB (interpreter, numpy, numba/Taichi runtime: dem-bed peak RSS
 #    163 MiB at N = 5 000; an MPM worker 128 MiB before its first step).
 PROCESS_BASE_BYTES = 0.25e9
-DEM_GRAIN_BYTES = 177 + 16 + 24          # particle arrays + CSR offsets + solver arrays, per grain
+DEM_GRAIN_BYTES = 185 + 16 + 24          # particle arrays (material index included) + CSR offsets + solver arrays
 DEM_WALL_SPRING_BYTES = 24               # per grain and wall
 DEM_PAIRS_PER_GRAIN = 4.4                # at skin_fraction 0.2 (dem-bed)
 DEM_PAIR_BYTES = 88
@@ -303,6 +389,9 @@ def dem_grain_count(case) -> int:
     single sphere (and its fixed target) of ``preparation.dem = single_sphere``."""
     if case.preparation.dem == "single_sphere":
         return 2
+    if not case.geometry.is_chute:
+        from .bodies import sample  # noqa: PLC0415 — the lattice / sphere-pair sample (pure numpy)
+        return len(sample(case).pos)
     m = case.material
     return estimated_particle_count(case.geometry.sample_volume_m3, m.porosity, m.d_min_m, m.d_max_m,
                                     m.size_distribution)
@@ -312,7 +401,11 @@ def dem_memory_estimate(case) -> dict:
     """Bytes a DEM run of ``case`` holds: {"total", "grains", "state", "pairs", "snapshots",
     "timeseries", "base"} (counts for "grains"); figures above."""
     n = dem_grain_count(case)
-    walls = 5 + (1 if case.geometry.retaining_wall else 0)   # base, 2 lateral, gate, back (+ retaining)
+    if case.geometry.is_chute:
+        walls = 5 + (1 if case.geometry.retaining_wall else 0)   # base, 2 lateral, gate, back (+ retaining)
+    else:
+        from .bodies import primitives  # noqa: PLC0415
+        walls = len(primitives(case))
     f = case.numerics.dem.skin_fraction
     pairs = DEM_PAIRS_PER_GRAIN * ((1.0 + f) / 1.2) ** 3
     state = float(n) * (DEM_GRAIN_BYTES + DEM_WALL_SPRING_BYTES * walls)
@@ -330,6 +423,23 @@ def mpm_point_and_node_counts(case) -> tuple[int, int]:
     g, n = case.geometry, case.numerics.mpm
     dx, dim = n.cell_size_m, n.dim
     h = dx / n.particles_per_cell
+    if not g.is_chute:
+        # the DEM sample's mass as a bulk bed (volume N π d³/6 / (1 − n)) over the model thickness (a
+        # cylinder's length, 2-D) or in 3-D; the grid spans the domain box (x, z; and y in 3-D), padded
+        m = case.material
+        bulk = dem_grain_count(case) * math.pi * m.d50_m ** 3 / 6.0 / (1.0 - m.porosity)
+        lo, hi = g.domain_lo_m, g.domain_hi_m
+        if dim == 2:
+            thick = n.slice_width_m or next((b.length_m for b in case.bodies if b.kind == "cylinder"), hi[1] - lo[1])
+            points = max(int(round(bulk / thick / h ** 2)), 1)
+            extents = [hi[0] - lo[0], hi[2] - lo[2]]
+        else:
+            points = max(int(round(bulk / h ** 3)), 1)
+            extents = [hi[0] - lo[0], hi[1] - lo[1], hi[2] - lo[2]]
+        nodes = 1
+        for e in extents:
+            nodes *= math.ceil(e / dx) + 2 * 3 + 1
+        return points, nodes
     width = n.slice_width_m or g.chute_width_m
     sides = [g.gate_x_m, g.sample_height_m] + ([width] if dim == 3 else [])
     points = 1
@@ -379,44 +489,89 @@ def describe_memory(est: dict) -> str:
 
 
 # ------------------------------------------------------------------ summary
+def contact_summary(case) -> dict:
+    """Both forms of the contact parameters for ``granbench show``: name → (value, unit). The
+    given form, and the other one it amounts to for two d50 grains (m_eff = m/2) and for a d50
+    grain against a wall or body (m_eff = m)."""
+    m, c = case.material, case.contact
+    md = sphere_mass(m.d50_m, m.grain_density_kg_m3)
+    out = {"contact form": (c.form, "")}
+    if c.form == "stiffness":
+        beta = c.damping_ratio
+        out.update({
+            "restitution e_n (force clamped at 0, used)": (restitution_clamped(beta), "1"),
+            "restitution (until overlap vanishes)": (restitution_overlap(beta), "1"),
+            "t_c particle-particle, d50 (force clamped)": (contact_duration_clamped(c.kn_N_m, md / 2, beta), "s"),
+            "t_c particle-wall, d50 (force clamped)": (contact_duration_clamped(c.kn_N_m, md, beta), "s"),
+            "t_c particle-particle, d50 (until overlap vanishes)": (contact_duration(c.kn_N_m, md / 2, beta), "s"),
+            "t_c particle-wall, d50 (until overlap vanishes)": (contact_duration(c.kn_N_m, md, beta), "s"),
+        })
+        return out
+    p = contact_parameters(c, case.grain_materials)
+    names = ["contact block"] + [gm.name for gm in case.grain_materials]
+    for a, name in enumerate(names):
+        tag = "" if len(names) == 1 else f" [{name}]"
+        w2, gn, ks_m, gt = p["kn_m"][a, a], p["gn"][a, a], p["ks_m"][a, a], p["gt"][a, a]
+        out.update({
+            f"k_n particle-particle, d50{tag}": (w2 * md / 2, "N/m"),
+            f"k_n particle-wall, d50{tag}": (w2 * md, "N/m"),
+            f"k_s particle-particle, d50{tag}": (ks_m * md / 2, "N/m"),
+            f"k_s particle-wall, d50{tag}": (ks_m * md, "N/m"),
+            f"damping ratio β normal (clamped e_n){tag}": (0.5 * gn, "1"),
+            f"tangential dashpot c_s/√(m_eff k_s){tag}": (gt, "1"),
+            f"check: e_n from β (force clamped){tag}": (restitution_clamped(0.5 * gn), "1"),
+            f"check: t_c from k_n, β, d50 pair{tag}": (contact_duration_clamped(w2 * md / 2, md / 2, 0.5 * gn), "s"),
+        })
+    return out
+
+
 def summary(case) -> dict:
     """Derived quantities of a case for ``granbench show``: name → (value, unit)."""
     g, m, c, k = case.geometry, case.material, case.contact, case.continuum
     rho = m.bulk_density_kg_m3
-    d50m = sphere_mass(m.d50_m, m.grain_density_kg_m3)
     mmin, mmax = particle_mass_range(m.d_min_m, m.d_max_m, m.grain_density_kg_m3)
-    out = {
-        "bulk density ρs(1−n)": (rho, "kg/m³"),
-        "sample volume": (g.sample_volume_m3, "m³"),
-        "sample mass": (rho * g.sample_volume_m3, "kg"),
-        "particle mass range": (f"{mmin:.4g} – {mmax:.4g}", "kg"),
-        "estimated DEM particle count": (estimated_particle_count(
-            g.sample_volume_m3, m.porosity, m.d_min_m, m.d_max_m, m.size_distribution), "1"),
-        "restitution (force clamped at 0, used)": (restitution_clamped(c.damping_ratio), "1"),
-        "restitution (until overlap vanishes)": (restitution_overlap(c.damping_ratio), "1"),
-        "t_c particle-particle, d50": (contact_duration(c.kn_N_m, d50m / 2, c.damping_ratio), "s"),
-        "t_c particle-wall, d50": (contact_duration(c.kn_N_m, d50m, c.damping_ratio), "s"),
-    }
+    out = {"bulk density ρs(1−n)": (rho, "kg/m³")}
+    if g.is_chute:
+        out.update({
+            "sample volume": (g.sample_volume_m3, "m³"),
+            "sample mass": (rho * g.sample_volume_m3, "kg"),
+        })
+    out["particle mass range"] = (f"{mmin:.4g} – {mmax:.4g}", "kg")
+    out["DEM particle count" + (" (estimated)" if g.is_chute else "")] = (dem_grain_count(case), "1")
+    out.update(contact_summary(case))
     try:
-        dt, reason, bound = dem_time_step(m, c, case.numerics.dem.dt_safety, case.numerics.dem.dt_s)
+        dt, reason, bound = dem_time_step(m, c, case.numerics.dem.dt_safety, case.numerics.dem.dt_s,
+                                          case.grain_materials)
         out["DEM dt"] = (dt, "s")
         out["DEM dt set by"] = (reason, "")
         out["DEM stability bound"] = (bound, "s")
     except ValueError as e:  # shown, not hidden: show is a diagnostic
         out["DEM dt"] = (f"ERROR: {e}", "")
-    M = constrained_modulus(k.youngs_modulus_Pa, k.poisson_ratio)
-    cp = p_wave_speed(M, rho)
-    dx = case.numerics.mpm.cell_size_m
-    out.update({
-        "MPM K, G": (f"{bulk_modulus(k.youngs_modulus_Pa, k.poisson_ratio):.4g}, "
-                     f"{shear_modulus(k.youngs_modulus_Pa, k.poisson_ratio):.4g}", "Pa"),
-        "MPM M (constrained)": (M, "Pa"),
-        "MPM wave speed c_p": (cp, "m/s"),
-        "MPM CFL dt at rest": (mpm_cfl_dt(dx, cp, 0.0, case.numerics.mpm.cfl), "s"),
-        "K0 = 1 − sin φ": (k0_jaky(k.friction_angle_rad), "1"),
-        "Rankine Ka, Kp": (f"{rankine_ka(k.friction_angle_rad):.4g}, {rankine_kp(k.friction_angle_rad):.4g}", "1"),
-        "sliding acceleration g(sinθ − μb cosθ)": (sliding_acceleration(g.inclination_rad, m.friction_base), "m/s²"),
-    })
+    for i, b in enumerate(case.bodies):
+        if b.motion == "rotation":
+            w = b.angular_velocity_rad_s
+            out[f"body {b.name}: speed"] = (f"{w:.4g} rad/s = {w * 30.0 / math.pi:.4g} rpm", "")
+            if b.kind in ("cylinder", "blades"):
+                out[f"body {b.name}: Froude ω²R/g"] = (w * w * b.radius_m / G, "1")
+    if k is not None:
+        M = constrained_modulus(k.youngs_modulus_Pa, k.poisson_ratio)
+        cp = p_wave_speed(M, rho)
+        dx = case.numerics.mpm.cell_size_m
+        out.update({
+            "MPM K, G": (f"{bulk_modulus(k.youngs_modulus_Pa, k.poisson_ratio):.4g}, "
+                         f"{shear_modulus(k.youngs_modulus_Pa, k.poisson_ratio):.4g}", "Pa"),
+            "MPM M (constrained)": (M, "Pa"),
+            "MPM wave speed c_p": (cp, "m/s"),
+            "MPM CFL dt at rest": (mpm_cfl_dt(dx, cp, 0.0, case.numerics.mpm.cfl), "s"),
+            "K0 = 1 − sin φ": (k0_jaky(k.friction_angle_rad), "1"),
+            "Rankine Ka, Kp": (f"{rankine_ka(k.friction_angle_rad):.4g}, {rankine_kp(k.friction_angle_rad):.4g}",
+                               "1"),
+        })
+    if g.is_chute:
+        out["sliding acceleration g(sinθ − μb cosθ)"] = (sliding_acceleration(g.inclination_rad, m.friction_base),
+                                                         "m/s²")
     if g.retaining_wall:
         out["gate-to-wall travel"] = (g.travel_m, "m")
+    if set(case.run.solvers) != {"dem", "mpm"}:
+        out["solvers"] = (f"{', '.join(case.run.solvers)} only: {case.run.solver_notes}", "")
     return out

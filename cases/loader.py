@@ -24,11 +24,12 @@ from pathlib import Path
 from typing import Any, Iterable
 
 from . import derived
-from .schema import (BLOCKS, MAX_DESCRIPTION_CHARS, MAX_LIST_ITEMS, MAX_NAME_CHARS, MAX_SNAPSHOTS, MAX_TEXT_CHARS,
-                     MAX_TIMESERIES_ROWS, NAME_PATTERN, NUMERICS_BLOCKS, Case, Numerics)
+from .schema import (BLOCKS, LIST_BLOCKS, MAX_DESCRIPTION_CHARS, MAX_LIST_ITEMS, MAX_NAME_CHARS, MAX_SNAPSHOTS,
+                     MAX_TEXT_CHARS, MAX_TIMESERIES_ROWS, NAME_PATTERN, NUMERICS_BLOCKS, Case, Numerics)
 
 LIBRARY = Path(__file__).resolve().parent / "library"
-TOP_KEYS = {"name", "description", "variants", "numerics", *BLOCKS}
+TOP_KEYS = {"name", "description", "variants", "numerics", *BLOCKS, *LIST_BLOCKS}
+MAX_BODIES = 64
 
 
 _NOVALUE = object()
@@ -208,6 +209,13 @@ def _check_type(file, key, value, tname: str):
             raise CaseError(file, key, value, "expected a string")
         _check_text(file, key, value)
         return value
+    if base == "Vec3":
+        if (not isinstance(value, list) or len(value) != 3
+                or any(isinstance(v, bool) or not isinstance(v, (int, float)) for v in value)):
+            raise CaseError(file, key, value, "expected a vector of three numbers [x, y, z]")
+        if not all(math.isfinite(v) for v in value):
+            raise CaseError(file, key, value, "must be finite (NaN and inf are not allowed)")
+        return tuple(float(v) for v in value)
     if base == "tuple":
         if not isinstance(value, list) or not all(isinstance(v, str) for v in value):
             raise CaseError(file, key, value, "expected a list of strings")
@@ -232,6 +240,8 @@ def _check_length(file, key, value: str, limit: int, what: str = "string"):
 def _check_range(file, key, value, md):
     if value is None:
         return
+    if isinstance(value, tuple) and value and isinstance(value[0], float):
+        return  # a Vec3: its rules are the cross-checks'
     if isinstance(value, str):
         _check_length(file, key, value, md.get("max_len") or MAX_TEXT_CHARS)
     if isinstance(value, tuple):
@@ -246,6 +256,10 @@ def _check_range(file, key, value, md):
         b = md.get(bound)
         if b is not None and not op(value, b):
             raise CaseError(file, key, value, f"must be {word} {b} ({md['unit']})")
+
+
+def _field_default(f):
+    return None if f.default is dataclasses.MISSING else f.default
 
 
 def _build_block(file, prefix: str, cls, table: Any):
@@ -270,7 +284,7 @@ def _build_block(file, prefix: str, cls, table: Any):
     # required_if: an optional key that another key's value makes necessary
     for name, f in fields.items():
         rule = f.metadata.get("required_if")
-        if rule and table.get(rule[0], None) == rule[1] and name not in table:
+        if rule and table.get(rule[0], _field_default(fields[rule[0]])) == rule[1] and name not in table:
             raise CaseError(file, f"{prefix}.{name}", _NOVALUE,
                             f"required when {prefix}.{rule[0]} = {rule[1]!r} ({f.metadata['doc']})")
     return cls(**kwargs)
@@ -282,6 +296,96 @@ def _cross_checks(file, c: Case):
         raise CaseError(file, "material.d_min_m", m.d_min_m, f"must not exceed material.d_max_m = {m.d_max_m}")
     if not (m.d_min_m <= m.d50_m <= m.d_max_m):
         raise CaseError(file, "material.d50_m", m.d50_m, f"must lie in [d_min_m, d_max_m] = [{m.d_min_m}, {m.d_max_m}]")
+    _contact_checks(file, c)
+    if g.is_chute:
+        _chute_checks(file, c)
+    else:
+        _bodies_checks(file, c)
+    if c.continuum is not None and c.continuum.dilatancy_angle_deg > c.continuum.friction_angle_deg:
+        raise CaseError(file, "continuum.dilatancy_angle_deg", c.continuum.dilatancy_angle_deg,
+                        f"must not exceed continuum.friction_angle_deg = {c.continuum.friction_angle_deg}")
+    if c.preparation.release == "velocity" and c.preparation.initial_velocity_m_s <= 0:
+        raise CaseError(file, "preparation.initial_velocity_m_s", c.preparation.initial_velocity_m_s,
+                        "must be > 0 when preparation.release = 'velocity'")
+    for k in ("timeseries_interval_s", "snapshot_interval_s"):
+        v = getattr(c.output, k)
+        if v > c.run.end_time_s:
+            raise CaseError(file, f"output.{k}", v, f"must not exceed run.end_time_s = {c.run.end_time_s}")
+    _output_checks(file, c)
+    if n.mpm.slice_width_m is not None and g.is_chute and n.mpm.slice_width_m > g.chute_width_m:
+        raise CaseError(file, "numerics.mpm.slice_width_m", n.mpm.slice_width_m,
+                        f"must not exceed geometry.chute_width_m = {g.chute_width_m}")
+    r = c.run
+    if not r.solvers:
+        raise CaseError(file, "run.solvers", list(r.solvers), "must name at least one solver")
+    for s in r.solvers:
+        if s not in ("dem", "mpm"):
+            raise CaseError(file, "run.solvers", list(r.solvers), f"unknown solver {s!r}: must be 'dem' or 'mpm'")
+    if len(set(r.solvers)) != len(r.solvers):
+        raise CaseError(file, "run.solvers", list(r.solvers), "names a solver twice")
+    if set(r.solvers) != {"dem", "mpm"} and not r.solver_notes.strip():
+        raise CaseError(file, "run.solver_notes", r.solver_notes,
+                        "required when run.solvers leaves a solver out: say why that solver cannot run the case")
+
+
+_CONTACT_FORMS = {"stiffness": ("kn_N_m", "ks_N_m", "damping_ratio"),
+                  "visco-elastic": ("contact_time_s", "restitution_normal", "restitution_tangential")}
+
+
+def _contact_checks(file, c: Case):
+    """Exactly one complete contact form; grain materials only with the visco-elastic form."""
+    given = {form: [k for k in keys if getattr(c.contact, k) is not None] for form, keys in _CONTACT_FORMS.items()}
+    both = [f for f, ks in given.items() if ks]
+    if len(both) == 2:
+        k = given["visco-elastic"][0]
+        raise CaseError(file, f"contact.{k}", getattr(c.contact, k),
+                        "the contact block mixes two forms: give either (kn_N_m, ks_N_m, damping_ratio) or "
+                        "(contact_time_s, restitution_normal, restitution_tangential), not keys of both "
+                        f"(stiffness keys given: {', '.join(given['stiffness'])})")
+    if not both:
+        raise CaseError(file, "contact.kn_N_m", NO_VALUE, "missing contact parameters: give either (kn_N_m, ks_N_m, "
+                        "damping_ratio) or (contact_time_s, restitution_normal, restitution_tangential)")
+    form = both[0]
+    for k in _CONTACT_FORMS[form]:
+        if getattr(c.contact, k) is None:
+            raise CaseError(file, f"contact.{k}", NO_VALUE, f"missing: the {form} form needs "
+                            f"{', '.join(_CONTACT_FORMS[form])}")
+    if form == "visco-elastic":
+        emin = derived.MIN_RESTITUTION_CLAMPED
+        pairs = [("contact.restitution_normal", c.contact.restitution_normal)]
+        pairs += [(f"grain_materials[{i}].restitution_normal", gm.restitution_normal)
+                  for i, gm in enumerate(c.grain_materials)]
+        for key, e in pairs:
+            if e < emin:
+                raise CaseError(file, key, e, f"must be ≥ {emin:.4f} = e^-2: the least normal restitution a linear "
+                                "spring-dashpot with the normal force clamped at zero can give (β → 1)")
+    if c.grain_materials and form != "visco-elastic":
+        raise CaseError(file, "grain_materials", NO_VALUE, "grain materials need the visco-elastic contact form "
+                        "(contact_time_s, restitution_normal, restitution_tangential)")
+    names = [gm.name for gm in c.grain_materials]
+    for i, nm in enumerate(names):
+        _check_name(file, f"grain_materials[{i}].name", nm)
+        if nm in names[:i]:
+            raise CaseError(file, f"grain_materials[{i}].name", nm, "a second grain material of that name")
+
+
+def _chute_checks(file, c: Case):
+    g, m, n = c.geometry, c.material, c.numerics
+    for k in ("friction_base", "friction_lateral", "friction_wall"):
+        if getattr(m, k) is None:
+            raise CaseError(file, f"material.{k}", NO_VALUE, "required when geometry.kind = 'chute'")
+    for k in ("domain_lo_m", "domain_hi_m"):
+        if getattr(g, k) is not None:
+            raise CaseError(file, f"geometry.{k}", list(getattr(g, k)), "given, but geometry.kind = 'chute' "
+                            "(the chute's domain follows from its geometry)")
+    if c.bodies:
+        raise CaseError(file, "bodies", NO_VALUE, "bodies beside the chute are not supported yet: use "
+                        "geometry.kind = 'bodies'")
+    if c.preparation.dem in ("sphere_pairs", "lattice"):
+        raise CaseError(file, "preparation.dem", c.preparation.dem, "needs geometry.kind = 'bodies'")
+    if c.preparation.dem == "single_sphere" and c.preparation.drop_height_m is None:
+        raise CaseError(file, "preparation.drop_height_m", NO_VALUE, "required when preparation.dem = "
+                        "'single_sphere' (the gap the sphere falls)")
     if g.gate_x_m >= g.chute_length_m:
         raise CaseError(file, "geometry.gate_x_m", g.gate_x_m,
                         f"the sample box must fit in the chute (gate_x < chute_length_m = {g.chute_length_m})")
@@ -300,23 +404,123 @@ def _cross_checks(file, c: Case):
         for k in ("wall_x_m", "wall_height_m"):
             if getattr(g, k) is not None:
                 raise CaseError(file, f"geometry.{k}", getattr(g, k), "given, but geometry.retaining_wall = false")
-    if c.continuum.dilatancy_angle_deg > c.continuum.friction_angle_deg:
-        raise CaseError(file, "continuum.dilatancy_angle_deg", c.continuum.dilatancy_angle_deg,
-                        f"must not exceed continuum.friction_angle_deg = {c.continuum.friction_angle_deg}")
-    if c.preparation.release == "velocity" and c.preparation.initial_velocity_m_s <= 0:
-        raise CaseError(file, "preparation.initial_velocity_m_s", c.preparation.initial_velocity_m_s,
-                        "must be > 0 when preparation.release = 'velocity'")
-    for k in ("timeseries_interval_s", "snapshot_interval_s"):
-        v = getattr(c.output, k)
-        if v > c.run.end_time_s:
-            raise CaseError(file, f"output.{k}", v, f"must not exceed run.end_time_s = {c.run.end_time_s}")
-    _output_checks(file, c)
     if n.mpm.cell_size_m > 0.5 * min(g.gate_x_m, g.sample_height_m):
         raise CaseError(file, "numerics.mpm.cell_size_m", n.mpm.cell_size_m,
                         "the sample must span at least two cells in x and z")
-    if n.mpm.slice_width_m is not None and n.mpm.slice_width_m > g.chute_width_m:
-        raise CaseError(file, "numerics.mpm.slice_width_m", n.mpm.slice_width_m,
-                        f"must not exceed geometry.chute_width_m = {g.chute_width_m}")
+
+
+_CHUTE_KEYS = ("chute_length_m", "chute_width_m", "inclination_deg", "gate_x_m", "sample_height_m",
+               "retaining_wall", "wall_x_m", "wall_height_m")
+# which optional body keys each kind reads (the rest must be absent)
+_BODY_KEYS = {"plane": {"normal"}, "panel": {"edge_u_m", "edge_v_m"},
+              "cylinder": {"axis", "radius_m", "length_m", "caps"},
+              "blades": {"axis", "radius_m", "length_m", "count", "hub_radius_m", "phase_deg"}}
+_SHAPE_KEYS = {"normal", "edge_u_m", "edge_v_m", "axis", "radius_m", "length_m", "caps", "count", "hub_radius_m",
+               "phase_deg"}
+_BODY_DEFAULTS = {"caps": "both", "hub_radius_m": 0.0, "phase_deg": 0.0}
+
+
+def _norm(v) -> float:
+    return math.sqrt(sum(x * x for x in v))
+
+
+def _bodies_checks(file, c: Case):
+    """geometry.kind = 'bodies': no chute keys, a domain box, bodies whose shapes make sense and that
+    do not cut into the sample at t = 0 (:func:`cases.bodies.overlap_at_start`)."""
+    from . import bodies as _bodies  # noqa: PLC0415 — geometry helpers, pure (cases/bodies.py)
+    g, m, p = c.geometry, c.material, c.preparation
+    for k in _CHUTE_KEYS:
+        if getattr(g, k) is not None:
+            raise CaseError(file, f"geometry.{k}", getattr(g, k), "a chute key, given but geometry.kind = 'bodies'")
+    for k in ("friction_base", "friction_lateral", "friction_wall"):
+        if getattr(m, k) is not None:
+            raise CaseError(file, f"material.{k}", getattr(m, k), "a chute wall's friction, given but geometry.kind "
+                            "= 'bodies' (each body has its own friction)")
+    lo, hi = g.domain_lo_m, g.domain_hi_m
+    for i in range(3):
+        if not lo[i] < hi[i]:
+            raise CaseError(file, "geometry.domain_hi_m", list(hi), f"must exceed geometry.domain_lo_m = {list(lo)} "
+                            "in every component")
+    if p.dem in ("random_settle", "single_sphere"):
+        raise CaseError(file, "preparation.dem", p.dem, "needs geometry.kind = 'chute' (use 'lattice' or "
+                        "'sphere_pairs' in a bodies geometry)")
+    if p.release != "gate" or p.initial_velocity_m_s:
+        raise CaseError(file, "preparation.release", p.release, "a bodies geometry releases its grains at rest: "
+                        "release must be 'gate' (nothing to remove)")
+    if p.dem in ("sphere_pairs", "lattice") and m.d_min_m != m.d_max_m:
+        raise CaseError(file, "material.d_max_m", m.d_max_m, f"preparation.dem = {p.dem!r} places equal spheres: "
+                        f"d_min_m = d50_m = d_max_m required")
+    if p.dem == "sphere_pairs":
+        if p.drop_height_m is None:
+            raise CaseError(file, "preparation.drop_height_m", NO_VALUE, "required when preparation.dem = "
+                            "'sphere_pairs' (the gap between the spheres)")
+        if p.pairs > 1 and p.pair_spacing_m is None:
+            raise CaseError(file, "preparation.pair_spacing_m", NO_VALUE, "required when preparation.pairs > 1")
+        if p.pair_spacing_m is not None and p.pair_spacing_m <= m.d_max_m:
+            raise CaseError(file, "preparation.pair_spacing_m", p.pair_spacing_m,
+                            f"pairs would touch: must exceed the diameter {m.d_max_m} m")
+        if p.pairs - 1 > len(c.grain_materials):
+            raise CaseError(file, "preparation.pairs", p.pairs, f"pair k uses grain material k: {p.pairs} pairs need "
+                            f"{p.pairs - 1} [[grain_materials]] (given: {len(c.grain_materials)})")
+    if p.dem == "lattice":
+        llo, lhi = p.lattice_lo_m, p.lattice_hi_m
+        for i in range(3):
+            if not lhi[i] - llo[i] >= m.d_max_m:
+                raise CaseError(file, "preparation.lattice_hi_m", list(lhi), "the lattice box must hold at least "
+                                f"one grain (d = {m.d_max_m} m) in every direction from lattice_lo_m = {list(llo)}")
+            if not (lo[i] <= llo[i] and lhi[i] <= hi[i]):
+                raise CaseError(file, "preparation.lattice_hi_m", list(lhi), "the lattice box must lie inside the "
+                                f"domain box [{list(lo)}, {list(hi)}]")
+    if len(c.bodies) > MAX_BODIES:
+        raise CaseError(file, "bodies", NO_VALUE, f"{len(c.bodies)} bodies; at most {MAX_BODIES} are allowed")
+    names = []
+    for i, b in enumerate(c.bodies):
+        key = f"bodies[{i}]"
+        _check_name(file, f"{key}.name", b.name)
+        if b.name in names:
+            raise CaseError(file, f"{key}.name", b.name, "a second body of that name (names label result columns)")
+        names.append(b.name)
+        used = _BODY_KEYS[b.kind]
+        for k in sorted(_SHAPE_KEYS - used):
+            v = getattr(b, k)
+            if v is not None and v != _BODY_DEFAULTS.get(k):
+                raise CaseError(file, f"{key}.{k}", v, f"not a key of a {b.kind} body (it reads "
+                                f"{', '.join(sorted(used))})")
+        for k in sorted(used - set(_BODY_DEFAULTS)):
+            if getattr(b, k) is None:
+                raise CaseError(file, f"{key}.{k}", NO_VALUE, f"required for a {b.kind} body")
+        for k in ("normal", "axis"):
+            v = getattr(b, k)
+            if v is not None and _norm(v) < 1e-12:
+                raise CaseError(file, f"{key}.{k}", list(v), "a direction must not be the zero vector")
+        if b.kind == "panel":
+            for k in ("edge_u_m", "edge_v_m"):
+                if _norm(getattr(b, k)) < 1e-9:
+                    raise CaseError(file, f"{key}.{k}", list(getattr(b, k)), "a zero-length panel edge")
+            u, v = b.edge_u_m, b.edge_v_m
+            cross = (u[1] * v[2] - u[2] * v[1], u[2] * v[0] - u[0] * v[2], u[0] * v[1] - u[1] * v[0])
+            if _norm(cross) < 1e-9 * _norm(u) * _norm(v):
+                raise CaseError(file, f"{key}.edge_v_m", list(v), f"parallel to edge_u_m = {list(u)}: the panel has no area")
+            if abs(sum(a * b for a, b in zip(u, v))) > 1e-9 * _norm(u) * _norm(v):
+                raise CaseError(file, f"{key}.edge_v_m", list(v), f"panels are rectangles: edge_v_m must be "
+                                f"perpendicular to edge_u_m = {list(u)}")
+        if b.kind == "blades" and b.hub_radius_m >= b.radius_m:
+            raise CaseError(file, f"{key}.hub_radius_m", b.hub_radius_m, f"must be below radius_m = {b.radius_m}")
+        if b.motion == "rotation":
+            if b.axis is None:
+                raise CaseError(file, f"{key}.axis", NO_VALUE, "required for a rotating body (the rotation axis)")
+        else:
+            for k in ("angular_velocity_rad_s", "centre_m"):
+                if getattr(b, k) is not None:
+                    raise CaseError(file, f"{key}.{k}", getattr(b, k), f"given, but {key}.motion = {b.motion!r}")
+        if b.motion != "translation" and b.velocity_m_s is not None:
+            raise CaseError(file, f"{key}.velocity_m_s", list(b.velocity_m_s), f"given, but {key}.motion = {b.motion!r}")
+        if b.motion == "fixed" and (b.start_time_s or b.ramp_time_s):
+            raise CaseError(file, f"{key}.start_time_s", b.start_time_s, f"given, but {key}.motion = 'fixed'")
+    hit = _bodies.overlap_at_start(c)
+    if hit is not None:
+        i, what = hit
+        raise CaseError(file, f"bodies[{i}]", c.bodies[i].name, f"overlaps the sample at t = 0: {what}")
 
 
 def _output_checks(file, c: Case):
@@ -364,9 +568,28 @@ def build_case(raw: dict, file, variant: str | None = None, overrides: tuple = (
         _check_name(file, "variant", variant)
     blocks = {}
     for b, cls in BLOCKS.items():
+        if b == "continuum" and raw.get(b) is None:
+            continue  # optional when MPM does not run the case: checked below
         if b not in raw:
             raise CaseError(file, b, _NOVALUE, f"missing required table [{b}]")
         blocks[b] = _build_block(file, b, cls, raw[b])
+    mpm_runs = "mpm" in blocks["run"].solvers
+    if "continuum" not in blocks:
+        if mpm_runs:
+            raise CaseError(file, "continuum", _NOVALUE, "missing required table [continuum] (MPM physics; "
+                            "optional only when run.solvers leaves mpm out)")
+        blocks["continuum"] = None
+    if mpm_runs and blocks["preparation"].mpm_stress is None:
+        raise CaseError(file, "preparation.mpm_stress", _NOVALUE, "required when run.solvers includes mpm (the "
+                        "MPM initial stress: geostatic or settle)")
+    lists = {}
+    for b, cls in LIST_BLOCKS.items():
+        items = raw.get(b, [])
+        if not isinstance(items, list) or not all(isinstance(t, dict) for t in items):
+            raise CaseError(file, b, items, f"expected an array of tables ([[{b}]] entries)")
+        if len(items) > MAX_LIST_ITEMS:
+            raise CaseError(file, b, items, f"{len(items)} entries; at most {MAX_LIST_ITEMS} are allowed")
+        lists[b] = tuple(_build_block(file, f"{b}[{i}]", cls, t) for i, t in enumerate(items))
     num = raw.get("numerics", {})
     if not isinstance(num, dict):
         raise CaseError(file, "numerics", num, "expected a table")
@@ -376,7 +599,7 @@ def build_case(raw: dict, file, variant: str | None = None, overrides: tuple = (
     numerics = Numerics(**{b: _build_block(file, f"numerics.{b}", cls, num.get(b, {}))
                            for b, cls in NUMERICS_BLOCKS.items()})
     case = Case(name=raw["name"], description=raw["description"], numerics=numerics,
-                variant=variant, source=str(file), overrides=tuple(overrides), **blocks)
+                variant=variant, source=str(file), overrides=tuple(overrides), **blocks, **lists)
     _cross_checks(file, case)
     return case
 
@@ -439,6 +662,9 @@ def case_from_json(text: str | bytes, file, overrides: Iterable[str] = ()) -> Ca
     for b, cls in BLOCKS.items():
         if b in raw:
             raw[b] = drop_unset(raw[b], cls)
+    for b, cls in LIST_BLOCKS.items():
+        if isinstance(raw.get(b), list):
+            raw[b] = [drop_unset(t, cls) for t in raw[b]]
     if isinstance(raw.get("numerics"), dict):
         raw["numerics"] = {k: (drop_unset(v, NUMERICS_BLOCKS[k]) if k in NUMERICS_BLOCKS else v)
                            for k, v in raw["numerics"].items()}

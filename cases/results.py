@@ -77,8 +77,42 @@ TIMESERIES: dict[str, tuple[str, str, Any, bool]] = {
     "contacts": ("1", "number of active contacts at the end of the interval (DEM)", None, False),
     "max_cfl": ("1", "largest dt·(c_p + |v|)/dx over the interval (MPM)", None, False),
 }
+TIMESERIES["tracked_position_m"] = ("m", "position of each tracked (free) grain of a sphere_pairs case", "tracked",
+                                    False)
+TIMESERIES["tracked_velocity_m_s"] = ("m/s", "velocity of each tracked (free) grain of a sphere_pairs case",
+                                      "tracked", False)
 for _w in WALLS:
+    # required in a chute case (geometry.kind = "chute"), absent in a bodies case
     TIMESERIES[f"force_{_w}_N"] = ("N", f"force by the grains on the {_w} wall, vector, interval mean", 3, True)
+WALL_COLUMNS = tuple(f"force_{w}_N" for w in WALLS)
+
+# per-body columns of a bodies case (geometry.kind = "bodies"): body_<name>_<quantity>, one set per
+# body of the case (cases.schema.Body), all required there; the torque is about the body's centre
+# (its rotation centre: cases.schema.Body.centre), the power is what the body gives the grains
+BODY_COLUMNS: dict[str, tuple[str, str, Any]] = {
+    "force_N": ("N", "force by the grains on the body, vector, interval mean", 3),
+    "torque_Nm": ("N·m", "torque of the grains' forces on the body about its centre, vector, interval mean", 3),
+    "power_W": ("W", "power the body gives the grains, Σ F_body→grain · v_body, interval mean", None),
+}
+
+
+def body_column(body: str, quantity: str) -> str:
+    """``body_<name>_<quantity>`` (quantity a key of :data:`BODY_COLUMNS`)."""
+    if quantity not in BODY_COLUMNS:
+        raise KeyError(f"unknown body quantity {quantity!r}; known: {', '.join(BODY_COLUMNS)}")
+    return f"body_{body}_{quantity}"
+
+
+def column_spec(key: str, body_names=()) -> tuple | None:
+    """(unit, doc, trailing shape, required) of a time-series column, or None if unknown
+    (body columns are known for the names in ``body_names``)."""
+    if key in TIMESERIES:
+        return TIMESERIES[key]
+    for q, (unit, doc, shape) in BODY_COLUMNS.items():
+        for b in body_names:
+            if key == f"body_{b}_{q}":
+                return unit, doc, shape, True
+    return None
 DERIVED_TIMESERIES = {}
 for _w in WALLS:
     DERIVED_TIMESERIES[f"force_{_w}_normal_N"] = ("N", f"normal force on the {_w} wall (compression > 0)")
@@ -94,6 +128,7 @@ SNAPSHOT_FIELDS: dict[str, tuple[str, str, tuple, bool]] = {
     "angular_velocity_rad_s": ("rad/s", "angular velocity (DEM)", (3,), False),
     "stress_Pa": ("Pa", "Cauchy stress, tension positive (MPM)", (3, 3), False),
     "id": ("1", "stable point identifier", (), False),
+    "colour": ("1", "grain colour for the mixing index (0, 1; −1: none) (DEM lattice cases)", (), False),
 }
 
 _CHUNK_ROWS = 256
@@ -253,10 +288,20 @@ class ResultWriter:
         if wall_pressure_edges_m is not None:
             ts.attrs["wall_pressure_edges_m"] = np.asarray(wall_pressure_edges_m, float)
         self._f.create_group(G_SNAPSHOTS)
+        self._set_columns(case)
         self._buf: list[dict] = []
         self._rows = 0
         self._nsnap = 0
         self._closed = False
+
+    def _set_columns(self, case):
+        """The columns this case's rows carry: the chute walls' forces (chute) or every body's
+        force, torque and power (bodies), besides the solver columns of TIMESERIES."""
+        self._bodies = tuple(b.name for b in case.bodies)
+        self._required = {k for k, v in TIMESERIES.items() if v[3]}
+        if not case.geometry.is_chute:
+            self._required -= set(WALL_COLUMNS)
+            self._required |= {body_column(b, q) for b in self._bodies for q in BODY_COLUMNS}
 
     @classmethod
     def reopen(cls, path, tmp, wall_seconds_so_far: float = 0.0) -> "ResultWriter":
@@ -270,6 +315,7 @@ class ResultWriter:
         w.path, w.tmp = final_path(path), Path(tmp)
         w._t0 = time.time() - float(wall_seconds_so_far)
         w._f = h5py.File(w.tmp, "a")
+        w._set_columns(case_from_json(w._f[G_PROVENANCE].attrs["case_json"], w.tmp))
         ts = w._f[G_TIMESERIES]
         w._rows = int(ts["time_s"].shape[0]) if "time_s" in ts else 0
         w._nsnap = len(w._f[G_SNAPSHOTS])
@@ -280,14 +326,15 @@ class ResultWriter:
     # ------------------------------------------------------------ rows
     def append_timeseries(self, **row):
         """Append one row: scalars, or arrays of the declared trailing shape."""
-        unknown = set(row) - set(TIMESERIES)
+        unknown = sorted(k for k in row if column_spec(k, self._bodies) is None)
         if unknown:
-            raise KeyError(f"unknown time-series column(s) {sorted(unknown)}; declared: {sorted(TIMESERIES)}")
+            raise KeyError(f"unknown time-series column(s) {unknown}; declared: {sorted(TIMESERIES)} and "
+                           f"body_<name>_{{{','.join(BODY_COLUMNS)}}} for the bodies {list(self._bodies)}")
         if self._buf and set(row) != set(self._buf[0]):
             raise KeyError("every time-series row must carry the same columns "
                            f"(first row: {sorted(self._buf[0])}, this row: {sorted(row)})")
         if not self._buf and self._rows == 0:
-            missing = [k for k, v in TIMESERIES.items() if v[3] and k not in row]
+            missing = sorted(k for k in self._required if k not in row)
             if missing:
                 raise KeyError(f"required time-series column(s) missing: {missing}")
         self._buf.append({k: np.asarray(v, dtype=float) for k, v in row.items()})
@@ -311,7 +358,7 @@ class ResultWriter:
         n_new = len(self._buf)
         for k, v in cols.items():
             if k not in ts:
-                unit, doc = (TIMESERIES.get(k) or DERIVED_TIMESERIES[k])[:2]
+                unit, doc = (column_spec(k, self._bodies) or DERIVED_TIMESERIES[k])[:2]
                 d = ts.create_dataset(k, shape=(0,) + v.shape[1:], maxshape=(None,) + v.shape[1:],
                                       dtype="f8", chunks=(_CHUNK_ROWS,) + v.shape[1:], **CHECKSUM)
                 d.attrs["unit"], d.attrs["doc"] = unit, doc
@@ -336,7 +383,7 @@ class ResultWriter:
         g.attrs["time_s"] = float(time_s)
         for k, v in fields.items():
             unit, doc, shape, _ = SNAPSHOT_FIELDS[k]
-            arr = np.asarray(v, dtype=np.int64 if k == "id" else float)
+            arr = np.asarray(v, dtype=np.int64 if k in ("id", "colour") else float)
             if arr.shape != (n,) + shape:
                 raise ValueError(f"snapshot field {k} has shape {arr.shape}, expected {(n,) + shape}")
             d = g.create_dataset(k, data=arr, compression="gzip", compression_opts=4, shuffle=True,

@@ -43,6 +43,30 @@ MAX_SNAPSHOTS = 10_000           # run.end_time_s / output.snapshot_interval_s +
 # leaves them out and changing them never makes a new target
 EXECUTION_KEYS = ("threads", "max_memory_GB")
 
+Vec3 = tuple
+"""A vector of three numbers in the case frame (``[x, y, z]`` in TOML); the loader checks it."""
+
+# keys added after results and baselines were stored: at these values they are left out of the
+# canonical JSON and so out of every hash (a chute case written before they existed keeps its keys)
+HASH_NEUTRAL = {
+    ("geometry", "kind"): "chute",
+    ("geometry", "domain_lo_m"): None,
+    ("geometry", "domain_hi_m"): None,
+    ("contact", "contact_time_s"): None,
+    ("contact", "restitution_normal"): None,
+    ("contact", "restitution_tangential"): None,
+    ("preparation", "pairs"): 1,
+    ("preparation", "pair_spacing_m"): None,
+    ("preparation", "lattice_lo_m"): None,
+    ("preparation", "lattice_hi_m"): None,
+    ("preparation", "lattice_gap_m"): None,
+    ("preparation", "colour_axis"): "none",
+    ("run", "solvers"): ("dem", "mpm"),
+    ("run", "solver_notes"): "",
+    ("bodies",): (),
+    ("grain_materials",): (),
+}
+
 
 def spec(unit: str, doc: str, *, default: Any = dataclasses.MISSING, gt=None, ge=None,
          lt=None, le=None, choices=None, required_if=None, max_len=None):
@@ -62,26 +86,48 @@ def spec(unit: str, doc: str, *, default: Any = dataclasses.MISSING, gt=None, ge
 
 @dataclass(frozen=True, kw_only=True)
 class Geometry:
-    """Chute, sample box, gate and retaining wall, in the chute frame."""
+    """The chute frame (kind = "chute"), or a vessel made only of the listed bodies (kind = "bodies").
 
-    chute_length_m: float = spec("m", "length of the chute base from the back wall (x = 0) to its end", gt=0)
-    chute_width_m: float = spec("m", "channel width W between the lateral walls (y = ±W/2)", gt=0)
-    inclination_deg: float = spec("deg", "chute inclination θ to the horizontal", ge=0, lt=90)
-    gate_x_m: float = spec("m", "gate position; the sample fills x ∈ [0, gate_x] behind it", gt=0)
-    sample_height_m: float = spec("m", "height of the sample box normal to the base", gt=0)
-    retaining_wall: bool = spec("1", "whether a rigid retaining wall closes the chute")
+    chute: chute, sample box, gate and retaining wall, in the chute frame (module docstring).
+    bodies: a lab frame with z up, gravity (0, 0, −g), the boundaries are the ``[[bodies]]``
+    list and grains outside ``[domain_lo_m, domain_hi_m]`` leave the domain.
+    """
+
+    kind: str = spec("1", "chute (the chute frame and its walls) or bodies (only the [[bodies]] list, lab frame, "
+                     "z up)", default="chute", choices=("chute", "bodies"))
+    chute_length_m: Optional[float] = spec("m", "length of the chute base from the back wall (x = 0) to its end",
+                                           default=None, gt=0, required_if=("kind", "chute"))
+    chute_width_m: Optional[float] = spec("m", "channel width W between the lateral walls (y = ±W/2)", default=None,
+                                          gt=0, required_if=("kind", "chute"))
+    inclination_deg: Optional[float] = spec("deg", "chute inclination θ to the horizontal", default=None, ge=0,
+                                            lt=90, required_if=("kind", "chute"))
+    gate_x_m: Optional[float] = spec("m", "gate position; the sample fills x ∈ [0, gate_x] behind it", default=None,
+                                     gt=0, required_if=("kind", "chute"))
+    sample_height_m: Optional[float] = spec("m", "height of the sample box normal to the base", default=None, gt=0,
+                                            required_if=("kind", "chute"))
+    retaining_wall: Optional[bool] = spec("1", "whether a rigid retaining wall closes the chute", default=None,
+                                          required_if=("kind", "chute"))
     wall_x_m: Optional[float] = spec("m", "retaining-wall position along x (normal −x)", default=None,
                                      gt=0, required_if=("retaining_wall", True))
     wall_height_m: Optional[float] = spec("m", "retaining-wall height above the base", default=None,
                                           gt=0, required_if=("retaining_wall", True))
+    domain_lo_m: Optional[Vec3] = spec("m", "bodies: lower corner of the domain box (grains leaving it are removed, "
+                                       "their mass counted lost)", default=None, required_if=("kind", "bodies"))
+    domain_hi_m: Optional[Vec3] = spec("m", "bodies: upper corner of the domain box", default=None,
+                                       required_if=("kind", "bodies"))
+
+    @property
+    def is_chute(self) -> bool:
+        return self.kind == "chute"
 
     @property
     def inclination_rad(self) -> float:
-        return math.radians(self.inclination_deg)
+        return math.radians(self.inclination_deg or 0.0)
 
     @property
     def gravity(self) -> np.ndarray:
-        """Gravity after release in the chute frame, m/s², shape (3,): g(sin θ, 0, −cos θ)."""
+        """Gravity after release, m/s², shape (3,): g(sin θ, 0, −cos θ) in the chute frame,
+        (0, 0, −g) in the lab frame of a bodies geometry."""
         t = self.inclination_rad
         return np.array([G * math.sin(t), 0.0, -G * math.cos(t)])
 
@@ -95,6 +141,66 @@ class Geometry:
         return None if self.wall_x_m is None else self.wall_x_m - self.gate_x_m
 
 
+BODY_KINDS = ("plane", "panel", "cylinder", "blades")
+MOTIONS = ("fixed", "rotation", "translation")
+
+
+@dataclass(frozen=True, kw_only=True)
+class Body:
+    """A rigid boundary body with a prescribed motion (``[[bodies]]``, DESIGN.md §3).
+
+    Shapes (lab frame, every vector in m or as a direction):
+
+    * ``plane``: through ``point_m`` with ``normal`` pointing into the domain (one-sided).
+    * ``panel``: the parallelogram ``point_m + a edge_u_m + b edge_v_m``, a, b ∈ [0, 1]; two-sided
+      (a grain is pushed off whichever face it touches, and off its edges).
+    * ``cylinder``: a shell of ``radius_m`` around the axis through ``point_m`` along ``axis``,
+      from ``point_m`` to ``point_m + length_m axis``; grains are inside it. ``caps`` closes
+      the start, the end, both or neither with a flat (square, side 2R) one-sided end wall.
+    * ``blades``: ``count`` flat two-sided blades (panels) through the axis at ``point_m`` along
+      ``axis``: blade k spans radii [hub_radius_m, radius_m] in the direction at angle
+      ``phase_deg + 360 k/count`` from the reference direction e1 and ``length_m`` along the axis.
+      e1 = the unit part of x̂ perpendicular to the axis (ŷ if the axis is along x).
+
+    Motion (a rigid motion from the pose above at t = 0): ``fixed``; ``rotation`` at
+    ``angular_velocity_rad_s`` (right-handed about ``axis``) about the axis through ``centre_m``
+    (default ``point_m``); ``translation`` at ``velocity_m_s``. The speed is 0 before
+    ``start_time_s``, grows linearly over ``ramp_time_s``, then stays constant. Outputs per body:
+    force by the grains on it (N), their torque about its centre (N·m) and the power it gives the
+    grains (W), interval means.
+    """
+
+    name: str = spec("1", "body name (letters, digits, _ and -): names its result columns")
+    kind: str = spec("1", "shape", choices=BODY_KINDS)
+    friction: float = spec("1", "Coulomb friction coefficient grain–body", ge=0)
+    point_m: Vec3 = spec("m", "plane: a point on it; panel: a corner; cylinder, blades: the start of the axis")
+    normal: Optional[Vec3] = spec("1", "plane: normal into the domain", default=None, required_if=("kind", "plane"))
+    edge_u_m: Optional[Vec3] = spec("m", "panel: first edge from the corner", default=None,
+                                    required_if=("kind", "panel"))
+    edge_v_m: Optional[Vec3] = spec("m", "panel: second edge from the corner", default=None,
+                                    required_if=("kind", "panel"))
+    axis: Optional[Vec3] = spec("1", "cylinder, blades: axis direction; rotation: the rotation axis", default=None)
+    radius_m: Optional[float] = spec("m", "cylinder: inner radius; blades: outer (tip) radius", default=None, gt=0)
+    length_m: Optional[float] = spec("m", "cylinder, blades: extent along the axis from point_m", default=None, gt=0)
+    caps: str = spec("1", "cylinder: which ends are closed", default="both", choices=("both", "start", "end", "none"))
+    count: Optional[int] = spec("1", "blades: number of blades", default=None, ge=1, le=64,
+                                required_if=("kind", "blades"))
+    hub_radius_m: float = spec("m", "blades: inner radius where the blades start", default=0.0, ge=0)
+    phase_deg: float = spec("deg", "blades: angle of the first blade from e1", default=0.0)
+    motion: str = spec("1", "prescribed motion", default="fixed", choices=MOTIONS)
+    angular_velocity_rad_s: Optional[float] = spec("rad/s", "rotation: angular velocity about the axis "
+                                                   "(right-handed)", default=None, required_if=("motion", "rotation"))
+    centre_m: Optional[Vec3] = spec("m", "rotation: a point on the rotation axis (default point_m)", default=None)
+    velocity_m_s: Optional[Vec3] = spec("m/s", "translation: velocity", default=None,
+                                        required_if=("motion", "translation"))
+    start_time_s: float = spec("s", "the motion starts at this time after release", default=0.0, ge=0)
+    ramp_time_s: float = spec("s", "the speed grows linearly from 0 to full over this time", default=0.0, ge=0)
+
+    @property
+    def centre(self) -> tuple:
+        return tuple(self.centre_m if self.centre_m is not None else self.point_m)
+
+
 @dataclass(frozen=True, kw_only=True)
 class Material:
     """Shared facts about the grains and the surfaces (both solvers)."""
@@ -106,9 +212,12 @@ class Material:
     d_max_m: float = spec("m", "largest grain diameter", gt=0)
     size_distribution: str = spec("1", "how diameters are drawn in [d_min, d_max]",
                                   choices=("uniform_number", "uniform_volume"))
-    friction_base: float = spec("1", "Coulomb friction coefficient grain–base μ_b", ge=0)
-    friction_lateral: float = spec("1", "Coulomb friction coefficient grain–lateral walls μ_w,l", ge=0)
-    friction_wall: float = spec("1", "Coulomb friction coefficient grain–retaining wall μ_w,r", ge=0)
+    friction_base: Optional[float] = spec("1", "chute: Coulomb friction coefficient grain–base μ_b", default=None,
+                                          ge=0)
+    friction_lateral: Optional[float] = spec("1", "chute: Coulomb friction coefficient grain–lateral walls μ_w,l",
+                                             default=None, ge=0)
+    friction_wall: Optional[float] = spec("1", "chute: Coulomb friction coefficient grain–retaining wall μ_w,r",
+                                          default=None, ge=0)
 
     @property
     def bulk_density_kg_m3(self) -> float:
@@ -117,15 +226,50 @@ class Material:
 
 @dataclass(frozen=True, kw_only=True)
 class Contact:
-    """DEM contact physics: linear spring-dashpot with a Coulomb slider."""
+    """DEM contact physics: linear spring-dashpot with a Coulomb slider.
 
-    kn_N_m: float = spec("N/m", "normal contact stiffness k_n", gt=0)
-    ks_N_m: float = spec("N/m", "tangential contact stiffness k_s", gt=0)
-    damping_ratio: float = spec("1", "viscous damping ratio β, normal and tangential (c = 2β√(m_eff k))",
-                                ge=0, lt=1)
+    Exactly one of two forms: stiffness (kn_N_m, ks_N_m, damping_ratio: the same k and β for
+    every contact) or visco-elastic (contact_time_s, restitution_normal, restitution_tangential,
+    as YADE's ViscElMat: k and the dashpot follow each contact's effective mass so that every
+    contact lasts t_c and restitutes e_n; conversion in :func:`cases.derived.contact_parameters`).
+    """
+
+    kn_N_m: Optional[float] = spec("N/m", "stiffness form: normal contact stiffness k_n", default=None, gt=0)
+    ks_N_m: Optional[float] = spec("N/m", "stiffness form: tangential contact stiffness k_s", default=None, gt=0)
+    damping_ratio: Optional[float] = spec("1", "stiffness form: viscous damping ratio β, normal and tangential "
+                                          "(c = 2β√(m_eff k))", default=None, ge=0, lt=1)
+    contact_time_s: Optional[float] = spec("s", "visco-elastic form: duration t_c of every normal contact "
+                                           "(force clamped at zero)", default=None, gt=0)
+    restitution_normal: Optional[float] = spec("1", "visco-elastic form: normal restitution e_n of every contact",
+                                               default=None, gt=0, le=1)
+    restitution_tangential: Optional[float] = spec("1", "visco-elastic form: tangential restitution e_t (YADE's "
+                                                   "definition: of the tangential spring-dashpot on 2/7 m_eff)",
+                                                   default=None, gt=0, le=1)
     friction_angle_deg: float = spec("deg", "interparticle friction angle (μ = tan φ)", ge=0, lt=90)
     rolling_friction: float = spec("1", "rolling-resistance coefficient (0 = spheres roll freely)",
                                    default=0.0, ge=0)
+
+    @property
+    def friction(self) -> float:
+        return math.tan(math.radians(self.friction_angle_deg))
+
+    @property
+    def form(self) -> str:
+        """"stiffness" or "visco-elastic" (the loader checks that exactly one is complete)."""
+        return "visco-elastic" if self.contact_time_s is not None else "stiffness"
+
+
+@dataclass(frozen=True, kw_only=True)
+class GrainMaterial:
+    """A further grain material (``[[grain_materials]]``, visco-elastic form only): grains the
+    preparation assigns to it use these restitutions and friction; t_c is the contact block's.
+    A contact between two different materials uses the mean of their restitutions and the
+    smaller friction (cases.derived.contact_parameters)."""
+
+    name: str = spec("1", "material name")
+    restitution_normal: float = spec("1", "normal restitution e_n", gt=0, le=1)
+    restitution_tangential: float = spec("1", "tangential restitution e_t", gt=0, le=1)
+    friction_angle_deg: float = spec("deg", "interparticle friction angle", ge=0, lt=90)
 
     @property
     def friction(self) -> float:
@@ -155,8 +299,9 @@ class Continuum:
 class Preparation:
     """How the sample is made before t = 0 and how it is released at t = 0."""
 
-    dem: str = spec("1", "DEM sample preparation: random placement + settling, or one sphere dropped (bounce test)",
-                    choices=("random_settle", "single_sphere"))
+    dem: str = spec("1", "DEM sample preparation: random placement + settling; one sphere dropped (bounce test); "
+                    "pairs of a fixed and a free sphere (sphere_pairs); a regular hexagonal lattice released "
+                    "at t = 0 (lattice)", choices=("random_settle", "single_sphere", "sphere_pairs", "lattice"))
     settle_ke_per_mass_J_kg: Optional[float] = spec(
         "J/kg", "DEM settling ends when kinetic energy per mass falls below this", default=None, gt=0,
         required_if=("dem", "random_settle"))
@@ -164,12 +309,24 @@ class Preparation:
         "s", "DEM settling gives up (error) after this simulated time", default=None, gt=0,
         required_if=("dem", "random_settle"))
     drop_height_m: Optional[float] = spec(
-        "m", "single_sphere: initial gap between the sphere's underside and the target's top", default=None,
-        gt=0, required_if=("dem", "single_sphere"))
+        "m", "single_sphere, sphere_pairs: initial gap between the sphere's underside and the target's top",
+        default=None, gt=0)
+    pairs: int = spec("1", "sphere_pairs: number of pairs; pair k (0-based) is a fixed sphere at (k·spacing, 0, 0) "
+                      "under a free one, both of grain material k (0: the contact block)", default=1, ge=1, le=100)
+    pair_spacing_m: Optional[float] = spec("m", "sphere_pairs: distance between pairs along x", default=None, gt=0)
+    lattice_lo_m: Optional[Vec3] = spec("m", "lattice: lower corner of the box the lattice fills", default=None,
+                                        required_if=("dem", "lattice"))
+    lattice_hi_m: Optional[Vec3] = spec("m", "lattice: upper corner of the box", default=None,
+                                        required_if=("dem", "lattice"))
+    lattice_gap_m: Optional[float] = spec("m", "lattice: gap between neighbouring sphere surfaces", default=None,
+                                          ge=0, required_if=("dem", "lattice"))
+    colour_axis: str = spec("1", "lattice: grains get colour 0 below and 1 above the box's middle along this axis "
+                            "(for the mixing index)", default="none", choices=("none", "x", "y", "z"))
     bounce_target: str = spec("1", "single_sphere: what the sphere falls on (a fixed sphere of the same size, "
                               "or the base plane)", default="plane", choices=("plane", "sphere"))
-    mpm_stress: str = spec("1", "MPM initial stress: geostatic (σv = ρ g depth, σh = K0 σv) or damped settling",
-                           choices=("geostatic", "settle"))
+    mpm_stress: Optional[str] = spec("1", "MPM initial stress: geostatic (σv = ρ g depth, σh = K0 σv) or damped "
+                                     "settling (required when run.solvers includes mpm)", default=None,
+                                     choices=("geostatic", "settle"))
     release: str = spec("1", "gate removal at t = 0, or a prescribed initial velocity (impact phase)",
                         choices=("gate", "velocity"))
     initial_velocity_m_s: float = spec("m/s", "uniform initial velocity along +x (release = velocity)",
@@ -186,7 +343,8 @@ class Output:
     snapshot_interval_s: float = spec(
         "s", "interval between point snapshots; at least the DEM time step (and numerics.mpm.dt_s if set), "
         "at most run.end_time_s, and at most 10 000 snapshots", gt=0)
-    wall_pressure_bins: int = spec("1", "bins over the retaining-wall height for the pressure profile", ge=1)
+    wall_pressure_bins: int = spec("1", "chute: bins over the retaining-wall height for the pressure profile",
+                                   default=1, ge=1)
 
 
 @dataclass(frozen=True, kw_only=True)
@@ -195,6 +353,9 @@ class RunControl:
 
     end_time_s: float = spec("s", "simulated time after release", gt=0)
     seed: int = spec("1", "seed of every random draw (DEM packing)", ge=0)
+    solvers: tuple = spec("1", "the solvers that can run this case (a solver left out is refused, with "
+                          "run.solver_notes as the reason)", default=("dem", "mpm"))
+    solver_notes: str = spec("1", "why a solver is left out of run.solvers", default="")
 
 
 @dataclass(frozen=True, kw_only=True)
@@ -267,12 +428,14 @@ class Case:
     geometry: Geometry
     material: Material
     contact: Contact
-    continuum: Continuum
+    continuum: Optional[Continuum]        # None only when run.solvers leaves MPM out
     preparation: Preparation
     output: Output
     run: RunControl
     numerics: Numerics
     reference: Reference
+    bodies: tuple = ()                    # Body, in file order
+    grain_materials: tuple = ()           # GrainMaterial, in file order
     variant: Optional[str] = None
     source: Optional[str] = None          # file it was read from (not part of the hash)
     overrides: tuple = ()                 # "key=value" strings applied (part of the hash through values)
@@ -282,11 +445,25 @@ class Case:
         return self.name if not self.variant else f"{self.name}:{self.variant}"
 
     def physics_dict(self) -> dict:
-        """Canonical dict of everything that defines the case (no source path)."""
+        """Canonical dict of everything that defines the case (no source path); keys of
+        :data:`HASH_NEUTRAL` at their neutral value are left out."""
         d = dataclasses.asdict(self)
         for k in ("source", "overrides"):
             d.pop(k)
-        return _jsonable(d)
+        d = _jsonable(d)
+        for path, neutral in HASH_NEUTRAL.items():
+            node = d
+            for p in path[:-1]:
+                node = node[p]
+            if path[-1] in node and node[path[-1]] == _jsonable(neutral):
+                del node[path[-1]]
+        return d
+
+    def body(self, name: str) -> Body:
+        for b in self.bodies:
+            if b.name == name:
+                return b
+        raise KeyError(f"case {self.label} has no body {name!r}")
 
     def to_json(self) -> str:
         return json.dumps(self.physics_dict(), sort_keys=True, separators=(",", ":"))
@@ -322,6 +499,7 @@ BLOCKS = {
     "run": RunControl,
     "reference": Reference,
 }
+LIST_BLOCKS = {"bodies": Body, "grain_materials": GrainMaterial}   # [[name]] arrays of tables
 NUMERICS_BLOCKS = {"dem": DemNumerics, "mpm": MpmNumerics}
 
 
@@ -345,6 +523,8 @@ def schema_rows():
             yield (f"{prefix}.{f.name}", _type_name(f.type), md.get("unit"), req, default, md.get("doc"))
     for b, cls in BLOCKS.items():
         yield from rows(b, cls)
+    for b, cls in LIST_BLOCKS.items():
+        yield from rows(f"{b}[]", cls)
     for b, cls in NUMERICS_BLOCKS.items():
         yield from rows(f"numerics.{b}", cls)
 

@@ -13,7 +13,10 @@ Contact law (linear spring-dashpot with a Coulomb slider, Cundall & Strack 1979)
   rescaled to carry the cap alone: ``ξ = −F_t / k_s``. When the (clamped) normal
   force is zero the history is reset.
 * torques from the tangential force at the contact point ``r n``.
-* walls use the same law with ``m_eff = m`` and the wall's own μ.
+* walls use the same law with ``m_eff = m`` and the wall's own μ; a moving wall's velocity at
+  the contact point is subtracted (relative velocity), so its history is per grain and body.
+* parameters per pair of grain materials (``cpar``, :func:`cases.derived.contact_parameters`):
+  k = k_c + k_m·m_eff covers both the stiffness form (k_m = 0) and the visco-elastic one (k_c = 0).
 
 Pair forces are computed once per pair (prange over pairs, each pair writes its
 own slot) and gathered per particle over a fixed CSR list (prange over particle
@@ -29,15 +32,16 @@ from numba import njit, prange
 
 
 @njit(cache=True, inline="always")
-def contact_law(delta, nx, ny, nz, vx, vy, vz, hx, hy, hz, meff, kn, ks, beta, mu, dt):
+def contact_law(delta, nx, ny, nz, vx, vy, vz, hx, hy, hz, meff, kn, ks, gn, gt, mu, dt):
     """One contact: force on particle i and the updated tangential spring.
 
     ``n`` is the unit normal from i towards the other body, ``v`` the velocity of
     i's contact point relative to the other body's, ``h`` the stored tangential
-    spring (displacement, m). Returns ``(fx, fy, fz, hx, hy, hz, fn)``.
+    spring (displacement, m); dashpots c_n = gn √(m_eff k_n), c_t = gt √(m_eff k_s)
+    (gn = gt = 2β in the stiffness form). Returns ``(fx, fy, fz, hx, hy, hz, fn)``.
     """
     vn = vx * nx + vy * ny + vz * nz          # > 0: approaching
-    cn = 2.0 * beta * math.sqrt(meff * kn)
+    cn = gn * math.sqrt(meff * kn)
     fn = kn * delta + cn * vn
     if fn <= 0.0:
         return 0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0
@@ -60,7 +64,7 @@ def contact_law(delta, nx, ny, nz, vx, vy, vz, hx, hy, hz, meff, kn, ks, beta, m
     hx += vtx * dt
     hy += vty * dt
     hz += vtz * dt
-    ct = 2.0 * beta * math.sqrt(meff * ks)
+    ct = gt * math.sqrt(meff * ks)
     ftx = -ks * hx - ct * vtx
     fty = -ks * hy - ct * vty
     ftz = -ks * hz - ct * vtz
@@ -79,9 +83,13 @@ def contact_law(delta, nx, ny, nz, vx, vy, vz, hx, hy, hz, meff, kn, ks, beta, m
 
 
 @njit(cache=True, parallel=True)
-def pair_forces(pos, vel, omega, radius, mass, pair_i, pair_j, hist, pforce, ptorque,
-                kn, ks, beta, mu, dt, chunk_ovl):
+def pair_forces(pos, vel, omega, radius, mass, mat, cpar, pair_i, pair_j, hist, pforce, ptorque,
+                dt, chunk_ovl):
     """Force of every listed pair (prange over pairs; each pair writes its own slot).
+
+    Contact parameters per pair of grain materials ``a = mat[i]``, ``b = mat[j]``:
+    ``cpar[:, a, b]`` = (kn_c, kn_m, ks_c, ks_m, gn, gt, mu) of
+    :func:`cases.derived.contact_parameters`: k_n = kn_c + kn_m·m_eff, k_s likewise.
 
     ``pforce[p]`` is the force on ``pair_i[p]`` (the force on ``pair_j[p]`` is its
     negative); ``ptorque[p] = n × F_t`` so that the torque on i is ``r_i·ptorque``
@@ -129,9 +137,14 @@ def pair_forces(pos, vel, omega, radius, mass, pair_i, pair_j, hist, pforce, pto
             mi = mass[i]
             mj = mass[j]
             meff = mi * mj / (mi + mj)
+            a = mat[i]
+            b = mat[j]
+            kn = cpar[0, a, b] + cpar[1, a, b] * meff
+            ks = cpar[2, a, b] + cpar[3, a, b] * meff
             fx, fy, fz, hx, hy, hz, fn = contact_law(delta, nx, ny, nz, vx, vy, vz,
                                                      hist[p, 0], hist[p, 1], hist[p, 2],
-                                                     meff, kn, ks, beta, mu, dt)
+                                                     meff, kn, ks, cpar[4, a, b], cpar[5, a, b],
+                                                     cpar[6, a, b], dt)
             hist[p, 0] = hx
             hist[p, 1] = hy
             hist[p, 2] = hz
@@ -148,13 +161,13 @@ def pair_forces(pos, vel, omega, radius, mass, pair_i, pair_j, hist, pforce, pto
 
 
 @njit(cache=True, parallel=True)
-def gather_walls(pos, vel, omega, radius, mass, active, force, torque,
+def gather_walls(pos, vel, omega, radius, mass, mat, cpar, active, force, torque,
                  gstart, gidx, pair_i, pforce, ptorque,
                  w_point, w_normal, w_u, w_v, w_lim, w_mu, w_active, whist,
-                 kn, ks, beta, gravity, dt_hist, nchunk, wall_acc, acc_weight,
+                 w_flags, w_rad, w_kin, gravity, dt_hist, nchunk, wall_acc, wall_tacc, wall_pacc, acc_weight,
                  pwall, nbins, p_acc, wall_ovl,
                  inv_mass, inv_inertia, dt, mode, pos_build, chunk_disp):
-    """Total force and torque per particle: pairs (gathered), walls, gravity.
+    """Total force and torque per particle: pairs (gathered), walls (body primitives), gravity.
 
     prange over ``nchunk`` fixed particle chunks; chunk c adds ``acc_weight ×``
     (force BY its grains ON wall w) into ``wall_acc[c, w]`` and the normal force on
@@ -169,6 +182,18 @@ def gather_walls(pos, vel, omega, radius, mass, active, force, torque,
     on the top edge of the retaining wall is held by the edge instead of falling
     into the face.
     ``wall_ovl[c]`` receives the chunk's largest wall overlap / diameter.
+
+    Primitives (:mod:`cases.bodies`): ``w_flags[w] = (shape, two_sided, moving)``; shape 0 is
+    the panel above (two-sided: either face pushes, the normal from the face point to the
+    centre); shape 1 the inside of a cylinder shell of radius ``w_rad[w]`` about the axis
+    through ``w_point[w]`` along ``w_normal[w]``, over 0 ≤ s ≤ ``w_lim[w, 1]`` (overlap
+    δ = r − (R − ρ), ρ the centre's distance from the axis). A moving primitive's velocity at
+    the contact point x_c, ``w_kin[w, 0] + w_kin[w, 1] × (x_c − w_kin[w, 2])`` (linear velocity,
+    angular velocity, centre), is subtracted from the grain's contact-point velocity.
+    Besides ``wall_acc``, chunk c adds ``acc_weight ×`` the torque (x_c − centre) × F_on_body
+    into ``wall_tacc[c, w]`` and the power F_on_grain · v_body(x_c) into ``wall_pacc[c, w]``.
+    A grain uses its own material's (a, a) stiffness and dashpots with m_eff = m against a
+    body, and the body's friction ``w_mu[w]``.
 
     Integration fused in (pair forces are already stored and wall forces depend on
     particle i alone, so updating i right after its force is race-free):
@@ -214,6 +239,7 @@ def gather_walls(pos, vel, omega, radius, mass, active, force, torque,
                 tx += ri * ptorque[p, 0]
                 ty += ri * ptorque[p, 1]
                 tz += ri * ptorque[p, 2]
+            am = mat[i]
             for w in range(nw):
                 if not w_active[w]:
                     continue
@@ -221,45 +247,86 @@ def gather_walls(pos, vel, omega, radius, mass, active, force, torque,
                 ry = pos[i, 1] - w_point[w, 1]
                 rz = pos[i, 2] - w_point[w, 2]
                 s = rx * w_normal[w, 0] + ry * w_normal[w, 1] + rz * w_normal[w, 2]
-                if s >= ri or s <= -ri:
-                    whist[i, w, 0] = 0.0
-                    whist[i, w, 1] = 0.0
-                    whist[i, w, 2] = 0.0
-                    continue
-                # closest point of the panel (rectangle in its plane; a plane has ±inf limits)
-                a = rx * w_u[w, 0] + ry * w_u[w, 1] + rz * w_u[w, 2]
-                b = rx * w_v[w, 0] + ry * w_v[w, 1] + rz * w_v[w, 2]
-                ac = min(max(a, w_lim[w, 0]), w_lim[w, 1])
-                bc = min(max(b, w_lim[w, 2]), w_lim[w, 3])
-                edge = ac != a or bc != b
-                if not edge and s <= 0.0:  # faces are one-sided: the grain side only
-                    whist[i, w, 0] = 0.0
-                    whist[i, w, 1] = 0.0
-                    whist[i, w, 2] = 0.0
-                    continue
-                # centre minus closest point: s n + (a − ac) u + (b − bc) v
-                dx = s * w_normal[w, 0] + (a - ac) * w_u[w, 0] + (b - bc) * w_v[w, 0]
-                dy = s * w_normal[w, 1] + (a - ac) * w_u[w, 1] + (b - bc) * w_v[w, 1]
-                dz = s * w_normal[w, 2] + (a - ac) * w_u[w, 2] + (b - bc) * w_v[w, 2]
-                dist = math.sqrt(dx * dx + dy * dy + dz * dz)
-                if dist >= ri or dist == 0.0:
-                    whist[i, w, 0] = 0.0
-                    whist[i, w, 1] = 0.0
-                    whist[i, w, 2] = 0.0
-                    continue
-                delta = ri - dist
-                nx = -dx / dist  # unit normal from the grain centre toward the contact point
-                ny = -dy / dist
-                nz = -dz / dist
+                bc = 0.0
+                if w_flags[w, 0] == 1:
+                    # inside of a cylinder shell: s along the axis, ρ from it
+                    if s < 0.0 or s > w_lim[w, 1]:
+                        whist[i, w, 0] = 0.0
+                        whist[i, w, 1] = 0.0
+                        whist[i, w, 2] = 0.0
+                        continue
+                    px = rx - s * w_normal[w, 0]
+                    py = ry - s * w_normal[w, 1]
+                    pz = rz - s * w_normal[w, 2]
+                    rho = math.sqrt(px * px + py * py + pz * pz)
+                    gap = w_rad[w] - rho
+                    if gap >= ri or rho == 0.0:
+                        whist[i, w, 0] = 0.0
+                        whist[i, w, 1] = 0.0
+                        whist[i, w, 2] = 0.0
+                        continue
+                    delta = ri - gap
+                    dist = gap
+                    nx = px / rho  # outward: from the grain centre toward the shell
+                    ny = py / rho
+                    nz = pz / rho
+                else:
+                    if s >= ri or s <= -ri:
+                        whist[i, w, 0] = 0.0
+                        whist[i, w, 1] = 0.0
+                        whist[i, w, 2] = 0.0
+                        continue
+                    # closest point of the panel (rectangle in its plane; a plane has ±inf limits)
+                    a = rx * w_u[w, 0] + ry * w_u[w, 1] + rz * w_u[w, 2]
+                    b = rx * w_v[w, 0] + ry * w_v[w, 1] + rz * w_v[w, 2]
+                    ac = min(max(a, w_lim[w, 0]), w_lim[w, 1])
+                    bc = min(max(b, w_lim[w, 2]), w_lim[w, 3])
+                    edge = ac != a or bc != b
+                    if not edge and s <= 0.0 and w_flags[w, 1] == 0:  # one-sided faces: the grain side only
+                        whist[i, w, 0] = 0.0
+                        whist[i, w, 1] = 0.0
+                        whist[i, w, 2] = 0.0
+                        continue
+                    # centre minus closest point: s n + (a − ac) u + (b − bc) v
+                    dx = s * w_normal[w, 0] + (a - ac) * w_u[w, 0] + (b - bc) * w_v[w, 0]
+                    dy = s * w_normal[w, 1] + (a - ac) * w_u[w, 1] + (b - bc) * w_v[w, 1]
+                    dz = s * w_normal[w, 2] + (a - ac) * w_u[w, 2] + (b - bc) * w_v[w, 2]
+                    dist = math.sqrt(dx * dx + dy * dy + dz * dz)
+                    if dist >= ri or dist == 0.0:
+                        whist[i, w, 0] = 0.0
+                        whist[i, w, 1] = 0.0
+                        whist[i, w, 2] = 0.0
+                        continue
+                    delta = ri - dist
+                    nx = -dx / dist  # unit normal from the grain centre toward the contact point
+                    ny = -dy / dist
+                    nz = -dz / dist
                 wx = ri * omega[i, 0]
                 wy = ri * omega[i, 1]
                 wz = ri * omega[i, 2]
                 vx = vel[i, 0] + (wy * nz - wz * ny)
                 vy = vel[i, 1] + (wz * nx - wx * nz)
                 vz = vel[i, 2] + (wx * ny - wy * nx)
+                # contact point on the body's surface, its lever arm about the body centre, the body's velocity there
+                cx = pos[i, 0] + dist * nx - w_kin[w, 2, 0]
+                cy = pos[i, 1] + dist * ny - w_kin[w, 2, 1]
+                cz = pos[i, 2] + dist * nz - w_kin[w, 2, 2]
+                bvx = 0.0
+                bvy = 0.0
+                bvz = 0.0
+                if w_flags[w, 2] == 1:
+                    bvx = w_kin[w, 0, 0] + (w_kin[w, 1, 1] * cz - w_kin[w, 1, 2] * cy)
+                    bvy = w_kin[w, 0, 1] + (w_kin[w, 1, 2] * cx - w_kin[w, 1, 0] * cz)
+                    bvz = w_kin[w, 0, 2] + (w_kin[w, 1, 0] * cy - w_kin[w, 1, 1] * cx)
+                    vx -= bvx
+                    vy -= bvy
+                    vz -= bvz
+                kn = cpar[0, am, am] + cpar[1, am, am] * mi
+                ks = cpar[2, am, am] + cpar[3, am, am] * mi
                 cfx, cfy, cfz, hx, hy, hz, fn = contact_law(delta, nx, ny, nz, vx, vy, vz,
                                                             whist[i, w, 0], whist[i, w, 1], whist[i, w, 2],
-                                                            mi, kn, ks, beta, w_mu[w], dt_hist)
+                                                            mi, kn, ks, cpar[4, am, am], cpar[5, am, am],
+                                                            w_mu[w], dt_hist)
                 whist[i, w, 0] = hx
                 whist[i, w, 1] = hy
                 whist[i, w, 2] = hz
@@ -272,6 +339,11 @@ def gather_walls(pos, vel, omega, radius, mass, active, force, torque,
                 wall_acc[c, w, 0] -= acc_weight * cfx
                 wall_acc[c, w, 1] -= acc_weight * cfy
                 wall_acc[c, w, 2] -= acc_weight * cfz
+                # torque of the force on the body (−cf) about its centre; power the body gives the grain
+                wall_tacc[c, w, 0] -= acc_weight * (cy * cfz - cz * cfy)
+                wall_tacc[c, w, 1] -= acc_weight * (cz * cfx - cx * cfz)
+                wall_tacc[c, w, 2] -= acc_weight * (cx * cfy - cy * cfx)
+                wall_pacc[c, w] += acc_weight * (cfx * bvx + cfy * bvy + cfz * bvz)
                 if w == pwall and nbins > 0:
                     # contact point height along v (its closest panel point), binned over [vmin, vmax]
                     k = int((bc - w_lim[w, 2]) / (w_lim[w, 3] - w_lim[w, 2]) * nbins)

@@ -76,3 +76,69 @@ def forces(pos, vel, omega, radius, mass, hist_pairs, walls, whist, kn, ks, beta
             T[i] += radius[i] * np.cross(nn, f)
             WF[w] -= f
     return F, T, newh, nwh, WF
+
+
+def body_contacts(pos, vel, omega, radius, mass, walls, t, kn, ks, beta, mu_unused=None, dt=0.0):
+    """Force and torque on each grain from moving body primitives, written plainly (a twin of the
+    wall loop of :func:`dem.contact.gather_walls` for panels, two-sided panels and cylinder shells,
+    with the body's velocity at the contact point), with fresh tangential springs (``dt`` = 0
+    gives the dashpot-only tangential force). ``walls``: :class:`dem.system.Wall` in their t = 0
+    pose; the pose at ``t`` follows :mod:`cases.bodies` (Rodrigues rotation, travel).
+
+    Returns (F (N, 3), T (N, 3), force on each wall (nw, 3), torque on each wall about its centre
+    (nw, 3), power each wall gives the grains (nw,)).
+    """
+    from cases import bodies as cb  # noqa: PLC0415 — the Python motion formulas
+
+    n, nw = len(pos), len(walls)
+    F, T = np.zeros((n, 3)), np.zeros((n, 3))
+    WF, WT, WP = np.zeros((nw, 3)), np.zeros((nw, 3)), np.zeros(nw)
+    for w, wall in enumerate(walls):
+        nrm0, u0, v0 = wall.axes()
+        c0 = np.asarray(wall.centre if wall.centre is not None else wall.point, float)
+        p0 = np.asarray(wall.point, float)
+        axis = np.asarray(wall.axis, float) / np.linalg.norm(wall.axis)
+        sf, tr = cb.speed_factor(t, wall.start, wall.ramp), cb.travel(t, wall.start, wall.ramp)
+        if wall.motion == "rotation":
+            ang = wall.omega * tr
+            p, c = cb.rotate(p0, c0, axis, ang), c0
+            nrm, u, v = (cb.rotate(x, np.zeros(3), axis, ang) for x in (nrm0, u0, v0))
+            om, vlin = sf * wall.omega * axis, np.zeros(3)
+        elif wall.motion == "translation":
+            d = np.asarray(wall.velocity, float) * tr
+            p, c, nrm, u, v = p0 + d, c0 + d, nrm0, u0, v0
+            om, vlin = np.zeros(3), sf * np.asarray(wall.velocity, float)
+        else:
+            p, c, nrm, u, v, om, vlin = p0, c0, nrm0, u0, v0, np.zeros(3), np.zeros(3)
+        for i in range(n):
+            r = pos[i] - p
+            if wall.shape == "cylinder":
+                s = r @ nrm
+                if not 0.0 <= s <= wall.umax:
+                    continue
+                radial = r - s * nrm
+                rho = np.linalg.norm(radial)
+                gap = wall.radius - rho
+                if gap >= radius[i] or rho == 0.0:
+                    continue
+                nn, dist = radial / rho, gap
+            else:
+                a = float(np.clip(r @ u, wall.umin, wall.umax))
+                b = float(np.clip(r @ v, wall.vmin, wall.vmax))
+                closest = p + a * u + b * v
+                d = pos[i] - closest
+                dist = np.linalg.norm(d)
+                on_face = a == r @ u and b == r @ v
+                if dist >= radius[i] or dist == 0.0 or (on_face and r @ nrm <= 0 and not wall.two_sided):
+                    continue
+                nn = -d / dist
+            xc = pos[i] + dist * nn
+            vb = vlin + np.cross(om, xc - c)
+            vrel = vel[i] + np.cross(radius[i] * omega[i], nn) - vb
+            f, _, _ = contact_law(radius[i] - dist, nn, vrel, np.zeros(3), mass[i], kn, ks, beta, wall.friction, dt)
+            F[i] += f
+            T[i] += radius[i] * np.cross(nn, f)
+            WF[w] -= f
+            WT[w] -= np.cross(xc - c, f)
+            WP[w] += f @ vb
+    return F, T, WF, WT, WP

@@ -26,8 +26,10 @@ from pathlib import Path
 
 import numpy as np
 
+from cases import bodies as case_bodies
 from cases import driver
-from cases.derived import G, bulk_density, dem_time_step
+from cases.derived import G, bulk_density, contact_parameters, dem_time_step
+from cases.results import body_column
 from cases.driver import Setup, TimeStep
 from cases.walls import wall as _wall
 
@@ -38,12 +40,36 @@ CONTACT_CONVENTION = ("linear spring-dashpot, normal force clamped at zero (cont
                       "zero; e = cases.derived.restitution_clamped(beta)); tangential incremental spring with "
                       "history rotated into the tangent plane, dashpot, Coulomb cap (spring rescaled to the cap); "
                       "walls: same law with m_eff = m; no rolling resistance")
+CONTACT_CONVENTION_VE = ("linear spring-dashpot, visco-elastic form: per contact k_n = m_eff w0^2 and c_n = "
+                         "2 beta sqrt(m_eff k_n) with (w0, beta) such that the contact lasts t_c and restitutes e_n "
+                         "with the normal force clamped at zero (cases.derived.viscoelastic_normal); tangential "
+                         "k_s, c_s of YADE's ViscElMat (2/7 m_eff, half-period t_c, restitution e_t); m_eff = m1 m2/"
+                         "(m1+m2), = m against a body or a fixed grain; tangential spring with history rotated "
+                         "into the tangent plane, Coulomb cap (spring rescaled to the cap); no rolling resistance")
 
 # ------------------------------------------------------------------ set-up
 def time_step(case):
     """(dt, reason, stability bound) from cases.derived.dem_time_step."""
     nd = case.numerics.dem
-    return dem_time_step(case.material, case.contact, nd.dt_safety, nd.dt_s)
+    return dem_time_step(case.material, case.contact, nd.dt_safety, nd.dt_s, case.grain_materials)
+
+
+def body_walls(case):
+    """The contact primitives of a bodies case (cases.bodies), each named ``<body>`` or
+    ``<body>.<k>`` and carrying its body's index, friction and motion."""
+    walls = []
+    for prim in case_bodies.primitives(case):
+        b = case.bodies[prim.body]
+        k = sum(1 for w in walls if w.body == prim.body)
+        axis = tuple(b.axis) if b.axis is not None else (0.0, 0.0, 1.0)
+        lim = prim.lim
+        walls.append(Wall(f"{b.name}.{k}", tuple(prim.point), tuple(prim.normal), float(b.friction),
+                          u=tuple(prim.u), v=tuple(prim.v), umin=lim[0], umax=lim[1], vmin=lim[2], vmax=lim[3],
+                          shape=prim.shape, two_sided=prim.two_sided, radius=prim.radius, body=prim.body,
+                          motion=b.motion, axis=axis, omega=float(b.angular_velocity_rad_s or 0.0),
+                          velocity=tuple(b.velocity_m_s or (0.0, 0.0, 0.0)), centre=b.centre,
+                          start=b.start_time_s, ramp=b.ramp_time_s))
+    return walls
 
 
 def _inward(name):
@@ -76,23 +102,31 @@ def chute_walls(case, gate=True):
 
 def domain_bounds(case):
     """Particles outside leave the domain (mass counted lost): past the chute end,
-    outside the lateral walls, below the base or far above it."""
+    outside the lateral walls, below the base or far above it; a bodies case's domain box."""
     g, m = case.geometry, case.material
+    if not g.is_chute:
+        return np.asarray(g.domain_lo_m, float), np.asarray(g.domain_hi_m, float)
     W, d = g.chute_width_m, m.d_max_m
     lo = np.array([-d, -W / 2 - d, -d])
     hi = np.array([g.chute_length_m, W / 2 + d, max(2.0, 10.0 * g.sample_height_m)])
     return lo, hi
 
 
-def _system(case, pos, radius, walls, gravity, dt, vel=None, omega=None, fixed=None, history=None):
+def _system(case, pos, radius, walls, gravity, dt, vel=None, omega=None, fixed=None, history=None, mat=None):
     c, m = case.contact, case.material
     nd = case.numerics.dem
     pw = [w.name for w in walls].index("retaining") if case.geometry.retaining_wall else None
-    return System(pos, radius, density=m.grain_density_kg_m3, kn=c.kn_N_m, ks=c.ks_N_m, beta=c.damping_ratio,
-                  mu=c.friction, walls=walls, gravity=gravity, dt=dt, skin=nd.skin_fraction * m.d_max_m,
+    return System(pos, radius, density=m.grain_density_kg_m3, cpar=_cpar(case), mat=mat,
+                  walls=walls, gravity=gravity, dt=dt, skin=nd.skin_fraction * m.d_max_m,
                   vel=vel, omega=omega, pressure_wall=pw, nbins=case.output.wall_pressure_bins if pw is not None else 0,
                   bounds=domain_bounds(case), health=Health(nd.max_overlap_fraction, nd.max_speed_m_s),
                   rolling_friction=c.rolling_friction, fixed=fixed, history=history)
+
+
+def _cpar(case):
+    """(7, M, M) contact parameters per pair of grain materials (cases.derived.contact_parameters)."""
+    p = contact_parameters(case.contact, case.grain_materials)
+    return np.stack([p[k] for k in ("kn_c", "kn_m", "ks_c", "ks_m", "gn", "gt", "mu")])
 
 
 # ------------------------------------------------------------------ preparation
@@ -177,7 +211,7 @@ class DemModel:
         c = case.contact
         if c.rolling_friction:
             raise NotImplementedError("DEM: rolling resistance is not implemented (contact.rolling_friction must be 0)")
-        if case.preparation.dem not in ("random_settle", "single_sphere"):
+        if case.preparation.dem not in ("random_settle", "single_sphere", "sphere_pairs", "lattice"):
             raise ValueError(f"DEM: unknown preparation.dem {case.preparation.dem!r}")
         self.case = case
         self.log = log or (lambda *a: None)
@@ -205,8 +239,17 @@ class DemModel:
     # -- preparation and release
     def prepare(self, progress, resuming):
         case, p = self.case, self.case.preparation
-        self.fixed = self.hist = None
-        if p.dem == "random_settle":
+        self.fixed = self.hist = self.mat = None
+        self.colour = None
+        if not case.geometry.is_chute:
+            smp = case_bodies.sample(case)
+            self.pos, self.rad, self.mat = smp.pos, smp.radius, smp.material
+            self.fixed = smp.fixed if smp.fixed.any() else None
+            self.colour = smp.colour if (smp.colour >= 0).any() else None
+            self.vel, self.om = np.zeros_like(self.pos), np.zeros_like(self.pos)
+            self.pack = dict(n=len(self.pos), preparation=p.dem, fixed=int(smp.fixed.sum()),
+                             materials=int(smp.material.max()) + 1 if len(smp.material) else 0)
+        elif p.dem == "random_settle":
             self.pos, self.rad, self.vel, self.om, self.hist, self.pack = prepare_random_settle(
                 case, self.dt, log=self.log, progress=progress)
         else:
@@ -217,7 +260,7 @@ class DemModel:
     def release(self):
         case, g, m, p, o = self.case, self.case.geometry, self.case.material, self.case.preparation, self.case.output
         self.gate = p.dem == "random_settle" and p.release == "gate"
-        walls = chute_walls(case, gate=False)
+        walls = chute_walls(case, gate=False) if g.is_chute else body_walls(case)
         vel, om = self.vel, self.om
         if p.release == "velocity":
             vel = np.zeros_like(self.pos)
@@ -225,12 +268,17 @@ class DemModel:
             om = np.zeros_like(self.pos)
         rad = self.rad
         self.sysm = _system(case, self.pos, rad, walls, g.gravity, self.dt, vel=vel, omega=om, fixed=self.fixed,
-                            history=self.hist)
+                            history=self.hist, mat=self.mat)
+        self.tracked = np.flatnonzero(~self.fixed) if (self.fixed is not None and p.dem == "sphere_pairs") else None
+        # rows per body: (name, indices of its primitives)
+        self.body_prims = [(b.name, [k for k, w in enumerate(walls) if w.body == i])
+                           for i, b in enumerate(case.bodies)]
         self.true_mass = m.grain_density_kg_m3 * 4.0 / 3.0 * math.pi * rad ** 3
         self.volume = 4.0 / 3.0 * math.pi * rad ** 3
         self.ids = np.arange(len(rad))
         self.nb = o.wall_pressure_bins if g.retaining_wall else 0
         self.bin_area = g.chute_width_m * g.wall_height_m / self.nb if self.nb else 1.0
+        self.width = g.chute_width_m if g.is_chute else _bodies_width(case)
         self.widx = {w.name: k for k, w in enumerate(walls)}
 
     def setup(self):
@@ -242,9 +290,15 @@ class DemModel:
                         neighbour_search="cell list + Verlet pair list, rebuilt at half-skin displacement",
                         nchunk=sysm.nchunk)
         edges = np.linspace(0.0, g.wall_height_m, self.nb + 1) if self.nb else None
-        return Setup(numerics=numerics, channel_width_m=g.chute_width_m, wall_pressure_edges_m=edges,
-                     extra=dict(packing=self.pack, contact_convention=CONTACT_CONVENTION,
-                                gate_removed_at_release=self.gate))
+        return Setup(numerics=numerics, channel_width_m=self.width, wall_pressure_edges_m=edges,
+                     extra=dict(packing=self.pack, contact_convention=self.convention,
+                                gate_removed_at_release=self.gate,
+                                walls=[dict(name=w.name, shape=w.shape, body=w.body, motion=w.motion)
+                                       for w in self.sysm.walls]))
+
+    @property
+    def convention(self):
+        return CONTACT_CONVENTION_VE if self.case.contact.form == "visco-elastic" else CONTACT_CONVENTION
 
     # -- stepping
     def advance(self, t_target):
@@ -262,24 +316,34 @@ class DemModel:
         if initial:  # instantaneous forces of the released state
             sysm.take_wall_impulse()
             sysm.compute_forces(dt_hist=0.0, acc_weight=1.0)
-        imp, pimp, t_acc, ovl = sysm.take_wall_impulse()
+        imp, pimp, t_acc, ovl, timp, work = sysm.take_wall_impulse(moments=True)
         div = 1.0 if initial else t_acc
         f = imp / div
         zero = np.zeros(3)
         kt, kr = sysm.kinetic_energy()
         st = sysm.state
         a = st["active"] & (st["inv_mass"] > 0)
-        r = dict(time_s=sysm.time,
-                 force_base_N=f[widx["base"]], force_lateral_left_N=f[widx["lateral_left"]],
-                 force_lateral_right_N=f[widx["lateral_right"]],
-                 force_retaining_N=f[widx["retaining"]] if "retaining" in widx else zero,
+        if self.case.geometry.is_chute:
+            r = dict(force_base_N=f[widx["base"]], force_lateral_left_N=f[widx["lateral_left"]],
+                     force_lateral_right_N=f[widx["lateral_right"]],
+                     force_retaining_N=f[widx["retaining"]] if "retaining" in widx else zero)
+        else:
+            r = {}
+            for name, ks in self.body_prims:
+                r[body_column(name, "force_N")] = f[ks].sum(axis=0) if ks else zero
+                r[body_column(name, "torque_Nm")] = timp[ks].sum(axis=0) / div if ks else zero
+                r[body_column(name, "power_W")] = float(work[ks].sum()) / div if ks else 0.0
+            if self.tracked is not None:
+                r["tracked_position_m"] = st["pos"][self.tracked].copy()
+                r["tracked_velocity_m_s"] = st["vel"][self.tracked].copy()
+        r.update(time_s=sysm.time,
                  kinetic_energy_J=kt, kinetic_energy_rot_J=kr,
                  front_x_m=float((st["pos"][a, 0] + st["radius"][a]).max()) if a.any() else float("nan"),
                  mass_lost_kg=sysm.scalars["lost_mass"], max_overlap_ratio=ovl,
                  neighbour_rebuilds=sysm.scalars["rebuilds"], contacts=sysm.contacts_per_particle() * a.sum() / 2)
         if self.nb:
             r["wall_pressure_Pa"] = pimp / div / self.bin_area
-        if not initial:
+        if not initial and "force_retaining_N" in r:
             fr = float(r["force_retaining_N"][0])
             if fr > self.peak[0]:
                 self.peak = (fr, sysm.time)
@@ -288,9 +352,12 @@ class DemModel:
     def snapshot(self):
         st = self.sysm.state
         a = st["active"]
-        return dict(position_m=st["pos"][a], velocity_m_s=st["vel"][a], mass_kg=self.true_mass[a],
-                    volume_m3=self.volume[a], radius_m=st["radius"][a], angular_velocity_rad_s=st["omega"][a],
-                    id=self.ids[a])
+        out = dict(position_m=st["pos"][a], velocity_m_s=st["vel"][a], mass_kg=self.true_mass[a],
+                   volume_m3=self.volume[a], radius_m=st["radius"][a], angular_velocity_rad_s=st["omega"][a],
+                   id=self.ids[a])
+        if self.colour is not None:
+            out["colour"] = self.colour[a]
+        return out
 
     # -- checkpoints
     def save_state(self, path):
@@ -303,7 +370,7 @@ class DemModel:
     # -- completion
     def final_attrs(self, loop_wall_s):
         sysm, n = self.sysm, len(self.rad)
-        return dict(dem_particles=int(n), dem_threads=self.threads, dem_contact_convention=CONTACT_CONVENTION,
+        return dict(dem_particles=int(n), dem_threads=self.threads, dem_contact_convention=self.convention,
                     dem_packing=json.dumps(self.pack, default=float), dem_loop_wall_s=loop_wall_s,
                     dem_total_wall_s=time.perf_counter() - self.wall_t0,
                     dem_particle_steps_per_s=n * sysm.steps / max(loop_wall_s, 1e-9),
@@ -311,8 +378,19 @@ class DemModel:
                     dem_peak_retaining_normal_force_N=self.peak[0], dem_peak_retaining_time_s=self.peak[1])
 
     def summary(self):
-        return (f"done: {self.sysm.steps} steps, {len(self.rad)} grains, {self.threads} threads; peak "
-                f"retaining-wall normal force {self.peak[0]:.3f} N at t = {self.peak[1]:.3f} s")
+        head = f"done: {self.sysm.steps} steps, {len(self.rad)} grains, {self.threads} threads"
+        if not self.case.geometry.retaining_wall:
+            return head
+        return f"{head}; peak retaining-wall normal force {self.peak[0]:.3f} N at t = {self.peak[1]:.3f} s"
+
+
+def _bodies_width(case) -> float:
+    """The width forces are divided by in a bodies case: the first cylinder's length (a drum's
+    length), else 1 m (forces per unit width are not a measure there)."""
+    for b in case.bodies:
+        if b.kind == "cylinder":
+            return float(b.length_m)
+    return 1.0
 
 
 def make_model(case, log=None) -> DemModel:

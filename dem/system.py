@@ -16,15 +16,23 @@ import numpy as np
 
 from cases.driver import BlowUp
 
-from . import contact, integrate, neighbours, stepper
+from . import bodies, contact, integrate, neighbours, stepper
+
+
+MOTION_CODES = {"fixed": 0, "rotation": 1, "translation": 2}
 
 
 @dataclass
 class Wall:
-    """A plane (or a rectangular panel) wall in the chute frame.
+    """A contact primitive: a plane or rectangular panel, or the inside of a cylinder shell.
 
-    ``normal`` points into the domain (the side the grains are on). ``u``/``v``
-    are in-plane axes, with the panel limits along them (±inf: unbounded).
+    Panel (``shape = "panel"``): ``normal`` points into the domain (the side the grains are on;
+    both sides with ``two_sided``); ``u``/``v`` are in-plane axes, with the panel limits along
+    them (±inf: unbounded). Cylinder (``shape = "cylinder"``): ``point`` is the start of the
+    axis, ``normal`` the unit axis, ``radius`` R, the span 0 ≤ s ≤ ``umax`` along the axis.
+    Motion (:mod:`cases.bodies`): ``motion`` "fixed" | "rotation" (``omega`` rad/s about
+    ``axis`` through ``centre``) | "translation" (``velocity`` m/s), with ``start``/``ramp`` (s).
+    ``body``: index of the case body it belongs to (−1: a chute wall).
     """
 
     name: str
@@ -38,6 +46,17 @@ class Wall:
     vmin: float = -math.inf
     vmax: float = math.inf
     active: bool = True
+    shape: str = "panel"
+    two_sided: bool = False
+    radius: float = 0.0
+    body: int = -1
+    motion: str = "fixed"
+    axis: tuple = (0.0, 0.0, 1.0)
+    omega: float = 0.0
+    velocity: tuple = (0.0, 0.0, 0.0)
+    centre: tuple | None = None
+    start: float = 0.0
+    ramp: float = 0.0
 
     def axes(self):
         n = np.asarray(self.normal, float)
@@ -78,9 +97,12 @@ class Health:
 class System:
     """Spheres + walls + contact parameters, stepped with velocity Verlet."""
 
-    def __init__(self, pos, radius, *, density, kn, ks, beta, mu, walls, gravity, dt, skin,
-                 vel=None, omega=None, lock_rotation=False, pressure_wall=None, nbins=0,
+    def __init__(self, pos, radius, *, density, walls, gravity, dt, skin, kn=None, ks=None, beta=None, mu=None,
+                 cpar=None, mat=None, vel=None, omega=None, lock_rotation=False, pressure_wall=None, nbins=0,
                  bounds=None, nchunk=None, health=None, rolling_friction=0.0, fixed=None, history=None):
+        """Contact parameters: either ``kn, ks, beta, mu`` (one stiffness-form material) or
+        ``cpar`` (7, M, M) = (kn_c, kn_m, ks_c, ks_m, gn, gt, mu) per pair of grain materials
+        (:func:`cases.derived.contact_parameters`) with ``mat`` (N,) each grain's material."""
         if rolling_friction:
             raise NotImplementedError("rolling resistance is not implemented (contact.rolling_friction must be 0)")
         pos = np.ascontiguousarray(pos, dtype=np.float64)
@@ -96,6 +118,12 @@ class System:
             mass = np.where(fixed, 1e250, mass)
             inv_mass = np.where(fixed, 0.0, inv_mass)
             inv_inertia = np.where(fixed, 0.0, inv_inertia)
+        if cpar is None:
+            cpar = np.array([kn, 0.0, ks, 0.0, 2.0 * beta, 2.0 * beta, mu], float).reshape(7, 1, 1)
+        self.cpar = np.ascontiguousarray(cpar, dtype=np.float64)
+        mat = np.zeros(n, np.int64) if mat is None else np.ascontiguousarray(mat, dtype=np.int64)
+        if mat.shape != (n,) or (n and (mat.min() < 0 or mat.max() >= self.cpar.shape[1])):
+            raise ValueError(f"grain materials must be {n} indices below {self.cpar.shape[1]}")
         self.walls = list(walls)
         nw = len(self.walls)
         nchunk = int(nchunk or max(1, min(256, n // 64)))
@@ -108,6 +136,7 @@ class System:
             torque=np.zeros((n, 3)),
             radius=radius,
             mass=mass,
+            mat=mat,
             inv_mass=inv_mass,
             inv_inertia=inv_inertia,
             active=np.ones(n, np.bool_),
@@ -121,11 +150,12 @@ class System:
             gravity=np.asarray(gravity, float).copy(),
             w_active=np.array([w.active for w in self.walls], np.bool_),
             wall_acc=np.zeros((nchunk, nw, 3)),
+            wall_tacc=np.zeros((nchunk, nw, 3)),
+            wall_pacc=np.zeros((nchunk, nw)),
             p_acc=np.zeros((nchunk, max(1, nbins))),
         )
         self.scalars = dict(time=0.0, steps=0, rebuilds=0, acc_time=0.0, max_overlap=0.0,
                             lost_mass=0.0, lost_count=0)
-        self.kn, self.ks, self.beta, self.mu = float(kn), float(ks), float(beta), float(mu)
         self.dt = float(dt)
         self.skin = float(skin)
         self.density = float(density)
@@ -173,6 +203,11 @@ class System:
         self.w_v = np.zeros((nw, 3))
         self.w_lim = np.zeros((nw, 4))
         self.w_mu = np.zeros(nw)
+        self.w_flags = np.zeros((nw, 3), np.int64)   # shape (0 panel, 1 cylinder), two-sided, moving
+        self.w_rad = np.zeros(nw)
+        self.w_kin = np.zeros((nw, 3, 3))            # linear velocity, angular velocity, centre
+        self.m_ref = np.zeros((nw, 5, 3))            # t = 0 pose: point, normal, u, v, centre
+        self.m_par = np.zeros((nw, 10))              # code, axis (3), ω, V (3), start, ramp
         for k, w in enumerate(self.walls):
             n, u, v = w.axes()
             self.w_point[k] = w.point
@@ -181,6 +216,22 @@ class System:
             self.w_v[k] = v
             self.w_lim[k] = (w.umin, w.umax, w.vmin, w.vmax)
             self.w_mu[k] = w.friction
+            code = MOTION_CODES[w.motion]
+            self.w_flags[k] = ({"panel": 0, "cylinder": 1}[w.shape], int(w.two_sided), int(code != 0))
+            self.w_rad[k] = w.radius
+            centre = np.asarray(w.centre if w.centre is not None else w.point, float)
+            self.w_kin[k, 2] = centre
+            self.m_ref[k] = (self.w_point[k], n, u, v, centre)
+            ax = np.asarray(w.axis, float)
+            ax = ax / np.linalg.norm(ax)
+            self.m_par[k] = (code, *ax, w.omega, *np.asarray(w.velocity, float), w.start, w.ramp)
+        self.any_moving = bool(self.w_flags[:, 2].any()) if nw else False
+
+    def update_poses(self, t=None):
+        """Moving primitives to their pose at ``t`` (default: the system time)."""
+        if self.any_moving:
+            bodies.update_poses(self.time if t is None else float(t), self.m_ref, self.m_par, self.w_point,
+                                self.w_normal, self.w_u, self.w_v, self.w_kin)
 
     def wall_index(self, name):
         return [w.name for w in self.walls].index(name)
@@ -276,18 +327,19 @@ class System:
     # ------------------------------------------------------------ forces
     def compute_forces(self, dt_hist, acc_weight):
         s = self.state
+        self.update_poses()
         ovl_p = 0.0
         if s["pair_i"].shape[0]:
-            contact.pair_forces(s["pos"], s["vel"], s["omega"], s["radius"], s["mass"],
+            contact.pair_forces(s["pos"], s["vel"], s["omega"], s["radius"], s["mass"], s["mat"], self.cpar,
                                 s["pair_i"], s["pair_j"], s["hist"], self._pforce, self._ptorque,
-                                self.kn, self.ks, self.beta, self.mu, dt_hist, self._chunk_ovl)
+                                dt_hist, self._chunk_ovl)
             ovl_p = self._chunk_ovl.max()
-        contact.gather_walls(s["pos"], s["vel"], s["omega"], s["radius"], s["mass"], s["active"],
-                             s["force"], s["torque"], self._gstart, self._gidx, s["pair_i"],
+        contact.gather_walls(s["pos"], s["vel"], s["omega"], s["radius"], s["mass"], s["mat"], self.cpar,
+                             s["active"], s["force"], s["torque"], self._gstart, self._gidx, s["pair_i"],
                              self._pforce, self._ptorque,
                              self.w_point, self.w_normal, self.w_u, self.w_v, self.w_lim, self.w_mu,
-                             s["w_active"], s["whist"], self.kn, self.ks, self.beta, s["gravity"],
-                             dt_hist, self.nchunk, s["wall_acc"], acc_weight,
+                             s["w_active"], s["whist"], self.w_flags, self.w_rad, self.w_kin, s["gravity"],
+                             dt_hist, self.nchunk, s["wall_acc"], s["wall_tacc"], s["wall_pacc"], acc_weight,
                              self.pwall, self.nbins, s["p_acc"], self._wall_ovl,
                              s["inv_mass"], s["inv_inertia"], self.dt, 0, s["pos_build"], self._chunk_disp)
         o = max(ovl_p, self._wall_ovl.max())
@@ -303,13 +355,15 @@ class System:
         drifted = False
         while remaining > 0:
             done, status, o = stepper.advance(
-                remaining, drifted, s["pos"], s["vel"], s["omega"], s["force"], s["torque"], s["radius"],
-                s["mass"], s["inv_mass"], s["inv_inertia"], s["active"], s["pos_build"],
+                remaining, drifted, self.time, s["pos"], s["vel"], s["omega"], s["force"], s["torque"], s["radius"],
+                s["mass"], s["mat"], self.cpar, s["inv_mass"], s["inv_inertia"], s["active"], s["pos_build"],
                 s["pair_i"], s["pair_j"], s["hist"], self._pforce, self._ptorque, self._gstart, self._gidx,
                 self.w_point, self.w_normal, self.w_u, self.w_v, self.w_lim, self.w_mu, s["w_active"], s["whist"],
-                self.kn, self.ks, self.beta, self.mu, s["gravity"], self.dt, 0.5 * self.skin, self.nchunk,
-                s["wall_acc"], s["p_acc"], self.pwall, self.nbins,
-                self._chunk_disp, self._chunk_ovl, self._wall_ovl, self.health.max_overlap_fraction)
+                self.w_flags, self.w_rad, self.w_kin, self.m_ref, self.m_par,
+                s["gravity"], self.dt, 0.5 * self.skin, self.nchunk,
+                s["wall_acc"], s["wall_tacc"], s["wall_pacc"], s["p_acc"], self.pwall, self.nbins,
+                self._chunk_disp, self._chunk_ovl, self._wall_ovl, self.health.max_overlap_fraction,
+                self.any_moving)
             remaining -= done
             self.scalars["steps"] += done
             self.scalars["time"] += done * self.dt
@@ -334,7 +388,9 @@ class System:
                                  self._chunk_disp)
             if not self._chunk_disp.max() <= 0.5 * self.skin:
                 self.rebuild()
+            self.scalars["time"] += dt  # the forces of this step are those at its end time
             o = self.compute_forces(dt, dt)
+            self.scalars["time"] -= dt
             integrate.kick(s["vel"], s["omega"], s["force"], s["torque"], s["inv_mass"], s["inv_inertia"],
                            s["active"], dt, self.nchunk)
             self.scalars["steps"] += 1
@@ -356,16 +412,20 @@ class System:
                 raise DemBlowUp(f"particle speed {vmax:.3g} m/s exceeds {self.health.max_speed:g} m/s "
                                 f"at t = {self.time:.6g} s (step {self.steps})")
 
-    def take_wall_impulse(self):
+    def take_wall_impulse(self, moments=False):
         """(impulse per wall (nw, 3) N·s, normal impulse per pressure bin (nbins,) N·s,
-        accumulation time s, max overlap/d) since the last call; resets the accumulators."""
+        accumulation time s, max overlap/d) since the last call; with ``moments`` also
+        (angular impulse about each primitive's centre (nw, 3) N·m·s, work each primitive did
+        on the grains (nw,) J). Resets the accumulators."""
         s = self.state
         imp = s["wall_acc"].sum(axis=0)
         pimp = s["p_acc"].sum(axis=0)[: self.nbins]
+        timp = s["wall_tacc"].sum(axis=0)
+        work = s["wall_pacc"].sum(axis=0)
         t = self.scalars["acc_time"]
         o = self.scalars["max_overlap"]
-        s["wall_acc"][:] = 0.0
-        s["p_acc"][:] = 0.0
+        for k in ("wall_acc", "p_acc", "wall_tacc", "wall_pacc"):
+            s[k][:] = 0.0
         self.scalars["acc_time"] = 0.0
         self.scalars["max_overlap"] = 0.0
-        return imp, pimp, t, o
+        return (imp, pimp, t, o, timp, work) if moments else (imp, pimp, t, o)

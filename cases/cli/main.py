@@ -36,7 +36,9 @@ def _fmt(v) -> str:
     if isinstance(v, float):
         return f"{v:.6g}"
     if isinstance(v, tuple):
-        return "; ".join(v) if v else "—"
+        if v and all(isinstance(x, (int, float)) for x in v):
+            return "[" + ", ".join(f"{x:.6g}" for x in v) + "]"
+        return "; ".join(map(str, v)) if v else "—"
     return "—" if v is None else str(v)
 
 
@@ -82,7 +84,7 @@ def _print_memory(case):
     from ..derived import describe_memory, memory_estimate
     from ..runner.targets import memory_limit
     print("\nmemory (estimate; granbench run refuses a solver above its limit)")
-    for solver in ("dem", "mpm"):
+    for solver in case.run.solvers:
         est = memory_estimate(case, solver)
         limit, how = memory_limit(case, solver)
         verdict = "within" if est["total"] <= limit else "ABOVE"
@@ -107,17 +109,21 @@ def cmd_show(a) -> int:
     if case.overrides:
         print(f"  overrides: {', '.join(case.overrides)}")
     from ..schema import BLOCKS
-    blocks = [(b, getattr(case, b)) for b in BLOCKS] + [(f"numerics.{b}", getattr(case.numerics, b))
-                                                          for b in ("dem", "mpm")]
+    blocks = [(b, getattr(case, b)) for b in BLOCKS if getattr(case, b) is not None]
+    blocks += [(f"bodies[{i}]", b) for i, b in enumerate(case.bodies)]
+    blocks += [(f"grain_materials[{i}]", gm) for i, gm in enumerate(case.grain_materials)]
+    blocks += [(f"numerics.{b}", getattr(case.numerics, b)) for b in case.run.solvers]
     for bname, block in blocks:
         print(f"\n[{bname}]")
         for f in dataclasses.fields(block):
             unit = f.metadata.get("unit", "")
             val = getattr(block, f.name)
+            if val is None and (bname.startswith("bodies[") or f.metadata.get("required_if")):
+                continue  # an optional key this case does not use
             print(f"  {f.name:<28} {_fmt(val):<24} {'' if unit == '1' else unit}")
     print("\nderived quantities")
     for k, (v, unit) in summary(case).items():
-        print(f"  {k:<42} {_fmt(v):<24} {'' if unit == '1' else unit}")
+        print(f"  {k:<52} {_fmt(v):<24} {'' if unit == '1' else unit}")
     _print_memory(case)
     return 0
 
@@ -138,6 +144,15 @@ def cmd_run(a) -> int:
     targets = _targets(a, _solvers(a.solver))
     for t in targets:  # validate every case, and its memory estimate, before anything runs
         t.case
+    refusals = [t.refusal() for t in targets if t.refusal()]
+    if a.solver != "both" and refusals:  # a solver asked for by name that the case excludes
+        for why in refusals:
+            print(f"error: {why}", file=sys.stderr)
+        return 2
+    for why in refusals:
+        print(f"not run: {why}", file=sys.stderr)
+    targets = [t for t in targets if not t.refusal()]
+    for t in targets:
         t.check_memory(a.max_memory)
     try:
         recs = run_targets(targets, jobs=a.jobs, force=a.force, timeout=a.timeout, quiet=a.quiet,
@@ -163,13 +178,13 @@ def cmd_status(a) -> int:
     explicit = bool(a.case)
     specs = a.case or [f"{n}{':' + v if v else ''}" for n in library_names() for v in [None, *list_variants(n)]]
     a.case = specs
-    targets = _targets(a, _solvers(a.solver))
+    targets = [t for t in _targets(a, _solvers(a.solver)) if explicit or not t.refusal()]
     if not explicit:  # also every other target found in the results folder (sweep points, …)
         known = {(t.spec, t.solver, t.overrides) for t in targets}
         targets += [t for t in discover(a.results) if (t.spec, t.solver, t.overrides) not in known]
     counts = {}
     for t in targets:
-        state, why = t.state()
+        state, why = ("excluded", t.refusal()) if t.refusal() else t.state()
         counts[state] = counts.get(state, 0) + 1
         if a.state and state not in a.state:
             continue

@@ -248,6 +248,14 @@ class Target:
     def case_hash(self) -> str:
         return self.case.solver_hash(self.solver)
 
+    def refusal(self) -> str | None:
+        """Why this case cannot be run by this solver (the case's ``run.solvers`` leaves it out,
+        with ``run.solver_notes`` as the reason), or None."""
+        r = self.case.run
+        if self.solver in r.solvers:
+            return None
+        return f"{self.case.label}: the case is not run with {self.solver.upper()}: {r.solver_notes}"
+
     def check_memory(self, max_memory_GB: float | None = None):
         """Raise :class:`cases.loader.CaseError` (naming the case file, the estimate, the limit and
         how to raise it) if this run would need more memory than :func:`memory_limit` allows;

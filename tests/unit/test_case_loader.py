@@ -234,6 +234,23 @@ def test_physics_never_silently_defaulted():
                ("preparation", "settle_max_time_s"), ("preparation", "drop_height_m"),
                ("preparation", "bounce_target"), ("reference", "reconstructed"),
                ("reference", "measured_peak_force_kN_m")}
+    # keys that are None unless their geometry kind, contact form, preparation or solver needs them: each
+    # is required there (required_if, or the loader's cross-checks; tests/unit/test_bodies.py)
+    conditional = {("geometry", k) for k in ("chute_length_m", "chute_width_m", "inclination_deg", "gate_x_m",
+                                             "sample_height_m", "retaining_wall", "domain_lo_m", "domain_hi_m")}
+    conditional |= {("material", k) for k in ("friction_base", "friction_lateral", "friction_wall")}
+    conditional |= {("contact", k) for k in ("kn_N_m", "ks_N_m", "damping_ratio", "contact_time_s",
+                                             "restitution_normal", "restitution_tangential")}
+    conditional |= {("preparation", k) for k in ("pair_spacing_m", "lattice_lo_m", "lattice_hi_m", "lattice_gap_m",
+                                                 "mpm_stress")}
+    # value defaults that are not physics: a case without geometry.kind is a chute (every case before bodies),
+    # one pressure bin, both solvers, one sphere pair, no colours
+    valued = {("geometry", "kind"), ("output", "wall_pressure_bins"), ("run", "solvers"), ("run", "solver_notes"),
+              ("preparation", "pairs"), ("preparation", "colour_axis")}
+    for key in conditional:
+        f = {f.name: f for f in dataclasses.fields(BLOCKS[key[0]])}[key[1]]
+        assert f.default is None, key
+    allowed |= conditional | valued
     for b, cls in BLOCKS.items():
         for f in dataclasses.fields(cls):
             has_default = f.default is not dataclasses.MISSING

@@ -146,7 +146,7 @@ def test_result_case_keeps_its_overrides(tmp_path):
 
 @pytest.mark.parametrize("edit, parts", [
     (lambda d: d["material"].update(porosity=1.5), ("material.porosity", "1.5", "must be <")),
-    (lambda d: d["geometry"].pop("chute_width_m"), ("geometry.chute_width_m", "missing required key")),
+    (lambda d: d["geometry"].pop("chute_width_m"), ("geometry.chute_width_m", "required when geometry.kind")),
     (lambda d: d["contact"].update(kn=1.0), ("contact.kn", "unknown key")),
 ])
 def test_stored_case_that_does_not_validate_is_refused(tmp_path, edit, parts):
