@@ -8,9 +8,12 @@ Modules
   constitutive    Mohr-Coulomb return mapping + objective stress update (ti.func),
                   batch kernels for element tests
   constitutive_ref  NumPy single-point twin of the above (tests)
-  boundary        grid-node Coulomb contact with rigid planes, wall ids
+  boundary        grid-node Coulomb contact with rigid planes (fixed or moving), wall ids
+  bodies          a bodies case (the rotating drum): what the model can run (refusals
+                  naming the body), plane-strain thickness, the bed segment of the DEM mass
   kernels         the fused explicit step (coloured P2G, grid update, G2P) on packed
-                  ndarrays — compiled once per (dim, transfer, precision)
+                  ndarrays — compiled once per (dim, transfer, precision); ``step`` for the
+                  chute, ``step_bodies`` for a rotating cylinder + fixed planes (2-D)
   sim             SimConfig + MpmSim: state arrays, params, step, export/import state
   solver          case -> sim, preparation, release, adaptive CFL dt, outputs
 
@@ -33,8 +36,11 @@ Method choices (also written into each result file's numerics):
   - walls as grid-node Coulomb contact: base, back wall (x = 0), retaining wall (a plate
     two cells thick), gate (preparation only), lateral walls of a 3-D slice (smooth or
     frictional); a 2-D slice is plane strain and its lateral force is -sum(s_yy V)/w;
+  - bodies geometry (rotating drum, 2-D plane strain): the nodes on or beyond the cylinder
+    shell take the same Coulomb contact relative to the wall velocity s(t) omega y x (x - c);
+    per body force, torque about its centre and power, summed serially in node order;
   - dt = cfl dx / (c_p + |v|max), adaptive per output interval, an explicit dt above the
-    bound is an error.
+    bound is an error; with a rotating cylinder |v|max >= |omega| R.
 
 Checkpoints: the model's ``save_state`` / ``load_state`` carry the point arrays,
 accumulators, time, steps and dt, plus the speed estimate and the dt history; the driver

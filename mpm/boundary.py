@@ -22,6 +22,17 @@ The momentum m (v_before - v_after) removed at a node is the impulse the materia
 ON the wall during the step; summed per wall it gives the wall force (force by the
 material on the wall), and on the retaining wall it is binned by node height into the
 pressure profile.
+
+Bodies geometry (``geometry.kind = "bodies"``, 2-D plane strain in x-z, ``mpm.kernels``
+``step_bodies``): the same node rule relative to a moving rigid wall,
+:func:`moving_wall_contact`, on
+
+  body             nodes constrained                          normal (into material)
+  cylinder         |x - c| >= R (on or beyond the shell)      -(x - c)/|x - c|
+  plane (fixed)    (x - p).n <= 0 (on or behind the face)     n
+
+with the wall velocity at the node v_w = s(t) omega y_hat x (x - c) (cylinder; 0 for a
+plane) and the impulse m (v - v') summed per body into force, torque and power.
 """
 
 import taichi as ti
@@ -50,4 +61,19 @@ def coulomb_contact(v, nrm, mu):
         if vtn > 1e-300:
             scale = ti.max(0.0, 1.0 - mu * (-vn) / vtn)
         out = vt * scale
+    return out
+
+
+@ti.func
+def moving_wall_contact(v, vw, nrm, mu):
+    """Velocity after frictional contact with a rigid wall moving at ``vw`` (inward normal
+    nrm): the rule of :func:`coulomb_contact` applied to the relative velocity v − vw,
+        v' = vw + coulomb_contact(v − vw, nrm, mu)   if (v − vw)·nrm < 0,
+        v' = v                                       otherwise (exactly: no rounding),
+    i.e. the normal part of the approach is removed and the tangential slip reduced by at
+    most mu times the normal velocity change, relative to the wall."""
+    vr = v - vw
+    out = v
+    if vr.dot(nrm) < 0.0:
+        out = vw + coulomb_contact(vr, nrm, mu)
     return out

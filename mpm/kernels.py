@@ -6,8 +6,12 @@ simulation in the process — tests build many small simulations without recompi
 State is packed into few arrays because every ndarray argument costs launch time:
   P   (N, NPF(dim))  particles: x, v, C, sigma (in-plane dim x dim), s_yy, V, m, active
   G   (Nn, 1 + 2 dim) grid nodes: mass, momentum -> velocity, old velocity (FLIP)
-  prm (N_PARAMS,)    scalars (dt, dx, origin, gravity, material, walls, domain)
-  acc (N_ACC,)       accumulators: wall impulses, pressure-bin impulses, health stats
+  prm (N_PARAMS,)    scalars (dt, dx, origin, gravity, material, walls, domain, bodies)
+  acc (N_ACC,)       accumulators: wall impulses, pressure-bin impulses, body impulses,
+                     moments and work, health stats
+Two step kernels share P2G and G2P: ``step`` (the chute frame and its walls, 2-D or 3-D)
+and ``step_bodies`` (a bodies geometry: one rotating cylinder and fixed planes, 2-D plane
+strain in x-z; ``_grid_update_bodies``).
 
 Scheme (documented choice): USL with an APIC (or PIC / FLIP) velocity transfer and the
 MLS-MPM force discretisation on quadratic B-splines (Hu et al. 2018):
@@ -25,12 +29,19 @@ momentum term).
 """
 import taichi as ti
 
+from mpm.bodies import MAX_PLANES
 from mpm.boundary import (BACK, BASE, GATE, LAT_LEFT, LAT_RIGHT, N_WALLS, RETAINING,
-                          coulomb_contact)
+                          coulomb_contact, moving_wall_contact)
 from mpm.constitutive import DILUTE, ELASTIC, stress_update_3d, stress_update_ps
 
 SLAB = 2              # slab width in cells (>= 2 keeps same-colour slabs apart)
 MAX_BINS = 64         # retaining-wall pressure bins at most
+# MAX_PLANES (mpm.bodies): bodies geometry, fixed planes at most (besides the one cylinder)
+PLANE_FIELDS = ("PX", "PZ", "NX", "NZ", "MU", "TCX", "TCZ")   # point, unit normal into the
+PLANE_W = len(PLANE_FIELDS)                                  # material, friction, torque centre
+BODY_SLOTS = 1 + MAX_PLANES   # accumulator rows of the bodies: 0 the cylinder, 1 + q plane q
+BODY_FIELDS = ("IX", "IZ", "LY", "WORK")   # impulse x, z (N s), angular impulse about +y (N m s),
+BODY_W = len(BODY_FIELDS)                  # work the body did on the material (J)
 # Parallel work decomposition (fixed numbers, independent of the thread count, so that
 # the results are too). Taichi's CPU backend splits a parallel range-for statically into
 # one contiguous chunk per thread, so work is cut into many equal pieces:
@@ -86,6 +97,13 @@ PARAMS = (
     ("NSLAB", 1),         # number of x-slabs for the coloured P2G
     # verification only (2-D): prescribed rigid rotation of the grid velocity
     ("ROT_ON", 1), ("ROT_W", 1), ("ROT_CX", 1), ("ROT_CZ", 1),
+    # bodies geometry (2-D plane strain, ``step_bodies`` only; all zero for a chute):
+    # the cylinder shell (axis along y through CYL_C = (x, z)), radius, friction, its
+    # current angular velocity about +y (s(t) omega a_y, rad/s, set per step by MpmSim) and
+    # the point its torque is taken about (the body's centre, (x, z))
+    ("CYL_ON", 1), ("CYL_C", 3), ("CYL_R", 1), ("CYL_MU", 1), ("CYL_W", 1), ("CYL_TC", 3),
+    # fixed planes: how many, then MAX_PLANES records of PLANE_W slots (PL_<field> offsets)
+    ("NPLANE", 1), ("PLANE", MAX_PLANES * PLANE_W),
 )
 _P, N_PARAMS = _offsets("P_", PARAMS)
 globals().update(_P)   # P_DT, P_DX, ..., P_ROT_CZ
@@ -96,12 +114,15 @@ N_STATS = len(STATS)
 ACCUMULATORS = (
     ("WALL", N_WALLS * 3),   # per wall (row = wall id, mpm.boundary) impulse x, y, z, N s
     ("PRES", MAX_BINS),      # normal impulses on the retaining wall per height bin, N s
+    ("BODY", BODY_SLOTS * BODY_W),   # bodies geometry: per body slot the BODY_FIELDS (B_<name>)
     ("STATS", N_STATS),      # health statistics (offsets S_<name> within the block)
 )   # STATS last: MpmSim.reset_impulses zeroes acc[:A_STATS], read_stats acc[A_STATS:]
 _A, N_ACC = _offsets("A_", ACCUMULATORS)
-globals().update(_A)   # A_WALL, A_PRES, A_STATS
+globals().update(_A)   # A_WALL, A_PRES, A_BODY, A_STATS
 _S = _offsets("S_", [(name, 1) for name in STATS])[0]
 globals().update(_S)   # S_VMAX, S_NAN, S_MLOST, S_NPLASTIC, S_NLOST
+globals().update(_offsets("PL_", [(name, 1) for name in PLANE_FIELDS])[0])   # PL_PX, ..., PL_TCZ
+globals().update(_offsets("B_", [(name, 1) for name in BODY_FIELDS])[0])     # B_IX, B_IZ, B_LY, B_WORK
 
 # transfer modes (compile-time)
 T_APIC, T_PIC, T_FLIP = 0, 1, 2
@@ -614,4 +635,109 @@ def step(dim: ti.template(), mode: ti.template(), P: _nd, G: _nd, prm: _nd, acc:
     _clear(dim, G)
     _p2g(dim, mode, P, G, prm, I)
     _grid_update(dim, mode, G, prm, acc)
+    _g2p(dim, mode, P, G, prm, acc)
+
+
+# ---------------------------------------------------------------- bodies geometry (2-D)
+@ti.func
+def _body_contact(dim: ti.template(), acc: ti.template(), slot: ti.template(), v, m, rt, nrm,
+                  vw, mu, accumulate: ti.template()):
+    """Contact of a node (velocity v, mass m) with body ``slot`` moving at vw there
+    (:func:`mpm.boundary.moving_wall_contact`); rt = node position - the body's torque
+    centre (x, z). With ``accumulate``, adds to the body's accumulator row the impulse by
+    the material on the body I = m (v - v') (N s; the force on the body is I / dt), its
+    moment about +y (r x I)_y = r_z I_x - r_x I_z (N m s; r = (r_x, 0, r_z)) and the
+    work the body does on the material during the step, -I . vw (J). Returns v'."""
+    vn = moving_wall_contact(v, vw, nrm, mu)
+    if ti.static(accumulate):
+        imp = m * (v - vn)
+        row = A_BODY + slot * BODY_W
+        acc[row + B_IX] += imp[0]
+        acc[row + B_IZ] += imp[1]
+        acc[row + B_LY] += rt[1] * imp[0] - rt[0] * imp[1]
+        acc[row + B_WORK] += -(imp[0] * vw[0] + imp[1] * vw[1])
+    return vn
+
+
+@ti.func
+def _body_node_velocity(dim: ti.template(), G: ti.template(), prm: ti.template(),
+                        acc: ti.template(), accumulate: ti.template(), n, m, dt, dx, o, g, nz,
+                        eps):
+    """New velocity of grid node n (mass m > 0) in a bodies geometry (2-D, x-z): momentum /
+    mass + dt g, then the cylinder, then the fixed planes in their order.
+
+    Cylinder (inside contact): a node at distance rho = |x - c| >= R (on or beyond the
+    shell; eps = 1e-6 dx of slack, as the chute walls) takes the contact with the inward
+    normal n = -(x - c)/rho and the wall velocity of the rotating shell continued to the
+    node, v_w = W y_hat x (x - c) = W (r_z, -r_x), W = s(t) omega a_y (prm CYL_W). Nodes
+    inside the shell are free. A plane q: nodes with (x - p).n <= eps, v_w = 0."""
+    v = _ld_vec(G, n, 1, dim) / m + dt * g
+    i = n // nz
+    k = n % nz
+    pos = o + dx * ti.Vector([ti.cast(i, float), ti.cast(k, float)])
+    if prm[P_CYL_ON] != 0.0:
+        r = pos - _pvec(prm, P_CYL_C, dim)
+        rho = r.norm()
+        if rho >= prm[P_CYL_R] - eps:
+            nrm = -r / rho
+            w = prm[P_CYL_W]
+            vw = w * ti.Vector([r[1], -r[0]])
+            v = _body_contact(dim, acc, 0, v, m, pos - _pvec(prm, P_CYL_TC, dim), nrm, vw,
+                              prm[P_CYL_MU], accumulate)
+    nplane = ti.cast(prm[P_NPLANE] + 0.5, ti.i32)
+    for q in ti.static(range(MAX_PLANES)):
+        if q < nplane:
+            b = P_PLANE + q * PLANE_W
+            pp = ti.Vector([prm[b + PL_PX], prm[b + PL_PZ]])
+            nrm = ti.Vector([prm[b + PL_NX], prm[b + PL_NZ]])
+            if (pos - pp).dot(nrm) <= eps:
+                tc = ti.Vector([prm[b + PL_TCX], prm[b + PL_TCZ]])
+                v = _body_contact(dim, acc, 1 + q, v, m, pos - tc, nrm, 0.0 * nrm,
+                                  prm[b + PL_MU], accumulate)
+    return v
+
+
+@ti.func
+def _grid_update_bodies(dim: ti.template(), mode: ti.template(), G: ti.template(),
+                        prm: ti.template(), acc: ti.template()):
+    """Grid update of a bodies geometry, in two loops as ``_grid_update``: (1) serial, in
+    node order, over every node with mass, adding the body impulses, moments and work to
+    acc (the same sums in the same order for any thread count, repetition or resumed
+    run; nodes off the bodies add nothing; a 2-D grid has few nodes, so the whole grid is
+    walked); (2) parallel over all nodes: the same velocity computation, stored, then
+    the FLIP old velocity and the viscous damping (preparation only) as for the chute."""
+    dt = prm[P_DT]
+    dx = prm[P_DX]
+    o = _pvec(prm, P_ORIGIN, dim)
+    g = _pvec(prm, P_GRAV, dim)
+    damp = 1.0 / (1.0 + prm[P_DAMP] * dt)
+    eps = 1e-6 * dx
+    nnv = _nn(prm, dim)
+    nz = nnv[dim - 1]
+    nnodes = G.shape[0]
+    ti.loop_config(serialize=True)
+    for n in range(nnodes):
+        m = G[n, 0]
+        if m > 0.0:
+            _v = _body_node_velocity(dim, G, prm, acc, True, n, m, dt, dx, o, g, nz, eps)
+    csz = (nnodes + GRID_CHUNKS - 1) // GRID_CHUNKS
+    for cc in range(GRID_CHUNKS):  # parallel
+        c = (cc * CHUNK_STRIDE) % GRID_CHUNKS
+        for n in range(c * csz, ti.min(c * csz + csz, nnodes)):
+            m = G[n, 0]
+            if m > 0.0:
+                v = _body_node_velocity(dim, G, prm, acc, False, n, m, dt, dx, o, g, nz, eps)
+                if ti.static(mode == T_FLIP):
+                    _st_vec(G, n, 1 + dim, dim, _ld_vec(G, n, 1 + dim, dim) / m)
+                _st_vec(G, n, 1, dim, v * damp)
+
+
+@ti.kernel
+def step_bodies(dim: ti.template(), mode: ti.template(), P: _nd, G: _nd, prm: _nd, acc: _nd,
+                I: _nd):
+    """One explicit step of a bodies geometry (2-D plane strain in x-z only): the chute's
+    clear, P2G and G2P around the bodies' grid update ``_grid_update_bodies``."""
+    _clear(dim, G)
+    _p2g(dim, mode, P, G, prm, I)
+    _grid_update_bodies(dim, mode, G, prm, acc)
     _g2p(dim, mode, P, G, prm, acc)

@@ -14,6 +14,7 @@ from dataclasses import dataclass, field
 import numpy as np
 import taichi as ti
 
+from cases.bodies import speed_factor
 from cases.derived import bulk_modulus, shear_modulus
 from mpm import kernels as K
 from mpm import runtime
@@ -21,6 +22,33 @@ from mpm.boundary import N_WALLS
 
 TRANSFERS = {"apic": K.T_APIC, "pic": K.T_PIC, "flip": K.T_FLIP}
 MAX_BINS = K.MAX_BINS
+
+
+@dataclass(frozen=True)
+class CylinderWall:
+    """A rigid cylinder shell with its axis along y (2-D bodies geometry, inside contact).
+
+    centre: (x, z) of the axis, m; radius R, m; mu: Coulomb friction; omega: angular velocity
+    about +y, rad/s (the body's omega times the y component of its unit axis), reached after
+    ``start`` + ``ramp`` s with the speed factor s(t) of :func:`cases.bodies.speed_factor`;
+    torque_centre: (x, z), m, the point the torque is taken about (None: ``centre``)."""
+    centre: tuple
+    radius: float
+    mu: float
+    omega: float = 0.0
+    start: float = 0.0
+    ramp: float = 0.0
+    torque_centre: tuple | None = None
+
+
+@dataclass(frozen=True)
+class PlaneWall:
+    """A fixed rigid half-plane (2-D bodies geometry): ``point`` (x, z), m; ``normal`` (x, z)
+    into the material (normalised by MpmSim); mu; torque_centre (x, z), m (None: ``point``)."""
+    point: tuple
+    normal: tuple
+    mu: float
+    torque_centre: tuple | None = None
 
 
 @dataclass(kw_only=True)
@@ -67,6 +95,12 @@ class SimConfig:
     # rotation_rate (rad/s, about +y) around rotation_center (x, z); None = off
     rotation_rate: float | None = None
     rotation_center: tuple = (0.0, 0.0)
+    # bodies geometry (2-D only; then the step is mpm.kernels.step_bodies and the chute walls
+    # above are normally all None): one rotating cylinder, fixed planes (at most
+    # mpm.kernels.MAX_PLANES); bodies_at_rest holds the cylinder still (preparation)
+    cylinder: CylinderWall | None = None
+    planes: tuple = ()
+    bodies_at_rest: bool = False
 
 
 class MpmSim:
@@ -80,6 +114,13 @@ class MpmSim:
         if len(cfg.lo) != dim or len(cfg.hi) != dim or len(cfg.gravity) != dim:
             raise ValueError("lo, hi, gravity must have dim components")
         self.mode = TRANSFERS[cfg.transfer]
+        # a bodies geometry steps with mpm.kernels.step_bodies (2-D only)
+        self.bodies = cfg.cylinder is not None or bool(cfg.planes)
+        if self.bodies and dim != 2:
+            raise ValueError("bodies (cylinder, planes) are implemented in 2-D (plane strain in x-z) only")
+        if len(cfg.planes) > K.MAX_PLANES:
+            raise ValueError(f"at most {K.MAX_PLANES} planes, got {len(cfg.planes)}")
+        self._w_pushed = 0.0
         self.fdt = runtime.np_float()
         f = runtime.ti_float()
         dx = cfg.dx
@@ -163,7 +204,42 @@ class MpmSim:
             p[K.P_ROT_ON] = 1.0
             p[K.P_ROT_W] = c.rotation_rate
             p[K.P_ROT_CX], p[K.P_ROT_CZ] = c.rotation_center
+        if self.bodies:
+            self._body_params(p)
         self.prm.from_numpy(p.astype(self.fdt))
+
+    def _body_params(self, p):
+        """Write the bodies' slots of the parameter vector ``p`` (2-D)."""
+        c = self.cfg
+        cy = c.cylinder
+        if cy is not None:
+            p[K.P_CYL_ON] = 1.0
+            p[K.P_CYL_C:K.P_CYL_C + 2] = cy.centre
+            p[K.P_CYL_R] = cy.radius
+            p[K.P_CYL_MU] = cy.mu
+            p[K.P_CYL_TC:K.P_CYL_TC + 2] = cy.centre if cy.torque_centre is None else cy.torque_centre
+            # the wall's rate for the next step (MpmSim.step keeps it current)
+            w = self.wall_rate(self.time + self.dt)
+            p[K.P_CYL_W] = w
+            self._w_pushed = w
+        p[K.P_NPLANE] = len(c.planes)
+        for q, pl in enumerate(c.planes):
+            b = K.P_PLANE + q * K.PLANE_W
+            nrm = np.asarray(pl.normal, float)
+            nrm = nrm / np.linalg.norm(nrm)
+            tc = pl.point if pl.torque_centre is None else pl.torque_centre
+            p[b + K.PL_PX], p[b + K.PL_PZ] = pl.point
+            p[b + K.PL_NX], p[b + K.PL_NZ] = nrm
+            p[b + K.PL_MU] = pl.mu
+            p[b + K.PL_TCX], p[b + K.PL_TCZ] = tc
+
+    def wall_rate(self, t: float) -> float:
+        """Angular velocity (rad/s, about +y) of the cylinder at time t: s(t) omega
+        (cases.bodies.speed_factor), 0 while ``bodies_at_rest`` or without a cylinder."""
+        cy = self.cfg.cylinder
+        if cy is None or self.cfg.bodies_at_rest or cy.omega == 0.0:
+            return 0.0
+        return speed_factor(t, cy.start, cy.ramp) * cy.omega
 
     def set_dt(self, dt: float):
         self.dt = float(dt)
@@ -238,6 +314,20 @@ class MpmSim:
         ``read_stats``; wall impulses until ``reset_impulses``."""
         if self.dt <= 0:
             raise RuntimeError("set_dt() first")
+        if self.bodies:
+            # step k (0-based) ends at t_k+1 = time + (k + 1) dt; the cylinder's wall velocity
+            # in its grid update is that of t_k+1 (the grid velocity is the new one), pushed
+            # only when it changes (during the ramp)
+            for k in range(n):
+                w = self.wall_rate(self.time + (k + 1) * self.dt)
+                if w != self._w_pushed:
+                    self.prm[K.P_CYL_W] = w
+                    self._w_pushed = w
+                K.step_bodies(self.dim, self.mode, self.P, self.Gr, self.prm, self.acc, self.Ibuf)
+            self.time += n * self.dt
+            self.steps += n
+            self.imp_time += n * self.dt
+            return
         for _ in range(n):
             K.step(self.dim, self.mode, self.P, self.Gr, self.prm, self.acc, self.Ibuf)
         self.time += n * self.dt
@@ -268,6 +358,23 @@ class MpmSim:
 
     def pressure_impulse(self) -> np.ndarray:
         return self.read_acc()[K.A_PRES:K.A_PRES + self.cfg.pressure_bins]
+
+    def body_impulse(self) -> np.ndarray:
+        """(BODY_SLOTS, 4) per body slot (0 the cylinder, 1 + q plane q) since reset: the
+        impulse by the material on the body along x and z (N s), its moment about +y through
+        the body's torque centre (N m s) and the work the body did on the material (J)."""
+        return self.read_acc()[K.A_BODY:K.A_BODY + K.BODY_SLOTS * K.BODY_W].reshape(K.BODY_SLOTS, K.BODY_W)
+
+    def probe_body_forces(self) -> np.ndarray:
+        """:meth:`body_impulse` / dt of one step from the current state, whose effect on the
+        state is then undone: the instantaneous force (N), torque (N m) and power (W)."""
+        saved = self.export_state()
+        self.reset_impulses()
+        self.step(1)
+        B = self.body_impulse() / self.dt
+        self.import_state(saved)
+        self.reset_impulses()
+        return B
 
     def export_state(self) -> dict:
         """All evolving state as NumPy arrays (for checkpoints and tests)."""

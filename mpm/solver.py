@@ -28,6 +28,23 @@ coefficient the case gives for a rigid wall), in 3-D the lateral walls of the sl
 touch: its lateral force is the plane-strain out-of-plane stress, -sum(s_yy V)/w on each
 side. Points leaving the domain (past the chute end, above the grid, through the base)
 are removed and their mass recorded.
+
+Bodies geometry (``geometry.kind = "bodies"``: the rotating drum; what it can run and the
+sample are in :mod:`mpm.bodies`, everything else is refused by ``make_model`` with a
+ValueError naming the body): 2-D plane strain in x-z, thickness w = slice_width_m or the
+cylinder's length, gravity (0, 0, -g) throughout; grid over the case's domain box (x, z)
+padded by 3 cells; the bed (the DEM sample's mass as a continuum segment at the bottom of
+the drum) is prepared with the drum at rest (``settle``: the damped settling above with
+H = the bed depth; ``geostatic``: s_zz = -rho g (z_top - z), K0 = 1 - sin(phi)); at t = 0
+nothing is removed (the grains are released at rest) and the drum turns per its motion.
+Contact: the grid nodes on or beyond the shell (|x - c| >= R) take Coulomb contact
+relative to the wall velocity v_w = s(t) omega y_hat x (x - c) continued to the node
+(``mpm.kernels._body_node_velocity``), fixed planes as half-planes. Per body the rows hold
+the interval means of F = sum m (v - v')/dt over its nodes (N, by the material on the
+body), T = sum (x - c) x F (N m, about the body's centre; T_y from the node sums, T_x and
+T_z from the mid-plane arm, ``mpm.bodies.mid_plane_y``) and P = -sum F . v_w (W, given to
+the material); the t = 0 row is instantaneous. The CFL velocity term is
+max(|v|max estimate, |omega| R): a rotating wall can move faster than the material.
 """
 from __future__ import annotations
 
@@ -38,8 +55,9 @@ import numpy as np
 
 from cases import derived, driver
 from cases.driver import BlowUp, Setup, TimeStep
-from cases.results import package_source_hash
+from cases.results import body_column, package_source_hash
 
+from mpm import bodies as mb
 from mpm import runtime
 from mpm.boundary import BASE, LAT_LEFT, LAT_RIGHT, RETAINING
 
@@ -99,10 +117,16 @@ def _vec(v3, dim):
     return tuple(v3[[0, 2]]) if dim == 2 else tuple(v3)
 
 
+SCHEME_BODIES = dict(SCHEME, contact="grid-node Coulomb friction relative to a rigid cylinder rotating about its "
+                                      "axis (the nodes on or beyond the shell) and fixed rigid planes")
+
+
 def build(case):
     """SimConfig, points and initial state for a case (before preparation)."""
     from mpm.sim import MpmSim, SimConfig, fill_box
 
+    if not case.geometry.is_chute:
+        return build_bodies(case, mb.plan(case))
     g, m, c, n = case.geometry, case.material, case.continuum, case.numerics.mpm
     dim, dx, width, lo, hi, box = _geometry(case)
     rho = derived.bulk_density(m.grain_density_kg_m3, m.porosity)
@@ -137,6 +161,53 @@ def build(case):
     return sim, info
 
 
+def build_bodies(case, plan):
+    """SimConfig, points and state of a bodies case (2-D, :mod:`mpm.bodies`) before preparation;
+    the cylinder is held at rest (``bodies_at_rest``) until :func:`release`."""
+    from mpm.sim import CylinderWall, MpmSim, PlaneWall, SimConfig
+
+    m, c, n = case.material, case.continuum, case.numerics.mpm
+    if n.shape != "quadratic_bspline":
+        raise ValueError(f"numerics.mpm.shape {n.shape!r} is not implemented")
+    if n.lateral_boundary != "smooth":
+        raise ValueError("numerics.mpm.lateral_boundary = 'frictional' needs dim = 3 "
+                         "(a plane-strain slice has no lateral walls to rub against)")
+    dx = n.cell_size_m
+    w = mb.thickness(case, plan)
+    lo, hi = mb.grid_box(case)
+    rho = derived.bulk_density(m.grain_density_kg_m3, m.porosity)
+    cb = case.bodies[plan.cylinder]
+    xz = lambda v: (float(v[0]), float(v[2]))   # noqa: E731 — lab (x, y, z) → the model's (x, z)
+    omega = 0.0
+    if cb.motion == "rotation":
+        omega = float(cb.angular_velocity_rad_s) * float(np.sign(cb.axis[1]))
+    cyl = CylinderWall(centre=xz(cb.point_m), radius=float(cb.radius_m), mu=float(cb.friction), omega=omega,
+                       start=float(cb.start_time_s), ramp=float(cb.ramp_time_s), torque_centre=xz(cb.centre))
+    planes = tuple(PlaneWall(point=xz(case.bodies[i].point_m), normal=xz(case.bodies[i].normal),
+                             mu=float(case.bodies[i].friction), torque_centre=xz(case.bodies[i].centre))
+                   for i in plan.planes)
+    pad = 3
+    cfg = SimConfig(
+        dim=2, dx=dx, lo=lo, hi=hi, pad=pad, gravity=_vec(case.geometry.gravity, 2),
+        density=rho, E=c.youngs_modulus_Pa, nu=c.poisson_ratio, phi=c.friction_angle_rad,
+        psi=c.dilatancy_angle_rad, cohesion=c.cohesion_Pa, plastic=True,
+        transfer=n.transfer, flip_blend=n.flip_blend, mu_base=None, thickness=w,
+        cylinder=cyl, planes=planes, bodies_at_rest=True,
+    )
+    origin = np.asarray(lo, float) - pad * dx            # node 0 of MpmSim's grid
+    bed = mb.bed(case, plan, origin, dx, n.particles_per_cell, w)
+    sim = MpmSim(cfg, len(bed.x))
+    sim.set_particles(bed.x, bed.vol)
+    M = derived.constrained_modulus(c.youngs_modulus_Pa, c.poisson_ratio)
+    cp = derived.p_wave_speed(M, rho)
+    slots = {plan.cylinder: 0}
+    slots.update({i: 1 + q for q, i in enumerate(plan.planes)})
+    info = {"rho": rho, "c_p": cp, "width": w, "n_points": len(bed.x), "grid_nodes": sim.nn.tolist(),
+            "bed": bed, "plan": plan, "slots": slots, "y_mid": mb.mid_plane_y(case, plan),
+            "wall_speed": abs(omega) * float(cb.radius_m)}
+    return sim, info
+
+
 def geostatic_stress(z, H, rho, K0, dim):
     """s_zz = -rho g (H - z), s_xx = s_yy = K0 s_zz (untilted frame). Returns (sig, syy)."""
     szz = -rho * derived.G * np.clip(H - z, 0.0, None)
@@ -151,6 +222,8 @@ def prepare(sim, case, info):
     """Initial stress (geostatic or damped settling) in the untilted frame. Returns a dict
     describing what was done."""
     g, n = case.geometry, case.numerics.mpm
+    if not g.is_chute:
+        return prepare_bodies(sim, case, info)
     H = g.sample_height_m
     dim = sim.dim
     if case.preparation.mpm_stress == "geostatic":
@@ -161,7 +234,29 @@ def prepare(sim, case, info):
         sim.import_state(s)
         return {"mpm_stress": "geostatic", "K0": K0}
     # damped settling with the gate closed
-    cp = info["c_p"]
+    return damped_settle(sim, H, info["c_p"], n)
+
+
+def prepare_bodies(sim, case, info):
+    """Initial stress of a bodies case's bed with the drum at rest: ``geostatic`` (s_zz =
+    -rho g (z_top - z), s_xx = s_yy = K0 s_zz, z_top the bed's flat top) or ``settle``
+    (:func:`damped_settle` with H = the bed depth h)."""
+    bed = info["bed"]
+    if case.preparation.mpm_stress == "geostatic":
+        K0 = derived.k0_jaky(case.continuum.friction_angle_rad)
+        sig, syy = geostatic_stress(sim.x0[:, -1], bed.surface_z_m, info["rho"], K0, 2)
+        s = sim.export_state()
+        s["sig"], s["syy"] = sig, syy
+        sim.import_state(s)
+        return {"mpm_stress": "geostatic", "K0": K0}
+    return damped_settle(sim, bed.depth_m, info["c_p"], case.numerics.mpm)
+
+
+def damped_settle(sim, H, cp, n):
+    """Damped settling of a sample of height H (m) from zero stress under the gravity set in
+    ``sim``: grid viscous damping at 2 w1, w1 = 2 pi / T1, T1 = 4 H / c_p (critical for the
+    first mode of the column), for 5 T1 at the CFL step of c_p; then velocities and C are
+    zeroed and the time and step count reset to 0. Returns what was done."""
     T1 = 4.0 * H / cp
     w1 = 2.0 * math.pi / T1
     dt, _, _ = time_step(n.cell_size_m, cp, 0.0, n.cfl, None)
@@ -184,6 +279,10 @@ def prepare(sim, case, info):
 
 def release(sim, case):
     dim = sim.dim
+    if not case.geometry.is_chute:
+        # the grains are released at rest; the drum turns per its motion from t = 0 on
+        sim.set_params(gravity=_vec(case.geometry.gravity, dim), bodies_at_rest=False)
+        return
     sim.set_params(gravity=_vec(case.geometry.gravity, dim), mu_gate=None)
     if case.preparation.release == "velocity":
         s = sim.export_state()
@@ -217,12 +316,21 @@ class MpmModel:
     def __init__(self, case, log=None):
         n = case.numerics.mpm
         self.case, self.log = case, log or (lambda *a: None)
+        self.bodies = not case.geometry.is_chute
+        if self.bodies:
+            mb.plan(case)   # refuse what the model cannot run (ValueError naming the body) before ti.init
         runtime.init(n.arch, n.precision, n.threads or None)
         self.sim, self.info = build(case)
         self.dx, self.cp, self.width = n.cell_size_m, self.info["c_p"], self.info["width"]
         rel = case.preparation
         self.v0 = rel.initial_velocity_m_s if rel.release == "velocity" else 0.0
-        dt, reason, bound = time_step(self.dx, self.cp, self.v0, n.cfl, n.dt_s)
+        self.wall_speed = self.info.get("wall_speed", 0.0)   # |omega| R of a rotating cylinder, m/s
+        if self.bodies:
+            dt, reason, bound = time_step(self.dx, self.cp, max(self.v0, self.wall_speed), n.cfl, n.dt_s)
+            reason += (f"; |v|max includes the cylinder's wall speed |omega| R = {self.wall_speed:.4g} m/s "
+                       f"(|v|max = max(material speed estimate, |omega| R))")
+        else:
+            dt, reason, bound = time_step(self.dx, self.cp, self.v0, n.cfl, n.dt_s)
         self.adaptive = n.dt_s is None
         if self.adaptive:
             reason = ("adaptive, per output interval: " + reason + "; |v|max = largest point "
@@ -262,6 +370,8 @@ class MpmModel:
         release(self.sim, self.case)
 
     def setup(self):
+        if self.bodies:
+            return self._setup_bodies()
         g, n, sim = self.case.geometry, self.case.numerics.mpm, self.sim
         edges = np.linspace(0.0, g.wall_height_m, self.nb + 1) if self.nb else None
         numerics = dict(_asdict(n), scheme=SCHEME, points=self.info["n_points"], grid_nodes=self.info["grid_nodes"],
@@ -270,12 +380,26 @@ class MpmModel:
                         back_wall_friction=sim.cfg.mu_back)
         return Setup(numerics=numerics, channel_width_m=self.width, wall_pressure_edges_m=edges)
 
+    def _setup_bodies(self):
+        n, info, case = self.case.numerics.mpm, self.info, self.case
+        p = info["plan"]
+        bodies = {case.bodies[i].name: {"slot": k, "model": "cylinder" if i == p.cylinder else "plane"}
+                  for i, k in info["slots"].items()}
+        numerics = dict(_asdict(n), scheme=SCHEME_BODIES, points=info["n_points"], grid_nodes=info["grid_nodes"],
+                        c_p_m_s=self.cp, bulk_density_kg_m3=info["rho"], preparation=self.prep,
+                        plane_strain_thickness_m=self.width, slice_mid_plane_y_m=info["y_mid"],
+                        bed=info["bed"].describe(), bodies=bodies, wall_speed_m_s=self.wall_speed,
+                        cylinder_caps="ignored: plane strain has no y extent to close")
+        return Setup(numerics=numerics, channel_width_m=self.width)
+
     # -- stepping
     def advance(self, t_target):
         sim, n = self.sim, self.case.numerics.mpm
         span = t_target - sim.time
         if self.adaptive:
             vest = self.vmax_prev + derived.G * self.case.output.timeseries_interval_s
+            if self.wall_speed > 0.0:
+                vest = max(vest, self.wall_speed)   # a rotating wall may outrun the material
             _, _, b = time_step(self.dx, self.cp, vest, n.cfl, None)
             nsteps = max(1, int(math.ceil(span / b - 1e-9)))
             self._dt = span / nsteps
@@ -319,6 +443,8 @@ class MpmModel:
         return self._export[1]
 
     def row(self, initial=False):
+        if self.bodies:
+            return self._row_bodies(initial)
         sim, g = self.sim, self.case.geometry
         if initial:
             sim.set_dt(self._dt)
@@ -347,9 +473,39 @@ class MpmModel:
             vals["wall_pressure_Pa"] = P / ((g.wall_height_m / self.nb) * self.width)
         return vals
 
+    def _row_bodies(self, initial):
+        """A bodies case's row: the solver columns and per body force (N), torque about its
+        centre (N m) and power (W), interval means (t = 0: one probe step, undone)."""
+        sim = self.sim
+        if initial:
+            sim.set_dt(self._dt)
+            B = sim.probe_body_forces()
+            sim.read_stats()
+            max_cfl = self._dt * self.cp / self.dx
+            self._export = None
+        else:
+            B = sim.body_impulse() / sim.imp_time
+            sim.reset_impulses()
+            max_cfl = self._dt * (self.cp + self._vmax_row) / self.dx
+            self._vmax_row = 0.0
+        s = self._state()
+        act = s["active"]
+        vals = dict(time_s=sim.time,
+                    kinetic_energy_J=0.5 * float(np.sum(s["mass"][act] * np.sum(s["v"][act] ** 2, 1))),
+                    front_x_m=float(s["x"][act, 0].max()) if act.any() else float("nan"),
+                    mass_lost_kg=sim.mass_lost, max_cfl=max_cfl)
+        vals.update(body_values(self.case, B, self.info["slots"], self.info["y_mid"]))
+        return vals
+
     def snapshot(self):
         s, sim = self._state(), self.sim
         act = s["active"]
+        if self.bodies:   # the plane-strain points in the slice's mid-plane
+            pos = sim.to3(s["x"][act])
+            pos[:, 1] = self.info["y_mid"]
+            return dict(position_m=pos, velocity_m_s=sim.to3(s["v"][act]), mass_kg=s["mass"][act],
+                        volume_m3=s["vol"][act], stress_Pa=sim.stress3(s["sig"][act], s["syy"][act]),
+                        id=self.ids[act])
         return dict(position_m=sim.to3(s["x"][act]), velocity_m_s=sim.to3(s["v"][act]),
                     mass_kg=s["mass"][act], volume_m3=s["vol"][act],
                     stress_Pa=sim.stress3(s["sig"][act], s["syy"][act]), id=self.ids[act])
@@ -378,6 +534,25 @@ class MpmModel:
         dts = self.dts or [self._dt]
         return (f"done: {self.sim.steps} steps, {self.info['n_points']} points, dt {min(dts):.3g}–{max(dts):.3g} s, "
                 f"mass lost {self.sim.mass_lost:.3g} kg")
+
+
+def body_values(case, B, slots, y_mid) -> dict:
+    """The body columns of a row from the per-slot rates ``B`` (BODY_SLOTS, 4): impulse x, z,
+    moment about +y, work, each already divided by the time they were summed over.
+
+    force_N = (F_x, 0, F_z) (N, by the material on the body); torque_Nm about the body's centre
+    c: T_y from the node sums, and with the loads uniform along y about the slice's mid-plane
+    y_m, T_x = (y_m − c_y) F_z, T_z = −(y_m − c_y) F_x (zero when c lies in that plane); power_W
+    the body gives the material (W)."""
+    out = {}
+    for i, k in slots.items():
+        b = case.bodies[i]
+        fx, fz, ty, pw = (float(v) for v in B[k])
+        ry = y_mid - float(b.centre[1])
+        out[body_column(b.name, "force_N")] = np.array([fx, 0.0, fz])
+        out[body_column(b.name, "torque_Nm")] = np.array([ry * fz, ty, -ry * fx])
+        out[body_column(b.name, "power_W")] = pw
+    return out
 
 
 def make_model(case, log=None) -> MpmModel:
