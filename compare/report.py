@@ -722,8 +722,20 @@ def build_index(reports: list[CaseReport], out_dir: Path) -> Path:
     out_dir = Path(out_dir)
     out_dir.mkdir(parents=True, exist_ok=True)
     rows = []
+    # a bodies case (compare/report_bodies.py: is_bodies, index_cells) shows its key measures in
+    # columns of their own; the chute columns stay as they were (and appear alone without one)
+    bodies = any(getattr(cr, "is_bodies", False) for cr in reports)
     for cr in reports:
         row = {"case": cr.label}
+        if getattr(cr, "is_bodies", False):
+            cells = cr.index_cells()
+            for s in ("dem", "mpm"):
+                row[f"{NAMES[s]} peak (kN/m)"] = row[f"{NAMES[s]} static (kN/m)"] = "—"
+            row["experiment max (kN/m)"] = "—"
+            for s in ("dem", "mpm"):
+                row[f"{NAMES[s]} key measures (bodies cases)"] = cells.get(s, "not requested")
+            rows.append(row)
+            continue
         meas = references.for_case(cr.case) if cr.case else None
         for s in ("dem", "mpm"):
             e = cr.entries.get(s)
@@ -738,15 +750,22 @@ def build_index(reports: list[CaseReport], out_dir: Path) -> Path:
                 row[f"{NAMES[s]} static (kN/m)"] = _fmt(e.analysis.metrics["static_kN_m"]) + mark
         row["experiment max (kN/m)"] = (_fmt(meas.peak_kN_m) + ("" if meas.applies else " (full size)")) \
             if meas else "—"
+        if bodies:
+            for s in ("dem", "mpm"):
+                row[f"{NAMES[s]} key measures (bodies cases)"] = "—"
         rows.append(row)
     df = pd.DataFrame(rows)
+    note_b = (" Bodies cases (drum, mixer, sphere pairs) show their own key measures instead: steady drive "
+              "torque (filtered, steady-window mean) and its moment balance, dynamic angle of repose, Froude "
+              "number, Lacey mixing index, rebound ratios against e_n²." if bodies else "")
     links_h = "".join(f"<li><a href='{folder_name(cr.label)}/report.html'>{html.escape(cr.label)}</a> "
                       f"(<a href='{folder_name(cr.label)}/report.md'>Markdown</a>)</li>" for cr in reports)
     (out_dir / "index.html").write_text(
         f"<!DOCTYPE html><html><head><meta charset='utf-8'><title>granbench reports</title><style>{CSS}</style>"
         f"</head><body><h1>granbench comparison reports</h1><ul>{links_h}</ul>{_html_table(df)}"
         "<p><small>Peak = maximum of the filtered normal force on the retaining wall per unit width; static = "
-        "its plateau mean. Experiment values belong to the full-size tests.</small></p></body></html>",
+        "its plateau mean. Experiment values belong to the full-size tests." + html.escape(note_b)
+        + "</small></p></body></html>",
         encoding="utf-8")
     links_m = "\n".join(f"- [{md_escape(cr.label)}]({folder_name(cr.label)}/report.md)" for cr in reports)
     (out_dir / "index.md").write_text(f"# granbench comparison reports\n\n{links_m}\n\n{_md_table(df)}\n",

@@ -59,16 +59,20 @@ def main(argv=None) -> int:
     if bad:
         print(bad, file=sys.stderr)
         return 2
-    from compare import metrics, report
+    from compare import metrics, report, report_bodies
     from compare.signals import DEFAULT_CUTOFF_HZ, FilterSpec
 
     solvers = ("dem", "mpm") if a.solver == "both" else (a.solver,)
     rdir = _results_dir(a)
     try:
-        targets = {(spec, s): Target(spec, s, tuple(a.overrides), results_dir=rdir) for spec in a.case for s in solvers}
         ov = f" [{', '.join(a.overrides)}]" if a.overrides else ""
-        labels = {spec: Target(spec, solvers[0], tuple(a.overrides), results_dir=rdir).case.label + ov
-                  for spec in a.case}
+        cases = {spec: Target(spec, solvers[0], tuple(a.overrides), results_dir=rdir).case for spec in a.case}
+        labels = {spec: cases[spec].label + ov for spec in a.case}
+        # a solver the case leaves out of run.solvers is never requested (the runner refuses it): the
+        # report names it "not run" with the case's run.solver_notes
+        left_out = {(spec, s) for spec in a.case for s in solvers if s not in cases[spec].run.solvers}
+        targets = {(spec, s): Target(spec, s, tuple(a.overrides), results_dir=rdir) for spec in a.case for s in solvers
+                   if (spec, s) not in left_out}
     except CaseError as e:
         print(f"error: {e}", file=sys.stderr)
         return 2
@@ -91,6 +95,11 @@ def main(argv=None) -> int:
     for spec in a.case:
         paths, notes, warnings = {}, {}, {}
         for s in solvers:
+            if (spec, s) in left_out:
+                paths[s] = None
+                notes[s] = ("not run", cases[spec].run.solver_notes
+                            or f"the case leaves {s} out of run.solvers ({', '.join(cases[spec].run.solvers)})")
+                continue
             t = targets[(spec, s)]
             state, why = t.state()
             if state == "done":
@@ -123,10 +132,14 @@ def main(argv=None) -> int:
                 notes[s] = (state, f"{why} (not run: --no-run)")
             else:
                 notes[s] = (state, why)
-        cr = report.case_report_from_paths(labels[spec], paths, notes, settings)
+        if cases[spec].geometry.kind == "bodies":     # drum, mixer, sphere pairs: compare/report_bodies.py
+            cr = report_bodies.bodies_case_report(labels[spec], paths, notes, settings, case=cases[spec])
+        else:
+            cr = report.case_report_from_paths(labels[spec], paths, notes, settings)
         for s, w in warnings.items():
             cr.entries[s].warning = w
-        page = report.build_case_report(cr, out)
+        page = (report_bodies.build_bodies_report(cr, out) if cases[spec].geometry.kind == "bodies"
+                else report.build_case_report(cr, out))
         missing = [f"{report.NAMES[s]} {e.status}" for s, e in cr.entries.items() if e.analysis is None]
         print(f"report {labels[spec]}: {page}" + (f"  (without: {', '.join(missing)})" if missing else ""))
         crs.append(cr)
