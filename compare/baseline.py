@@ -66,11 +66,34 @@ DEPOSIT_METRICS = {
     "centroid_travel_m": ("m", "rel"),
     "deposit_centroid_z_m": ("m", "rel"),
 }
-METRICS = {**WALL_METRICS, **DEPOSIT_METRICS}
+# bodies cases (compare/report_bodies.py analyse_bodies_run): the drive torque of the driven body
+# (filtered, steady-window mean) for every kind; the drum adds its moment balance and the dynamic
+# angle of repose, the mixer the Lacey index; floors: 1 % of a torque, 0.5° of an angle, 0.02 of an index
+DRUM_METRICS = {
+    "drive_torque_Nm": ("N·m", "rel"),
+    "moment_balance_Nm": ("N·m", "rel"),
+    "repose_deg": ("°", "angle"),
+}
+MIXER_METRICS = {
+    "drive_torque_Nm": ("N·m", "rel"),
+    "lacey_window": ("1", "index"),
+    "lacey_end": ("1", "index"),
+}
+METRICS = {**WALL_METRICS, **DEPOSIT_METRICS, **DRUM_METRICS, **MIXER_METRICS}
+ANGLE_FLOOR_DEG = 0.5
+INDEX_FLOOR = 0.02
 
 
 def metrics_for(case) -> dict:
-    """The baseline metrics of a case: deposit measures, plus wall forces if it has a wall."""
+    """The baseline metrics of a case: deposit measures, plus wall forces if it has a wall; a bodies
+    case's body measures (drum, mixer)."""
+    if not case.geometry.is_chute:
+        kinds = {b.kind for b in case.bodies}
+        if "blades" in kinds:
+            return dict(MIXER_METRICS)
+        if "cylinder" in kinds:
+            return dict(DRUM_METRICS)
+        raise ValueError(f"{case.label}: no baseline metrics for a bodies case without a drum or blades")
     return {**(WALL_METRICS if case.geometry.retaining_wall else {}), **DEPOSIT_METRICS}
 
 
@@ -78,6 +101,7 @@ TOL_MULTIPLE = 3.0
 REL_FLOOR = 0.01
 DEFAULT_SEEDS = (2, 3, 4, 5, 6)             # DEM: packings other than the nominal seed
 DEFAULT_CELL_FACTORS = (0.8, 1.25)          # MPM: grid spacing × these
+DEFAULT_DT_FACTORS = (0.8, 0.9, 1.1, 1.2)   # DEM with a deterministic preparation (lattice): dt × these
 
 
 def baseline_path(spec: str, solver: str) -> Path:
@@ -85,8 +109,14 @@ def baseline_path(spec: str, solver: str) -> Path:
 
 
 def variability_overrides(spec: str, solver: str, seeds=DEFAULT_SEEDS, cell_factors=DEFAULT_CELL_FACTORS):
-    """Override sets for the variability runs: packing seeds (DEM) or grid spacings (MPM)."""
+    """Override sets for the variability runs: packing seeds (DEM) or grid spacings (MPM). A DEM
+    case whose sample does not depend on the seed (a lattice) varies its time step instead
+    (dt_safety × :data:`DEFAULT_DT_FACTORS`): the flows are chaotic, so a different step gives a
+    different trajectory of the same physics, and the spread over them is the run-to-run scatter."""
     case = load_case(spec)
+    if solver == "dem" and case.preparation.dem == "lattice":
+        f0 = case.numerics.dem.dt_safety
+        return [(f"numerics.dem.dt_safety={f0 * f:.6g}",) for f in DEFAULT_DT_FACTORS]
     if solver == "dem":
         return [(f"run.seed={s}",) for s in seeds if s != case.run.seed]
     dx = case.numerics.mpm.cell_size_m
@@ -97,6 +127,10 @@ def _floor(metric: str, nominal: float, interval: float) -> float:
     rule = METRICS[metric][1]
     if rule == "interval":
         return interval
+    if rule == "angle":
+        return ANGLE_FLOOR_DEG
+    if rule == "index":
+        return INDEX_FLOOR
     return REL_FLOOR * abs(nominal) if math.isfinite(nominal) else 0.0
 
 
@@ -153,8 +187,12 @@ def load_baseline(spec: str, solver: str) -> dict:
 
 
 def metrics_of(path) -> dict:
-    """The baseline metrics of one result file."""
-    return run_metrics(read_result(path))
+    """The baseline metrics of one result file (a bodies case's through compare.report_bodies)."""
+    r = read_result(path)
+    if not r.case.geometry.is_chute:
+        from .report_bodies import analyse_bodies_run  # noqa: PLC0415 — matplotlib only when needed
+        return analyse_bodies_run(r).metrics
+    return run_metrics(r)
 
 
 def baseline_record(spec: str, solver: str, case, nominal_path, variation_paths, variability, *,

@@ -99,6 +99,9 @@ def pair_forces(pos, vel, omega, radius, mass, mat, cpar, pair_i, pair_j, hist, 
     npair = pair_i.shape[0]
     nchunk = chunk_ovl.shape[0]
     csize = (npair + nchunk - 1) // nchunk
+    one = cpar.shape[1] == 1   # one grain material: the parameters hoisted out of the loop (same arithmetic)
+    kn_c0, kn_m0, ks_c0, ks_m0 = cpar[0, 0, 0], cpar[1, 0, 0], cpar[2, 0, 0], cpar[3, 0, 0]
+    gn0, gt0, mu0 = cpar[4, 0, 0], cpar[5, 0, 0], cpar[6, 0, 0]
     for c in prange(nchunk):
         chunk_ovl[c] = 0.0
         for p in range(c * csize, min(npair, (c + 1) * csize)):
@@ -137,14 +140,17 @@ def pair_forces(pos, vel, omega, radius, mass, mat, cpar, pair_i, pair_j, hist, 
             mi = mass[i]
             mj = mass[j]
             meff = mi * mj / (mi + mj)
-            a = mat[i]
-            b = mat[j]
-            kn = cpar[0, a, b] + cpar[1, a, b] * meff
-            ks = cpar[2, a, b] + cpar[3, a, b] * meff
+            if one:
+                kn, ks, gn, gt, mu = kn_c0 + kn_m0 * meff, ks_c0 + ks_m0 * meff, gn0, gt0, mu0
+            else:
+                a = mat[i]
+                b = mat[j]
+                kn = cpar[0, a, b] + cpar[1, a, b] * meff
+                ks = cpar[2, a, b] + cpar[3, a, b] * meff
+                gn, gt, mu = cpar[4, a, b], cpar[5, a, b], cpar[6, a, b]
             fx, fy, fz, hx, hy, hz, fn = contact_law(delta, nx, ny, nz, vx, vy, vz,
                                                      hist[p, 0], hist[p, 1], hist[p, 2],
-                                                     meff, kn, ks, cpar[4, a, b], cpar[5, a, b],
-                                                     cpar[6, a, b], dt)
+                                                     meff, kn, ks, gn, gt, mu, dt)
             hist[p, 0] = hx
             hist[p, 1] = hy
             hist[p, 2] = hz
@@ -183,15 +189,16 @@ def gather_walls(pos, vel, omega, radius, mass, mat, cpar, active, force, torque
     into the face.
     ``wall_ovl[c]`` receives the chunk's largest wall overlap / diameter.
 
-    Primitives (:mod:`cases.bodies`): ``w_flags[w] = (shape, two_sided, moving)``; shape 0 is
+    Primitives (:mod:`cases.bodies`): ``w_flags[w] = (shape, two_sided, moving, moments)``; shape 0 is
     the panel above (two-sided: either face pushes, the normal from the face point to the
     centre); shape 1 the inside of a cylinder shell of radius ``w_rad[w]`` about the axis
     through ``w_point[w]`` along ``w_normal[w]``, over 0 ≤ s ≤ ``w_lim[w, 1]`` (overlap
     δ = r − (R − ρ), ρ the centre's distance from the axis). A moving primitive's velocity at
     the contact point x_c, ``w_kin[w, 0] + w_kin[w, 1] × (x_c − w_kin[w, 2])`` (linear velocity,
     angular velocity, centre), is subtracted from the grain's contact-point velocity.
-    Besides ``wall_acc``, chunk c adds ``acc_weight ×`` the torque (x_c − centre) × F_on_body
-    into ``wall_tacc[c, w]`` and the power F_on_grain · v_body(x_c) into ``wall_pacc[c, w]``.
+    Besides ``wall_acc``, for a primitive with ``moments`` (a body of a bodies case; the chute's walls
+    report forces only) chunk c adds ``acc_weight ×`` the torque (x_c − centre) × F_on_body into
+    ``wall_tacc[c, w]`` and the power F_on_grain · v_body(x_c) into ``wall_pacc[c, w]``.
     A grain uses its own material's (a, a) stiffness and dashpots with m_eff = m against a
     body, and the body's friction ``w_mu[w]``.
 
@@ -204,6 +211,10 @@ def gather_walls(pos, vel, omega, radius, mass, mat, cpar, active, force, torque
     n = pos.shape[0]
     nw = w_point.shape[0]
     csize = (n + nchunk - 1) // nchunk
+    w_cyl = w_flags[:, 0].copy()
+    w_two = w_flags[:, 1].copy()
+    w_mov = w_flags[:, 2].copy()
+    w_mom = w_flags[:, 3].copy()
     for c in prange(nchunk):
         wall_ovl[c] = 0.0
         dmax2 = 0.0
@@ -239,7 +250,7 @@ def gather_walls(pos, vel, omega, radius, mass, mat, cpar, active, force, torque
                 tx += ri * ptorque[p, 0]
                 ty += ri * ptorque[p, 1]
                 tz += ri * ptorque[p, 2]
-            am = mat[i]
+            am = mat[i] if cpar.shape[1] > 1 else 0
             for w in range(nw):
                 if not w_active[w]:
                     continue
@@ -248,7 +259,7 @@ def gather_walls(pos, vel, omega, radius, mass, mat, cpar, active, force, torque
                 rz = pos[i, 2] - w_point[w, 2]
                 s = rx * w_normal[w, 0] + ry * w_normal[w, 1] + rz * w_normal[w, 2]
                 bc = 0.0
-                if w_flags[w, 0] == 1:
+                if w_cyl[w] == 1:
                     # inside of a cylinder shell: s along the axis, ρ from it
                     if s < 0.0 or s > w_lim[w, 1]:
                         whist[i, w, 0] = 0.0
@@ -282,7 +293,7 @@ def gather_walls(pos, vel, omega, radius, mass, mat, cpar, active, force, torque
                     ac = min(max(a, w_lim[w, 0]), w_lim[w, 1])
                     bc = min(max(b, w_lim[w, 2]), w_lim[w, 3])
                     edge = ac != a or bc != b
-                    if not edge and s <= 0.0 and w_flags[w, 1] == 0:  # one-sided faces: the grain side only
+                    if not edge and s <= 0.0 and w_two[w] == 0:  # one-sided faces: the grain side only
                         whist[i, w, 0] = 0.0
                         whist[i, w, 1] = 0.0
                         whist[i, w, 2] = 0.0
@@ -308,13 +319,17 @@ def gather_walls(pos, vel, omega, radius, mass, mat, cpar, active, force, torque
                 vy = vel[i, 1] + (wz * nx - wx * nz)
                 vz = vel[i, 2] + (wx * ny - wy * nx)
                 # contact point on the body's surface, its lever arm about the body centre, the body's velocity there
-                cx = pos[i, 0] + dist * nx - w_kin[w, 2, 0]
-                cy = pos[i, 1] + dist * ny - w_kin[w, 2, 1]
-                cz = pos[i, 2] + dist * nz - w_kin[w, 2, 2]
+                cx = 0.0
+                cy = 0.0
+                cz = 0.0
                 bvx = 0.0
                 bvy = 0.0
                 bvz = 0.0
-                if w_flags[w, 2] == 1:
+                if w_mom[w] == 1:
+                    cx = pos[i, 0] + dist * nx - w_kin[w, 2, 0]
+                    cy = pos[i, 1] + dist * ny - w_kin[w, 2, 1]
+                    cz = pos[i, 2] + dist * nz - w_kin[w, 2, 2]
+                if w_mov[w] == 1:
                     bvx = w_kin[w, 0, 0] + (w_kin[w, 1, 1] * cz - w_kin[w, 1, 2] * cy)
                     bvy = w_kin[w, 0, 1] + (w_kin[w, 1, 2] * cx - w_kin[w, 1, 0] * cz)
                     bvz = w_kin[w, 0, 2] + (w_kin[w, 1, 0] * cy - w_kin[w, 1, 1] * cx)
@@ -339,11 +354,12 @@ def gather_walls(pos, vel, omega, radius, mass, mat, cpar, active, force, torque
                 wall_acc[c, w, 0] -= acc_weight * cfx
                 wall_acc[c, w, 1] -= acc_weight * cfy
                 wall_acc[c, w, 2] -= acc_weight * cfz
-                # torque of the force on the body (−cf) about its centre; power the body gives the grain
-                wall_tacc[c, w, 0] -= acc_weight * (cy * cfz - cz * cfy)
-                wall_tacc[c, w, 1] -= acc_weight * (cz * cfx - cx * cfz)
-                wall_tacc[c, w, 2] -= acc_weight * (cx * cfy - cy * cfx)
-                wall_pacc[c, w] += acc_weight * (cfx * bvx + cfy * bvy + cfz * bvz)
+                if w_mom[w] == 1:
+                    # torque of the force on the body (−cf) about its centre; power the body gives the grain
+                    wall_tacc[c, w, 0] -= acc_weight * (cy * cfz - cz * cfy)
+                    wall_tacc[c, w, 1] -= acc_weight * (cz * cfx - cx * cfz)
+                    wall_tacc[c, w, 2] -= acc_weight * (cx * cfy - cy * cfx)
+                    wall_pacc[c, w] += acc_weight * (cfx * bvx + cfy * bvy + cfz * bvz)
                 if w == pwall and nbins > 0:
                     # contact point height along v (its closest panel point), binned over [vmin, vmax]
                     k = int((bc - w_lim[w, 2]) / (w_lim[w, 3] - w_lim[w, 2]) * nbins)

@@ -32,7 +32,8 @@ class Wall:
     axis, ``normal`` the unit axis, ``radius`` R, the span 0 ≤ s ≤ ``umax`` along the axis.
     Motion (:mod:`cases.bodies`): ``motion`` "fixed" | "rotation" (``omega`` rad/s about
     ``axis`` through ``centre``) | "translation" (``velocity`` m/s), with ``start``/``ramp`` (s).
-    ``body``: index of the case body it belongs to (−1: a chute wall).
+    ``body``: index of the case body it belongs to (−1: a chute wall); torque and power are summed
+    for the primitives of bodies and for moving walls (the chute's fixed walls report forces only).
     """
 
     name: str
@@ -203,7 +204,7 @@ class System:
         self.w_v = np.zeros((nw, 3))
         self.w_lim = np.zeros((nw, 4))
         self.w_mu = np.zeros(nw)
-        self.w_flags = np.zeros((nw, 3), np.int64)   # shape (0 panel, 1 cylinder), two-sided, moving
+        self.w_flags = np.zeros((nw, 4), np.int64)   # shape (0 panel, 1 cylinder), two-sided, moving, moments
         self.w_rad = np.zeros(nw)
         self.w_kin = np.zeros((nw, 3, 3))            # linear velocity, angular velocity, centre
         self.m_ref = np.zeros((nw, 5, 3))            # t = 0 pose: point, normal, u, v, centre
@@ -217,7 +218,8 @@ class System:
             self.w_lim[k] = (w.umin, w.umax, w.vmin, w.vmax)
             self.w_mu[k] = w.friction
             code = MOTION_CODES[w.motion]
-            self.w_flags[k] = ({"panel": 0, "cylinder": 1}[w.shape], int(w.two_sided), int(code != 0))
+            self.w_flags[k] = ({"panel": 0, "cylinder": 1}[w.shape], int(w.two_sided), int(code != 0),
+                               int(w.body >= 0 or code != 0))
             self.w_rad[k] = w.radius
             centre = np.asarray(w.centre if w.centre is not None else w.point, float)
             self.w_kin[k, 2] = centre

@@ -211,3 +211,21 @@ def test_viscoelastic_time_step_is_the_safety_factor_times_t_c():
     assert dt == pytest.approx(5e-5) and "contact_time_s" in reason and bound > dt
     with pytest.raises(ValueError, match="stability bound"):
         derived.dem_time_step(c.material, c.contact, 0.05, dt_explicit=2 * bound)
+
+
+# ------------------------------------------------------------------ the command line
+def test_a_solver_the_case_leaves_out_is_refused_with_its_reason(tmp_path, capsys):
+    from cases.cli.main import main
+    rc = main(["run", "mixer:small", "--solver", "mpm", "--results", str(tmp_path), "-q"])
+    err = capsys.readouterr().err
+    assert rc == 2 and "not run with MPM" in err and "moving-panel contact" in err
+    assert not list(tmp_path.rglob("*.h5"))
+    rc = main(["status", "sphere_pair", "--results", str(tmp_path)])
+    out = capsys.readouterr().out
+    assert rc == 0 and "excluded sphere_pair / mpm" in out and "not a continuum" in out
+
+
+def test_mpm_refuses_what_it_cannot_run_naming_the_body():
+    from mpm.solver import make_model
+    with pytest.raises(ValueError, match=r"bodies\[1\] 'blades'.*moving-panel"):
+        make_model(load_case("mixer:small"))

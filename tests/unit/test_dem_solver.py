@@ -65,12 +65,16 @@ class _Stop(Exception):
     pass
 
 
-def test_checkpoint_resume_gives_the_uninterrupted_result(tmp_path):
-    case = load_case("bounce", overrides=["run.end_time_s=0.25"])
+@pytest.mark.parametrize("spec,end,stop_at", [("bounce", 0.25, 0.0), ("mixer:small", 0.9, 0.65)])
+def test_checkpoint_resume_gives_the_uninterrupted_result(tmp_path, spec, end, stop_at):
+    """Killed and resumed from its checkpoint, a run writes the file an uninterrupted run writes; the
+    mixer is stopped while its blades ramp up (the moving bodies' pose follows from the time)."""
+    case = load_case(spec, overrides=[f"run.end_time_s={end}"])
     ref = read_result(solver.run(case, tmp_path / "ref.h5"))
 
-    def stop(*_progress):                        # "killed" at the first progress report (0.5 s wall)
-        raise _Stop()
+    def stop(sim_t, *_progress):                 # "killed" at a progress report (every 0.5 s wall) past stop_at
+        if sim_t >= stop_at:
+            raise _Stop()
 
     ck = tmp_path / "run.ckpt"
     with pytest.raises(_Stop):
@@ -81,7 +85,7 @@ def test_checkpoint_resume_gives_the_uninterrupted_result(tmp_path):
                       log=msgs.append)
     # it really resumed (a restart from t = 0 would give the same file too)
     resumed = [m for m in msgs if m.startswith("resumed at t = ")]
-    assert resumed and float(resumed[0].split()[4]) > 0.0
+    assert resumed and float(resumed[0].split()[4]) > max(0.0, stop_at - 0.1)
     res = read_result(path)
     assert res.attrs["steps"] == ref.attrs["steps"]
     for k, v in ref.timeseries.items():
