@@ -6,7 +6,7 @@ BIN    := $(VENV)/bin
 GB     := $(BIN)/granbench
 JOBS   ?= 2
 
-.PHONY: install test test-all validation demo report paper bench status clean-venv
+.PHONY: install test test-all validation demo report bodies paper bench status clean-venv
 
 $(BIN)/.installed: pyproject.toml
 	$(PYTHON) -m venv $(VENV)
@@ -30,6 +30,11 @@ demo: install
 
 report: install
 	$(GB) report chute_30:small chute_40:small impact_block:small --solver both -j $(JOBS) --out reports/
+
+# The seed's classic DEM systems (bouncing pair, rotating drum with DEM and MPM, bladed mixer), in a
+# folder of their own so that the chute index is left alone (about a minute).
+bodies: install
+	$(GB) report drum:small mixer:small sphere_pair --solver both -j $(JOBS) --out reports/bodies/
 
 # Full-size reconstructed cases of the paper (long: see README).
 paper: install
