@@ -18,6 +18,11 @@ chute frame. The writer stores the vector and derives, with the wall's outward
 normal n (from the grains into the wall) and tangent t of :data:`WALL_FRAME`,
 the normal component F·n (compression positive) and the tangential one F·t.
 
+A bodies case (``geometry.kind = "bodies"``) carries no chute wall columns; instead, per body B of
+the case, ``body_B_force_N`` (force by the grains on it, N), ``body_B_torque_Nm`` (their torque about
+the body's centre, N·m) and ``body_B_power_W`` (the power the body gives the grains, W), interval
+means (:data:`BODY_COLUMNS`).
+
 A file is written as ``NAME.h5.tmp`` and renamed to ``NAME.h5`` on a completed
 close; a failed run is renamed to ``NAME.incomplete.h5`` with ``completed =
 False`` and the failure message; a killed run leaves only the ``.tmp`` file.
