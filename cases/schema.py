@@ -171,7 +171,8 @@ class Body:
     """
 
     name: str = spec("1", "body name (letters, digits, _ and -): names its result columns")
-    kind: str = spec("1", "shape", choices=BODY_KINDS)
+    kind: str = spec("1", "shape: plane, panel, cylinder or blades (the keys each reads: Body docstring)",
+                     choices=BODY_KINDS)
     friction: float = spec("1", "Coulomb friction coefficient grain–body", ge=0)
     point_m: Vec3 = spec("m", "plane: a point on it; panel: a corner; cylinder, blades: the start of the axis")
     normal: Optional[Vec3] = spec("1", "plane: normal into the domain", default=None, required_if=("kind", "plane"))
@@ -187,7 +188,7 @@ class Body:
                                 required_if=("kind", "blades"))
     hub_radius_m: float = spec("m", "blades: inner radius where the blades start", default=0.0, ge=0)
     phase_deg: float = spec("deg", "blades: angle of the first blade from e1", default=0.0)
-    motion: str = spec("1", "prescribed motion", default="fixed", choices=MOTIONS)
+    motion: str = spec("1", "prescribed motion: fixed, rotation or translation", default="fixed", choices=MOTIONS)
     angular_velocity_rad_s: Optional[float] = spec("rad/s", "rotation: angular velocity about the axis "
                                                    "(right-handed)", default=None, required_if=("motion", "rotation"))
     centre_m: Optional[Vec3] = spec("m", "rotation: a point on the rotation axis (default point_m)", default=None)
