@@ -205,8 +205,8 @@ def run(model, case, out_path, *, progress=None, log=None, checkpoints: Checkpoi
                 progress(model.time, end, model.steps, (model.steps - s_last) / (now - t_last), "run")
                 t_last, s_last = now, model.steps
         loop_wall = time.perf_counter() - loop_t0
-        if progress is not None:
-            progress(model.time, end, model.steps, 0.0, "run")
+        if progress is not None:  # the last report: the mean rate of the whole loop
+            progress(model.time, end, model.steps, model.steps / max(loop_wall, 1e-9), "run")
         path = w.close(completed=True, steps=model.steps, attrs=model.final_attrs(loop_wall))
     log(model.summary())
     return Path(path)

@@ -17,7 +17,7 @@ from pathlib import Path
 
 from ..loader import CaseError, load_case
 from ..runner import Target, default_results, run_targets, source_version
-from .options import folder_error, positive_int
+from .options import RESULTS_HELP, folder_error, positive_int
 
 
 def _baseline():
@@ -90,8 +90,9 @@ def build_parser() -> argparse.ArgumentParser:
                       ("update", "re-measure and store (needs --reason)")):
         p = sub.add_parser(name, help=hlp)
         p.add_argument("case", nargs="+")
-        p.add_argument("--solver", choices=("dem", "mpm", "both"), default="both")
-        p.add_argument("--results", default=None, help="results folder")
+        p.add_argument("--solver", choices=("dem", "mpm", "both"), default="both",
+                       help="the solver(s) whose baselines to use: dem, mpm or both (default both)")
+        p.add_argument("--results", default=None, metavar="DIR", help=RESULTS_HELP)
         p.add_argument("-j", "--jobs", type=positive_int, default=2, help="runs in parallel (default 2)")
         if name == "check":
             p.add_argument("--run", action="store_true",

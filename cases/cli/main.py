@@ -29,7 +29,7 @@ import sys
 import textwrap
 
 from ..loader import CaseError, library_names, list_variants, load_case
-from .options import folder_error, positive_float, positive_int
+from .options import RESULTS_HELP, SET_HELP, SOLVER_HELP, folder_error, positive_float, positive_int
 
 
 def _fmt(v) -> str:
@@ -266,24 +266,40 @@ def _option_errors(a) -> str | None:
     return None
 
 
+class _Version(argparse.Action):
+    """``--version``: the package version, the git commit and each solver's source version (the
+    hash that enters result keys), computed only when asked for."""
+
+    def __init__(self, option_strings, dest, **kw):
+        super().__init__(option_strings, dest, nargs=0, default=argparse.SUPPRESS, **kw)
+
+    def __call__(self, parser, namespace, values, option_string=None):
+        from .. import __version__
+        from ..results import git_commit
+        from ..runner.sources import SOLVERS, source_version
+        solvers = ", ".join(f"{s} source {source_version(s)}" for s in SOLVERS)
+        print(f"granbench {__version__} (commit {git_commit()}; {solvers}; Python {sys.version.split()[0]})")
+        parser.exit()
+
+
 def build_parser() -> argparse.ArgumentParser:
     ap = argparse.ArgumentParser(prog="granbench", description=__doc__,
                                  formatter_class=argparse.RawDescriptionHelpFormatter)
+    ap.add_argument("--version", action=_Version, help="print the version, git commit and solver source versions")
     sub = ap.add_subparsers(dest="cmd", required=True, metavar="COMMAND")
 
     sub.add_parser("cases", help="list the library cases")
 
     p = sub.add_parser("show", help="print a resolved case and its derived quantities")
     p.add_argument("case", nargs="?", help="library name or path to a .toml, optionally :variant")
-    p.add_argument("--set", action="append", default=[], dest="overrides", metavar="KEY=VALUE",
-                   help="override a key, e.g. geometry.inclination_deg=35 (validated like the file)")
+    p.add_argument("--set", action="append", default=[], dest="overrides", metavar="KEY=VALUE", help=SET_HELP)
     p.add_argument("--schema", action="store_true", help="print every case key with type, unit and meaning")
 
     def runlike(p, solver_default="both"):
         p.add_argument("case", nargs="+", help="library name or path to a .toml, optionally :variant")
-        p.add_argument("--solver", choices=("dem", "mpm", "both"), default=solver_default)
-        p.add_argument("--set", action="append", default=[], dest="overrides", metavar="KEY=VALUE")
-        p.add_argument("--results", default=None, help="results folder (default: ./results or $GRANBENCH_RESULTS)")
+        p.add_argument("--solver", choices=("dem", "mpm", "both"), default=solver_default, help=SOLVER_HELP)
+        p.add_argument("--set", action="append", default=[], dest="overrides", metavar="KEY=VALUE", help=SET_HELP)
+        p.add_argument("--results", default=None, metavar="DIR", help=RESULTS_HELP)
 
     p = sub.add_parser("run", help="run targets that are stale or missing")
     runlike(p)
@@ -301,10 +317,10 @@ def build_parser() -> argparse.ArgumentParser:
 
     p = sub.add_parser("status", help="list done / stale / missing / failed / running targets")
     p.add_argument("case", nargs="*", help="default: every library case and variant + what the results folder holds")
-    p.add_argument("--solver", choices=("dem", "mpm", "both"), default="both")
-    p.add_argument("--set", action="append", default=[], dest="overrides", metavar="KEY=VALUE")
-    p.add_argument("--results", default=None)
-    p.add_argument("--state", action="append", choices=("done", "stale", "missing", "failed", "running"),
+    p.add_argument("--solver", choices=("dem", "mpm", "both"), default="both", help=SOLVER_HELP)
+    p.add_argument("--set", action="append", default=[], dest="overrides", metavar="KEY=VALUE", help=SET_HELP)
+    p.add_argument("--results", default=None, metavar="DIR", help=RESULTS_HELP)
+    p.add_argument("--state", action="append", choices=("done", "stale", "missing", "failed", "running", "excluded"),
                    help="only list targets in this state (repeatable)")
 
     p = sub.add_parser("clean", help="remove a target's outputs (result, log, failure record, checkpoints)")

@@ -100,3 +100,12 @@ def folder_error(option: str, path, write: bool = True) -> str | None:
     cannot be a folder at all), or None."""
     why = folder_problem(path, write)
     return None if why is None else f"error: {option} {path}: cannot be used as a folder: {why}"
+
+
+# help texts of the options every run-like command shares
+SOLVER_HELP = ("which solver(s) to run: dem, mpm or both (default both; a solver the case leaves out of "
+               "run.solvers is skipped with the case's reason, and refused when named alone)")
+SET_HELP = ("override a case key, validated like the file; repeatable, e.g. --set geometry.inclination_deg=35 "
+            "--set run.end_time_s=1.0 (a bare word is a string: --set preparation.release=velocity)")
+RESULTS_HELP = ("results folder (default: $GRANBENCH_RESULTS if set, else results/ in the repository — "
+                "the same folder whatever the working directory)")

@@ -25,22 +25,21 @@ from pathlib import Path
 from ..loader import CaseError
 from ..results import verify_result
 from ..runner import Target, default_results, run_targets
-from .options import folder_error, nonneg_float, positive_float, positive_int
+from .options import RESULTS_HELP, SET_HELP, SOLVER_HELP, folder_error, nonneg_float, positive_float, positive_int
 
 
 def build_parser() -> argparse.ArgumentParser:
     ap = argparse.ArgumentParser(prog="granbench report", description=__doc__,
                                  formatter_class=argparse.RawDescriptionHelpFormatter)
     ap.add_argument("case", nargs="+", metavar="CASE", help="library case or .toml path, optionally :variant")
-    ap.add_argument("--solver", choices=("dem", "mpm", "both"), default="both",
-                    help="which solvers to run and show (default both)")
+    ap.add_argument("--solver", choices=("dem", "mpm", "both"), default="both", help=SOLVER_HELP)
     ap.add_argument("-j", "--jobs", type=positive_int, default=1, help="runs in parallel (default 1)")
     ap.add_argument("--out", default="reports", help="report folder (default reports/)")
     ap.add_argument("--cutoff-hz", type=nonneg_float, default=None,
                     help="low-pass cut-off of the force filter, Hz (default 20; 0 = no filter)")
-    ap.add_argument("--results", default=None, help="results folder (default $GRANBENCH_RESULTS or ./results)")
+    ap.add_argument("--results", default=None, metavar="DIR", help=RESULTS_HELP)
     ap.add_argument("--set", action="append", default=[], dest="overrides", metavar="KEY=VALUE",
-                    help="case override applied to every case (as in granbench run)")
+                    help=SET_HELP + "; applied to every case")
     ap.add_argument("--no-run", action="store_true", help="do not run anything; report on existing results only")
     ap.add_argument("--timeout", type=positive_float, default=None, help="seconds before a run is killed")
     ap.add_argument("-q", "--quiet", action="store_true", help="no progress lines from the runs")

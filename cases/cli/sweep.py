@@ -35,7 +35,7 @@ from pathlib import Path
 
 from ..loader import CaseError, load_case
 from ..runner import Interrupted, Target, default_results, run_targets, slug, sweep
-from .options import folder_error, positive_float, positive_int
+from .options import RESULTS_HELP, SET_HELP, SOLVER_HELP, folder_error, positive_float, positive_int
 
 
 def sweep_metrics(path) -> dict:
@@ -57,8 +57,8 @@ def build_parser() -> argparse.ArgumentParser:
     ap.add_argument("--grid", action="append", default=[], metavar="KEY=v1,v2,…",
                     help="a swept key and its values (repeatable; Cartesian product); K=start:stop:step works too")
     ap.add_argument("--set", action="append", default=[], dest="overrides", metavar="KEY=VALUE",
-                    help="a fixed override for every point")
-    ap.add_argument("--solver", choices=("dem", "mpm", "both"), default="both")
+                    help=SET_HELP + "; fixed for every point")
+    ap.add_argument("--solver", choices=("dem", "mpm", "both"), default="both", help=SOLVER_HELP)
     ap.add_argument("-j", "--jobs", type=positive_int, default=1, help="targets run in parallel locally (default 1)")
     ap.add_argument("--scheduler", default=None, metavar="ADDRESS", help="run on this dask.distributed scheduler")
     ap.add_argument("--timeout", type=positive_float, default=None, metavar="S", help="seconds before a worker is killed")
@@ -66,7 +66,7 @@ def build_parser() -> argparse.ArgumentParser:
                     help="wall seconds between checkpoints (default 300)")
     ap.add_argument("--dry-run", action="store_true", help="list the targets with their state; run nothing")
     ap.add_argument("--force", action="store_true", help="rerun points that are up to date")
-    ap.add_argument("--results", default=None, help="results folder (default: ./results or $GRANBENCH_RESULTS)")
+    ap.add_argument("--results", default=None, metavar="DIR", help=RESULTS_HELP)
     ap.add_argument("--out", default=None, help="folder of the sweep table and figure (default <results>/sweeps)")
     ap.add_argument("-q", "--quiet", action="store_true", help="no progress lines")
     return ap

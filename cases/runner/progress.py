@@ -3,7 +3,8 @@
 No dependency (tqdm is not installed in the project's environment and ``rich``
 is not a declared dependency): on a terminal the block of live lines is
 redrawn in place with ANSI cursor movement; elsewhere (CI, a log file, a pipe)
-progress comes out as plain, rate-limited lines without carriage returns;
+progress comes out as plain, rate-limited lines without carriage returns, each
+starting with the wall-clock time (HH:MM:SS);
 ``quiet`` prints only failures and the final summary.
 
 Workers report ``progress sim_t=… end_t=… steps=… steps_per_s=… eta_s=…``
@@ -48,17 +49,38 @@ def _fmt_eta(s: float | None) -> str:
 
 
 def describe(p: dict) -> str:
-    """One-line text of a parsed progress record."""
+    """One-line text of a parsed progress record, naming its phase. The run phase counts to the
+    case's end time; the preparation (DEM settling, MPM damped settling) ends when the sample is
+    at rest, so its end time is an upper bound and so is its ETA ("ETA ≤ …"). Each phase's ETA
+    is measured over that phase alone (cases.runner.worker)."""
     frac = p["sim_t"] / p["end_t"] if p["end_t"] else 0.0
-    phase = "settling: " if p.get("phase") == "preparation" else ""
-    return (f"{phase}t = {p['sim_t']:.3f} / {p['end_t']:.3f} s ({100 * frac:3.0f} %), "
-            f"{p.get('steps_per_s', 0):,.0f} steps/s, ETA {_fmt_eta(p.get('eta_s'))}")
+    rate = f"{p.get('steps_per_s', 0):,.0f} steps/s"
+    if p.get("phase") == "preparation":
+        return (f"settling: t = {p['sim_t']:.3f} s of at most {p['end_t']:.3f} s (ends when at rest), {rate}, "
+                f"ETA ≤ {_fmt_eta(p.get('eta_s'))}")
+    return (f"run: t = {p['sim_t']:.3f} / {p['end_t']:.3f} s ({100 * frac:3.0f} %), {rate}, "
+            f"ETA {_fmt_eta(p.get('eta_s'))}")
 
 
-def bar(done: int, total: int, width: int = 24) -> str:
-    frac = done / total if total else 1.0
+def run_fraction(p: dict) -> float:
+    """How far a target is, 0–1: the run phase's simulated fraction (the preparation counts 0)."""
+    if p.get("phase") == "preparation" or not p["end_t"]:
+        return 0.0
+    return min(max(p["sim_t"] / p["end_t"], 0.0), 1.0)
+
+
+def bar(done: int, total: int, width: int = 24, running: float = 0.0) -> str:
+    """``[####....] done/total``; the fill also counts ``running``, the summed fractions (0–1 each)
+    of the targets still running, so a single long target moves the bar as it goes."""
+    frac = min((done + running) / total, 1.0) if total else 1.0
     full = int(round(width * frac))
-    return "[" + "#" * full + "." * (width - full) + f"] {done}/{total}"
+    tail = f", {100 * frac:.0f} % of the work" if running > 0 else ""
+    return "[" + "#" * full + "." * (width - full) + f"] {done}/{total} done{tail}"
+
+
+def stamp() -> str:
+    """Local wall-clock time for plain (non-terminal) lines, HH:MM:SS."""
+    return time.strftime("%H:%M:%S")
 
 
 class Progress:
@@ -82,6 +104,7 @@ class Progress:
                            else interval_s)
         self._lock = threading.Lock()
         self._live: dict[str, str] = {}       # name → last progress text
+        self._frac: dict[str, float] = {}     # name → run fraction of a running target
         self._last_plain: dict[str, float] = {}
         self._drawn = 0
         self._last_draw = 0.0
@@ -98,8 +121,7 @@ class Progress:
         if not self.tty or self.quiet:
             return
         lines = [f"  {n}: {txt}" for n, txt in self._live.items()]
-        lines.append(f"{bar(sum(self.counts.values()), self.total)}  running {len(self._live)}, "
-                     f"elapsed {_fmt_eta(time.time() - self.t0)}")
+        lines.append(f"{self._bar()}  running {len(self._live)}, elapsed {_fmt_eta(time.time() - self.t0)}")
         cols = 200
         try:
             cols = os.get_terminal_size(self.stream.fileno()).columns or 200
@@ -110,6 +132,9 @@ class Progress:
         self.stream.flush()
         self._drawn = len(lines)
         self._last_draw = time.time()
+
+    def _bar(self) -> str:
+        return bar(sum(self.counts.values()), self.total, running=sum(self._frac.values()))
 
     def _emit(self, msg: str):
         self._clear()
@@ -136,9 +161,8 @@ class Progress:
             return
         text = describe(p)
         with self._lock:
-            if name not in self._live:
-                self._live[name] = text
             self._live[name] = text
+            self._frac[name] = run_fraction(p)
             if self.quiet:
                 return
             now = time.time()
@@ -148,12 +172,13 @@ class Progress:
                     self._draw()
             elif now - self._last_plain.get(name, 0.0) >= self.interval_s or p["sim_t"] >= p["end_t"]:
                 self._last_plain[name] = now
-                self.stream.write(f"  {name}: {text}\n")
+                self.stream.write(f"{stamp()}  {name}: {text}   {self._bar()}\n")
                 self.stream.flush()
 
     def finish(self, name: str, status: str, msg: str = ""):
         with self._lock:
             self._live.pop(name, None)
+            self._frac.pop(name, None)
             self.counts[status] = self.counts.get(status, 0) + 1
             important = status in ("failed", "locked", "interrupted")
             if (self.quiet and not important) or status == "skipped":
@@ -162,7 +187,7 @@ class Progress:
                     "interrupted": "stop"}.get(status, status)
             line = f"{word} {name}" + (f": {msg}" if msg else "")
             if not self.tty and status != "skipped":
-                line += f"   {bar(sum(self.counts.values()), self.total)}"
+                line = f"{stamp()} {line}   {self._bar()}"
             self._emit(line)
 
     def close(self) -> str:
