@@ -1,20 +1,41 @@
-"""XDMF description of a result file's snapshots for ParaView (no data copy).
+"""XDMF 3 description of a result file's snapshots for ParaView and meshio (no data copy).
 
-``write_xdmf(result.h5)`` writes ``result.xdmf`` beside it: a temporal
-collection with one Uniform grid per snapshot, topology Polyvertex (one
-vertex per DEM particle or MPM point), geometry XYZ from
-``/snapshots/<k>/position_m`` and one Attribute per snapshot field
-(velocity as a Vector, stress as a Tensor, mass/volume/radius/id as Scalars),
-every DataItem pointing into the HDF5 file by a relative path
-(``name.h5:/snapshots/00000/velocity_m_s``). Open the .xdmf in ParaView with
-the "Xdmf3 Reader" (or "XDMF Reader"); speed = mag(velocity_m_s) via the
-Calculator filter.
+``write_xdmf(result.h5)`` writes ``result.xdmf`` beside it::
 
-The Polyvertex connectivity (vertex k is point k) is not in the result file,
-so it goes to a small sidecar ``name.xdmf.h5`` (one int64 index array per
-distinct point count, ``/polyvertex_N``, shape (N, 1)) — no result data is
-copied. Readers that require an explicit connectivity (meshio, some XDMF
-library versions) need it.
+    Xdmf Version="3.0"
+      Domain
+        Information Name="granbench" Value="case … units …"    (Name and Value: XDMF 3)
+        Grid GridType="Collection" CollectionType="Temporal"
+          Grid GridType="Uniform"                                 one per snapshot k
+            Time Value="t_k"
+            Topology TopologyType="Polyvertex"                    vertex i = point i
+            Geometry GeometryType="XYZ"  → name.h5:/snapshots/k/position_m
+            Attribute Center="Node" …    → name.h5:/snapshots/k/<field>
+
+Every grid has its OWN Geometry, pointing at that snapshot's ``position_m``, so
+the points move from step to step (and the point count may change between
+snapshots). One Attribute per snapshot field: velocity and angular velocity as
+Vectors, stress as a Tensor, mass/volume/radius/id/colour as Scalars — and
+``position_m`` once more as a Vector attribute (the same dataset, not a copy):
+meshio's ``TimeSeriesReader`` reads a single mesh (``read_points_cells``: the
+first grid's Topology and Geometry) and per step only its Time and Attributes
+(``read_data(k)``), so that is where it finds the moving positions; in
+ParaView it is an ordinary point array (colour by ``position_m_Z``, say).
+``meshio.read`` reads one mesh, never a temporal collection: use
+``meshio.xdmf.TimeSeriesReader``.
+
+Every DataItem points into the HDF5 file by a relative path
+(``name.h5:/snapshots/00000/velocity_m_s``), so the .xdmf must stay beside its
+.h5. The only data not in the result file is the Polyvertex connectivity
+(0…N−1), which XDMF readers need explicitly: it goes to a small, compressed
+sidecar ``name.xdmf.h5`` (one int32 index array per distinct point count,
+``/polyvertex_N``, shape (N, 1)).
+
+Open the .xdmf in ParaView with the reader "Xdmf3 Reader" (``Xdmf3ReaderT`` in
+``paraview.simple``); "Xdmf3 Reader (Top Level Partition)" (``Xdmf3ReaderS``)
+and the legacy "Xdmf Reader" read it too (checked with ParaView 5.11). Speed =
+mag(velocity_m_s) via the Calculator filter; Point Gaussian representation for
+the grains.
 """
 
 from __future__ import annotations
@@ -27,10 +48,12 @@ import numpy as np
 
 from cases.results import G_SNAPSHOTS, SNAPSHOT_FIELDS
 
+POSITION = "position_m"
+
 
 def _number_type(dtype) -> tuple[str, str]:
     dt = np.dtype(dtype)
-    kind = "Float" if dt.kind == "f" else ("UInt" if dt.kind == "u" else "Int")
+    kind = "Float" if dt.kind == "f" else ("UInt" if dt.kind in "ub" else "Int")
     return kind, str(dt.itemsize)
 
 
@@ -49,6 +72,10 @@ def sidecar_path(h5_path) -> Path:
     return Path(h5_path).with_suffix(".xdmf.h5")
 
 
+def _connectivity_dtype(n: int):
+    return np.int32 if n < 2**31 else np.int64
+
+
 def build_xdmf(h5_path) -> tuple[ET.ElementTree, set]:
     """The XDMF tree for a result file (datasets referenced by file name) and the
     point counts whose connectivity the sidecar must hold."""
@@ -60,30 +87,35 @@ def build_xdmf(h5_path) -> tuple[ET.ElementTree, set]:
     dom = ET.SubElement(root, "Domain")
     with h5py.File(h5_path, "r") as f:
         attrs = dict(f.attrs)
-        info = ET.SubElement(dom, "Information", Name="granbench")
-        info.text = (f"case {attrs.get('case_label', '')} solver {attrs.get('solver', '')} "
-                     f"version {attrs.get('solver_version', '')}; SI units, chute frame (x down the chute, "
-                     f"z normal to the base); field units: "
-                     + ", ".join(f"{k} [{v[0]}]" for k, v in SNAPSHOT_FIELDS.items()))
-        coll = ET.SubElement(dom, "Grid", Name=f"{attrs.get('solver', '')} points", GridType="Collection",
+
+        def text(v):
+            return v.decode() if isinstance(v, bytes) else str(v)
+
+        # XDMF 3 (XdmfInformation::populateItem) requires both Name and Value
+        ET.SubElement(dom, "Information", Name="granbench", Value=(
+            f"case {text(attrs.get('case_label', ''))} solver {text(attrs.get('solver', ''))} "
+            f"version {text(attrs.get('solver_version', ''))}; "
+            "SI units, chute frame (x down the chute, z normal to the base); field units: "
+            + ", ".join(f"{k} [{v[0]}]" for k, v in SNAPSHOT_FIELDS.items())))
+        coll = ET.SubElement(dom, "Grid", Name=f"{text(attrs.get('solver', ''))} points", GridType="Collection",
                              CollectionType="Temporal")
-        snaps = f[G_SNAPSHOTS]
-        for k in sorted(snaps):
+        snaps = f[G_SNAPSHOTS] if G_SNAPSHOTS in f else {}
+        for k in sorted(snaps, key=lambda s: (len(s), s)):   # 00000 … 99999, 100000
             g = snaps[k]
-            n = g["position_m"].shape[0]
+            pos = g[POSITION]
+            n = pos.shape[0]
             grid = ET.SubElement(coll, "Grid", Name=f"snapshot {k}", GridType="Uniform")
             ET.SubElement(grid, "Time", Value=repr(float(g.attrs["time_s"])))
             topo = ET.SubElement(grid, "Topology", TopologyType="Polyvertex", NumberOfElements=str(n),
                                  NodesPerElement="1")
-            conn = ET.SubElement(topo, "DataItem", Dimensions=f"{n} 1", NumberType="Int", Precision="8",
+            nt, prec = _number_type(_connectivity_dtype(n))
+            conn = ET.SubElement(topo, "DataItem", Dimensions=f"{n} 1", NumberType=nt, Precision=prec,
                                  Format="HDF")
             conn.text = f"{side}:/polyvertex_{n}"
             counts.add(n)
-            geo = ET.SubElement(grid, "Geometry", GeometryType="XYZ")
-            _item(geo, g["position_m"], f"{ref}:/{G_SNAPSHOTS}/{k}/position_m")
-            for name in sorted(g):
-                if name == "position_m":
-                    continue
+            geo = ET.SubElement(grid, "Geometry", GeometryType="XYZ")     # this snapshot's own positions
+            _item(geo, pos, f"{ref}:/{G_SNAPSHOTS}/{k}/{POSITION}")
+            for name in sorted(g):   # position_m included: the per-step positions for meshio (see above)
                 d = g[name]
                 at = ET.SubElement(grid, "Attribute", Name=name, AttributeType=_attribute_type(d.shape),
                                    Center="Node")
@@ -112,12 +144,15 @@ def write_xdmf(h5_path, out: Path | None = None) -> Path:
     out = Path(out) if out else xdmf_path(h5_path)
     if out.resolve().parent != h5_path.resolve().parent:
         raise ValueError(f"the XDMF file must sit beside {h5_path.name} (its DataItems use a relative path)")
+    if ":" in h5_path.name:
+        raise ValueError(f"{h5_path.name}: an XDMF HDF reference is FILE:/path, so the file name may not hold ':'")
     tree, counts = build_xdmf(h5_path)
     with h5py.File(sidecar_path(h5_path), "w") as f:
         f.attrs["doc"] = f"Polyvertex connectivity for {out.name} (vertex k = point k of {h5_path.name})"
         for n in sorted(counts):
-            f.create_dataset(f"polyvertex_{n}", data=np.arange(n, dtype=np.int64).reshape(n, 1))
+            data = np.arange(n, dtype=_connectivity_dtype(n)).reshape(n, 1)
+            f.create_dataset(f"polyvertex_{n}", data=data, **(dict(compression="gzip", shuffle=True) if n else {}))
     with open(out, "wb") as fh:
-        fh.write(b'<?xml version="1.0" ?>\n<!DOCTYPE Xdmf SYSTEM "Xdmf.dtd" []>\n')
+        fh.write(b'<?xml version="1.0" encoding="utf-8"?>\n<!DOCTYPE Xdmf SYSTEM "Xdmf.dtd" []>\n')
         tree.write(fh, encoding="utf-8", xml_declaration=False)
     return out

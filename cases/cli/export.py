@@ -1,7 +1,10 @@
-"""``granbench export RESULT.h5 …``: write an XDMF description beside each
-result file so that ParaView opens its snapshots as a time series of points
-with their fields (no copy of the data: DataItems point into the .h5; only the
-Polyvertex connectivity 0…N−1 goes to a small sidecar RESULT.xdmf.h5; see
+"""``granbench export RESULT.h5 …``: write an XDMF 3 description, RESULT.xdmf,
+beside each result file so that ParaView (or meshio) opens its snapshots as a
+time series of moving points with their fields: one grid per snapshot, with its
+own Time, Polyvertex topology, Geometry (that snapshot's position_m) and point
+attributes (position_m, velocity_m_s, mass_kg, volume_m3 and, where present,
+radius_m, angular_velocity_rad_s, stress_Pa, id, colour). No copy of the data: DataItems point into the .h5; only the
+Polyvertex connectivity 0…N−1 goes to a small sidecar RESULT.xdmf.h5 (see
 compare/xdmf.py). Exit status: 0 written, 2 a file missing or unreadable."""
 
 from __future__ import annotations
@@ -14,7 +17,14 @@ from pathlib import Path
 def build_parser() -> argparse.ArgumentParser:
     ap = argparse.ArgumentParser(
         prog="granbench export", description=__doc__,
-        epilog="Open the written .xdmf in ParaView (Xdmf3 Reader); keep it in the folder of its .h5.")
+        formatter_class=argparse.RawDescriptionHelpFormatter,
+        epilog="ParaView: open the .xdmf and choose the reader \"Xdmf3 Reader\" (paraview.simple:\n"
+               "Xdmf3ReaderT); \"Xdmf3 Reader (Top Level Partition)\" (Xdmf3ReaderS) and the legacy\n"
+               "\"Xdmf Reader\" read it too. Show the points with the Point Gaussian representation;\n"
+               "speed = mag(velocity_m_s) via the Calculator.\n"
+               "meshio: meshio.xdmf.TimeSeriesReader (meshio.read reads a single mesh, not a time\n"
+               "series); per step, read_data(k) gives the moving positions as point data \"position_m\".\n"
+               "Keep RESULT.xdmf and RESULT.xdmf.h5 in the folder of RESULT.h5 (relative references).")
     ap.add_argument("results", nargs="+", metavar="RESULT.h5", help="result file(s) written by a solver run")
     return ap
 
