@@ -678,6 +678,24 @@ def write_pages(folder: Path, title: str, desc: str, status, hl: str, notes, tab
     (folder / "report.md").write_text("\n".join(md), encoding="utf-8")
 
 
+METRICS_CSV_COLUMNS = ("case", "solver", "metric", "value", "text", "unit")
+
+
+def metrics_csv_frame(cr: CaseReport, units: dict) -> pd.DataFrame:
+    """The tidy metrics.csv table of a report: one row per (solver, metric), columns
+    :data:`METRICS_CSV_COLUMNS`. ``value`` is numeric (float64: booleans 1/0, missing NaN, an
+    empty cell in the CSV), ``text`` holds the text entries (case label, path, filter, …; empty
+    for a number), so the CSV reads back with a float ``value`` column."""
+    rows = []
+    for e in cr.available:
+        for k, v in e.analysis.metrics.items():
+            numeric = isinstance(v, (bool, np.bool_, int, float, np.integer, np.floating))
+            rows.append({"case": cr.label, "solver": e.solver, "metric": k,
+                         "value": float(v) if numeric else math.nan,
+                         "text": "" if numeric or v is None else str(v), "unit": units.get(k, "")})
+    return pd.DataFrame(rows, columns=list(METRICS_CSV_COLUMNS)).astype({"value": "float64"})
+
+
 def build_case_report(cr: CaseReport, out_dir: Path) -> Path:
     """Render figures and write report.html / report.md / fig_*.png / metrics.csv."""
     folder = Path(out_dir) / folder_name(cr.label)
@@ -709,12 +727,7 @@ def build_case_report(cr: CaseReport, out_dir: Path) -> Path:
         if d is not None:
             tables.append(("DEM vs MPM discrepancy", d))
         tables.append(("Provenance", provenance_frame(cr)))
-        tidy = []
-        for e in cr.available:
-            for k, v in e.analysis.metrics.items():
-                tidy.append({"case": cr.label, "solver": e.solver, "metric": k, "value": v,
-                             "unit": metrics.UNITS.get(k, "")})
-        pd.DataFrame(tidy).to_csv(folder / "metrics.csv", index=False)
+        metrics_csv_frame(cr, metrics.UNITS).to_csv(folder / "metrics.csv", index=False)
     desc = cr.case.description if cr.case else ""
     write_pages(folder, title, desc, status, headline(cr), notes, tables, figs, "compare/report.py")
     cr.figures = {n: (p, c) for n, p, c in figs}
@@ -762,8 +775,14 @@ def build_index(reports: list[CaseReport], out_dir: Path) -> Path:
     note_b = (" Bodies cases (drum, mixer, sphere pairs) show their own key measures instead: steady drive "
               "torque (filtered, steady-window mean) and its moment balance, dynamic angle of repose, Froude "
               "number, Lacey mixing index, rebound ratios against e_n²." if bodies else "")
+    # every case report present in the folder is listed: those built now (with their row in the
+    # table) and those already there (e.g. the tracked full-size reports beside a demo's small ones)
+    built = {folder_name(cr.label) for cr in reports}
+    present = sorted(p.parent.name for p in out_dir.glob("*/report.html") if p.parent.name not in built)
     links_h = "".join(f"<li><a href='{folder_name(cr.label)}/report.html'>{html.escape(cr.label)}</a> "
                       f"(<a href='{folder_name(cr.label)}/report.md'>Markdown</a>)</li>" for cr in reports)
+    links_h += "".join(f"<li><a href='{f}/report.html'>{html.escape(f)}</a> (<a href='{f}/report.md'>Markdown"
+                       "</a>; not rebuilt by this command)</li>" for f in present)
     (out_dir / "index.html").write_text(
         f"<!DOCTYPE html><html><head><meta charset='utf-8'><title>granbench reports</title><style>{CSS}</style>"
         f"</head><body><h1>granbench comparison reports</h1><ul>{links_h}</ul>{_html_table(df)}"
@@ -771,7 +790,8 @@ def build_index(reports: list[CaseReport], out_dir: Path) -> Path:
         "its plateau mean. Experiment values belong to the full-size tests." + html.escape(note_b)
         + "</small></p></body></html>",
         encoding="utf-8")
-    links_m = "\n".join(f"- [{md_escape(cr.label)}]({folder_name(cr.label)}/report.md)" for cr in reports)
+    links_m = "\n".join([f"- [{md_escape(cr.label)}]({folder_name(cr.label)}/report.md)" for cr in reports]
+                        + [f"- [{md_escape(f)}]({f}/report.md) (not rebuilt by this command)" for f in present])
     (out_dir / "index.md").write_text(f"# granbench comparison reports\n\n{links_m}\n\n{_md_table(df)}\n",
                                       encoding="utf-8")
     return out_dir / "index.html"

@@ -35,7 +35,7 @@ from cases.derived import G  # noqa: E402
 
 from . import signals  # noqa: E402
 from .report import (COLORS, NAMES, CaseReport, SolverEntry, _fmt, _png, folder_name,  # noqa: E402
-                     write_pages)
+                     metrics_csv_frame, write_pages)
 
 PAIR_COLORS = ("tab:blue", "tab:green", "tab:purple", "tab:brown", "tab:olive", "tab:cyan")
 CONTACT_SCALE_LIMIT = 0.25
@@ -1020,11 +1020,7 @@ def build_bodies_report(cr: BodiesCaseReport, out_dir: Path) -> Path:
     notes = _notes(cr)
     tables = _tables(cr)
     if cr.available:
-        tidy = []
-        for e in cr.available:
-            for k, v in e.analysis.metrics.items():
-                tidy.append({"case": cr.label, "solver": e.solver, "metric": k, "value": v, "unit": UNITS.get(k, "")})
-        pd.DataFrame(tidy).to_csv(folder / "metrics.csv", index=False)
+        metrics_csv_frame(cr, UNITS).to_csv(folder / "metrics.csv", index=False)
     desc = cr.case.description if cr.case else ""
     write_pages(folder, title, desc, status, headline(cr), notes, tables, figs, "compare/report_bodies.py")
     cr.figures = {n: (p, c) for n, p, c in figs}

@@ -235,7 +235,8 @@ class Target:
 
     def __post_init__(self):
         object.__setattr__(self, "overrides", tuple(self.overrides))
-        object.__setattr__(self, "results_dir", Path(self.results_dir))
+        # absolute: the worker runs in the repository root, so a relative folder would point elsewhere there
+        object.__setattr__(self, "results_dir", Path(self.results_dir).absolute())
         object.__setattr__(self, "spec", _absolute_spec(self.spec))
         if self.solver not in SOLVERS:
             raise ValueError(f"solver must be one of {SOLVERS}, got {self.solver!r}")

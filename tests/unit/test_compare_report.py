@@ -7,6 +7,7 @@ import json
 import re
 
 import h5py
+import pandas as pd
 import pytest
 
 from cases.cli import report as cli_report
@@ -46,6 +47,14 @@ def test_report_from_two_synthetic_files(tmp_path, pair):
     for n in pngs:
         assert f"]({n})" in md
     assert (folder / "metrics.csv").exists()
+    csv = pd.read_csv(folder / "metrics.csv")
+    assert list(csv.columns) == ["case", "solver", "metric", "value", "text", "unit"]
+    assert csv["value"].dtype == "float64"          # numbers only; text entries in their own column
+    row = csv.set_index(["solver", "metric"])
+    assert row.loc[("dem", "static_kN_m"), "value"] == pytest.approx(0.25, rel=0.05)
+    assert row.loc[("dem", "completed"), "value"] == 1.0 and row.loc[("mpm", "points"), "value"] > 0
+    assert row.loc[("dem", "case"), "text"] == "chute_40:small" and "Butterworth" in row.loc[("dem", "filter"), "text"]
+    assert pd.isna(row.loc[("dem", "filter"), "value"]) and pd.isna(row.loc[("dem", "peak_kN_m"), "text"])
     ih = idx.read_text()
     assert "chute_40__small/report.html" in ih and (tmp_path / "index.md").exists()
     # the metrics recover the synthetic truth (arrival within a sample pair, static within 5 %)
@@ -238,3 +247,18 @@ def test_md_escape_leaves_plain_text_readable():
     assert report.md_escape("a & b < c") == "a &amp; b &lt; c"
     assert report.md_escape("-5 m") == "-5 m" and report.md_escape("0.8079") == "0.8079"
     assert report.md_escape("---") == r"\---" and report.md_escape("2) x") == r"2\) x"
+
+
+def test_index_lists_every_report_in_the_folder(tmp_path, pair):
+    """Reports already in the folder (the tracked full-size ones beside a demo's small ones) stay
+    linked from the index, marked as not rebuilt."""
+    pd_, pm_, _, _ = pair
+    (tmp_path / "chute_40").mkdir()
+    (tmp_path / "chute_40" / "report.html").write_text("<html></html>")
+    cr = report.case_report_from_paths("chute_40:small", {"dem": pd_, "mpm": pm_})
+    report.build_case_report(cr, tmp_path)
+    report.build_index([cr], tmp_path)
+    md = (tmp_path / "index.md").read_text()
+    html_ = (tmp_path / "index.html").read_text()
+    assert "(chute_40__small/report.md)" in md and "- [chute\\_40](chute_40/report.md) (not rebuilt" in md
+    assert "href='chute_40/report.html'" in html_

@@ -10,11 +10,12 @@ Layers (what each may import of the project; anything outside the project is fre
     compare       metrics, reports                      the contract (never a solver, the runner
                                                         or the cli: compare never starts a run)
     benchmarks    performance workloads                 dem, mpm and the contract
+    granbench     the Python API (granbench/**)         anything (like cases.cli)
 
-Nothing imports cases.cli but cases.cli itself (tests and pyproject's console script
-are outside the scanned tree). Every module's imports are parsed (ast), so a
-violation anywhere fails here even if that module is never executed by other tests.
-Relative imports are resolved (``from ..loader import x`` in cases/runner/ is
+Nothing imports cases.cli but cases.cli itself, nor granbench but granbench itself (tests
+and pyproject's console script are outside the scanned tree). Every module's imports are
+parsed (ast), so a violation anywhere fails here even if that module is never executed
+by other tests. Relative imports are resolved (``from ..loader import x`` in cases/runner/ is
 cases.loader). Dynamic imports count too: ``importlib.import_module("m")``,
 ``__import__("m")``, ``importlib.util.find_spec("m")`` with a literal, or with a
 name, subscript, ``.get()`` or loop variable over a module-level table (dict, list,
@@ -31,7 +32,7 @@ from pathlib import Path
 import pytest
 
 ROOT = Path(__file__).resolve().parents[2]
-PACKAGES = ("cases", "dem", "mpm", "compare", "benchmarks")     # the project's top-level packages
+PACKAGES = ("cases", "dem", "mpm", "compare", "benchmarks", "granbench")  # the project's top-level packages
 
 ALLOWED = {
     "contract": {"contract"},
@@ -41,6 +42,7 @@ ALLOWED = {
     "mpm": {"contract", "mpm"},
     "compare": {"contract", "compare"},
     "benchmarks": {"contract", "dem", "mpm", "benchmarks"},
+    "granbench": {"contract", "cases.runner", "cases.cli", "dem", "mpm", "compare", "benchmarks", "granbench"},
 }
 
 # module → how many dynamic imports of a run-time name it may hold, and why

@@ -6,6 +6,7 @@ import re
 
 import h5py
 import numpy as np
+import pandas as pd
 import pytest
 from PIL import Image
 
@@ -45,6 +46,12 @@ def _page_checks(page, n_figs, needles):
     md = page.with_name("report.md").read_text()
     assert md.count("](fig_") == n_figs
     assert page.with_name("metrics.csv").exists()
+    csv = pd.read_csv(page.with_name("metrics.csv"))
+    assert list(csv.columns) == ["case", "solver", "metric", "value", "text", "unit"]
+    assert csv["value"].dtype == "float64"          # numbers only; text entries in their own column
+    assert csv.loc[csv.metric == "solver", "text"].isin(["dem", "mpm"]).all()
+    assert csv.loc[csv.metric == "solver", "value"].isna().all()
+    assert (csv.loc[csv.metric == "points", "value"] > 0).all()
     return h
 
 

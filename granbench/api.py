@@ -1,0 +1,300 @@
+"""The Python API: :func:`load` a result file as a :class:`Run`, :func:`run` a case, :func:`load_case`.
+
+Imported by ``granbench/__init__.py`` after :mod:`granbench._isolation` has made sure that
+``cases`` and ``compare`` are the project's own packages.
+
+Time-series column names (:attr:`Run.timeseries`)
+-------------------------------------------------
+Every stored column that is already a scalar per row keeps its stored name
+(``kinetic_energy_J``, ``front_x_m``, ``force_retaining_normal_N``,
+``force_base_tangential_N``, ``body_drum_power_W``, ``max_overlap_ratio`` …). A column with
+more than one value per row becomes one scalar column per component, named
+``<owner>_<symbol><component>_<unit>``:
+
+==========================================  ==========================================
+stored column (shape per row)               columns of the frame
+==========================================  ==========================================
+``force_<wall>_N`` (3)                      ``<wall>_Fx_N``, ``<wall>_Fy_N``, ``<wall>_Fz_N``
+``body_<name>_force_N`` (3)                 ``<name>_Fx_N``, ``<name>_Fy_N``, ``<name>_Fz_N``
+``body_<name>_torque_Nm`` (3)               ``<name>_Tx_Nm``, ``<name>_Ty_Nm``, ``<name>_Tz_Nm``
+``wall_pressure_Pa`` (bins)                 ``wall_pressure_bin0_Pa`` … (bin 0 lowest)
+``tracked_position_m`` (k, 3)               ``tracked0_x_m``, ``tracked0_y_m``, ``tracked0_z_m``, ``tracked1_x_m`` …
+``tracked_velocity_m_s`` (k, 3)             ``tracked0_vx_m_s`` …
+any other array column ``<col>`` (a, b …)   ``<col>_0``, ``<col>_0_1`` … (its indices appended)
+==========================================  ==========================================
+
+x, y, z are the case's frame (the chute frame of a chute case, the lab frame of a bodies
+case). The index is ``time_s`` (s). ``df.attrs["units"]`` maps every column (and
+``time_s``) to its unit, ``df.attrs["source"]`` every column to the stored column and index
+it came from (``"force_retaining_N[0]"``), ``df.attrs["wall_pressure_edges_m"]`` holds the
+pressure bins' edges over the wall height when the file has them. All columns are float64.
+"""
+
+from __future__ import annotations
+
+import contextlib
+import math
+import numbers
+import os
+from pathlib import Path
+from typing import Iterable, NamedTuple
+
+import numpy as np
+import pandas as pd
+
+from cases.loader import load_case as _load_case
+from cases.results import WALLS, read_result
+from cases.schema import Case
+
+__all__ = ["Run", "RunError", "Snapshot", "load", "load_case", "run", "split_columns"]
+
+_XYZ = ("x", "y", "z")
+
+
+class Snapshot(NamedTuple):
+    """One snapshot: its time (s) and its point fields (name → numpy array, one row per point)."""
+
+    time_s: float
+    fields: dict
+
+
+class RunError(RuntimeError):
+    """A :func:`run` that did not produce a completed result (failed, locked by another runner)."""
+
+    def __init__(self, message: str, record: dict):
+        super().__init__(message)
+        self.record = record
+
+
+def load_case(spec, overrides: Iterable[str] = ()) -> Case:
+    """The validated case ``spec`` (a library name or a TOML path, optionally ``:variant``) with
+    ``overrides`` (``"block.key=value"``) applied — :func:`cases.loader.load_case`."""
+    return _load_case(os.fspath(spec), tuple(overrides))
+
+
+# ------------------------------------------------------------------ column names
+def _component_names(col: str, shape: tuple, body_names: Iterable[str]) -> list[tuple[str, tuple]]:
+    """[(new name, index into the row)] of one stored column with per-row ``shape`` (the module's table)."""
+    if shape == ():
+        return [(col, ())]
+    if shape == (3,):
+        for w in WALLS:
+            if col == f"force_{w}_N":
+                return [(f"{w}_F{c}_N", (i,)) for i, c in enumerate(_XYZ)]
+        for b in body_names:
+            if col == f"body_{b}_force_N":
+                return [(f"{b}_F{c}_N", (i,)) for i, c in enumerate(_XYZ)]
+            if col == f"body_{b}_torque_Nm":
+                return [(f"{b}_T{c}_Nm", (i,)) for i, c in enumerate(_XYZ)]
+    if col == "wall_pressure_Pa" and len(shape) == 1:
+        return [(f"wall_pressure_bin{i}_Pa", (i,)) for i in range(shape[0])]
+    if len(shape) == 2 and shape[1] == 3:
+        if col == "tracked_position_m":
+            return [(f"tracked{j}_{c}_m", (j, i)) for j in range(shape[0]) for i, c in enumerate(_XYZ)]
+        if col == "tracked_velocity_m_s":
+            return [(f"tracked{j}_v{c}_m_s", (j, i)) for j in range(shape[0]) for i, c in enumerate(_XYZ)]
+    return [(f"{col}_{'_'.join(map(str, idx))}", idx) for idx in np.ndindex(*shape)]
+
+
+def split_columns(timeseries: dict, units: dict, body_names: Iterable[str] = (),
+                  wall_pressure_edges_m=None) -> pd.DataFrame:
+    """The stored time series (column → array, first axis the rows) as a frame of scalar
+    float64 columns indexed by ``time_s``, named by the module's rule."""
+    body_names = tuple(body_names)
+    time = np.asarray(timeseries.get("time_s", np.zeros(0)), float)
+    data, unit_of, source = {}, {"time_s": units.get("time_s", "s")}, {}
+    for col, arr in timeseries.items():
+        if col == "time_s":
+            continue
+        arr = np.asarray(arr, float)
+        for name, idx in _component_names(col, arr.shape[1:], body_names):
+            if name in data or name == "time_s":
+                raise ValueError(f"time-series columns {source.get(name, 'time_s')} and {col} would both be "
+                                 f"named {name!r}")
+            data[name] = arr[(slice(None), *idx)]
+            unit_of[name] = units.get(col, "")
+            source[name] = f"{col}[{', '.join(map(str, idx))}]" if idx else col
+    df = pd.DataFrame(data, index=pd.Index(time, name="time_s"), dtype="float64")
+    df.attrs["units"] = unit_of
+    df.attrs["source"] = source
+    if wall_pressure_edges_m is not None:
+        df.attrs["wall_pressure_edges_m"] = [float(x) for x in np.asarray(wall_pressure_edges_m, float)]
+    return df
+
+
+# ------------------------------------------------------------------ metrics
+def _is_number(v) -> bool:
+    return isinstance(v, (bool, np.bool_)) or (isinstance(v, numbers.Real) and not isinstance(v, str))
+
+
+@contextlib.contextmanager
+def _keep_matplotlib_backend():
+    """compare.report / compare.report_bodies call ``matplotlib.use("Agg")`` when first
+    imported (they draw reports headless). Importing them for their analysis alone must not
+    switch a user's interactive backend (nor close their open figures): the call is made a
+    no-op while they are imported; their figures are not drawn by :meth:`Run.metrics`."""
+    try:
+        import matplotlib
+    except ImportError:  # pragma: no cover — a dependency of the project
+        yield
+        return
+    use = matplotlib.use
+    matplotlib.use = lambda *a, **k: None
+    try:
+        yield
+    finally:
+        matplotlib.use = use
+
+
+def _analyse(result, settings):
+    """(metrics dict, unit table) of a result: compare.metrics for a chute case,
+    compare.report_bodies for a bodies case."""
+    if result.case.geometry.kind == "bodies":
+        with _keep_matplotlib_backend():
+            from compare import report_bodies
+        return report_bodies.analyse_bodies_run(result, settings).metrics, report_bodies.UNITS
+    from compare import metrics
+    an = metrics.analyse_run(result, settings if settings is not None else metrics.Settings())
+    return an.metrics, metrics.UNITS
+
+
+# ------------------------------------------------------------------ the Run
+def _plain(v):
+    if isinstance(v, bytes):
+        return v.decode(errors="replace")
+    if isinstance(v, np.generic):
+        return v.item()
+    return v
+
+
+class Run:
+    """One result file read into memory (:func:`load`).
+
+    ``case``: the validated :class:`cases.schema.Case`; ``meta``: the file's root attributes
+    (solver, solver_version, dt_s, dt_reason, steps, completed, failure, channel_width_m,
+    wall_seconds, case_label, …; ``target_*`` when the runner made it) as plain Python values;
+    ``timeseries``: a pandas DataFrame (module docstring); ``snapshots``: a list of
+    :class:`Snapshot` (time_s, fields); ``result``: the underlying
+    :class:`cases.results.Result` (raw arrays, numerics, extra).
+    """
+
+    def __init__(self, result):
+        self.result = result
+        self.path = Path(result.path)
+        self.case = result.case
+        self.meta = {k: _plain(v) for k, v in result.attrs.items()}
+        self._timeseries = None
+        self._metrics = None
+
+    def __repr__(self):
+        rows = len(self.result.timeseries.get("time_s", ()))
+        state = "completed" if self.completed else "incomplete"
+        return (f"<granbench.Run {self.case.label} {self.solver}: {rows} rows, {len(self.result.snapshots)} "
+                f"snapshots, {state}, {self.path}>")
+
+    @property
+    def solver(self) -> str:
+        return str(self.meta.get("solver", ""))
+
+    @property
+    def completed(self) -> bool:
+        return bool(self.meta.get("completed", False))
+
+    @property
+    def channel_width_m(self) -> float:
+        """The model's width (m): divide a force by it for the force per unit width (N/m)."""
+        return float(self.meta["channel_width_m"])
+
+    @property
+    def timeseries(self) -> pd.DataFrame:
+        """The time series as scalar float64 columns indexed by time_s (built once; module docstring)."""
+        if self._timeseries is None:
+            r = self.result
+            self._timeseries = split_columns(r.timeseries, r.units, [b.name for b in self.case.bodies],
+                                             r.wall_pressure_edges_m)
+        return self._timeseries
+
+    @property
+    def snapshots(self) -> list:
+        """[Snapshot(time_s, {field: array})] in time order."""
+        return [Snapshot(float(s.time_s), dict(s.fields)) for s in self.result.snapshots]
+
+    def snapshot(self, t: float) -> Snapshot:
+        """The snapshot nearest to time ``t`` (s); the earlier one on a tie."""
+        snaps = self.result.snapshots
+        if not snaps:
+            raise LookupError(f"{self.path}: the file holds no snapshot")
+        times = np.array([s.time_s for s in snaps], float)
+        s = snaps[int(np.argmin(np.abs(times - float(t))))]
+        return Snapshot(float(s.time_s), dict(s.fields))
+
+    def _computed(self, settings=None):
+        if settings is not None:
+            return _metrics_frame(*_analyse(self.result, settings))
+        if self._metrics is None:
+            self._metrics = _metrics_frame(*_analyse(self.result, None))
+        return self._metrics
+
+    def metrics(self, settings=None) -> pd.DataFrame:
+        """The run's metrics: columns ``metric``, ``value`` (float64; booleans 1/0, missing NaN),
+        ``unit`` — compare.metrics for a chute case, compare.report_bodies for a bodies case.
+        Text entries (case, solver, path, filter, …) are in :attr:`info` instead. ``settings``: a
+        :class:`compare.metrics.Settings` (chute) or :class:`compare.report_bodies.BodiesSettings`
+        (bodies); default: the report's."""
+        frame, _ = self._computed(settings)
+        return frame.copy()
+
+    @property
+    def info(self) -> dict:
+        """The metrics' text entries (case, solver, overrides, solver_version, path, filter, …),
+        with the default settings."""
+        return dict(self._computed()[1])
+
+
+def _metrics_frame(m: dict, units: dict) -> tuple[pd.DataFrame, dict]:
+    rows, info = [], {}
+    for k, v in m.items():
+        if _is_number(v):
+            rows.append((k, float(v), units.get(k, "")))
+        elif v is None:
+            rows.append((k, math.nan, units.get(k, "")))
+        else:
+            info[k] = v
+    df = pd.DataFrame({"metric": pd.Series([r[0] for r in rows], dtype="object"),
+                       "value": pd.Series([r[1] for r in rows], dtype="float64"),
+                       "unit": pd.Series([r[2] for r in rows], dtype="object")})
+    return df, info
+
+
+# ------------------------------------------------------------------ load / run
+def load(path, allow_incomplete: bool = False) -> Run:
+    """Read a result file (``.h5``) as a :class:`Run`. An incomplete run's file
+    (``*.incomplete.h5``) is refused unless ``allow_incomplete``; a damaged or foreign file
+    raises :class:`cases.results.ResultFormatError` naming it."""
+    return Run(read_result(os.fspath(path), allow_incomplete=allow_incomplete))
+
+
+def run(spec, solver: str = "dem", overrides: Iterable[str] = (), results=None, *, force: bool = False,
+        timeout: float | None = None, quiet: bool = True) -> Path:
+    """Run case ``spec`` with ``solver`` (a registered one: dem, mpm) unless its result is up to
+    date, and return the result file's path. Goes through the runner (:class:`cases.runner.Target`
+    + :func:`cases.runner.run_targets`), so it caches exactly as ``granbench run``: same key, same
+    file ``<results>/<case>/<solver>-<key>.h5``, same lock, log and failure record. ``results``:
+    the results folder (default ``$GRANBENCH_RESULTS``, else the repository's ``results/``; a
+    relative one is taken from the current working folder); ``force``: rerun even if up to date;
+    ``timeout``: seconds before the worker is killed; ``quiet``: only the runner's one-line
+    summary, no progress lines. A solver the case leaves out raises ValueError with the case's
+    reason; a failed or locked run raises :class:`RunError` (its ``record`` holds the runner's
+    record, with the log tail)."""
+    from cases.runner import Target, default_results, run_targets
+    # absolute: the worker process runs in the project root, where a relative folder means another place
+    folder = Path(os.path.abspath(os.fspath(results) if results is not None else default_results()))
+    t = Target(os.fspath(spec), solver, tuple(overrides), folder)
+    why = t.refusal()
+    if why:
+        raise ValueError(why)
+    [rec] = run_targets([t], force=force, timeout=timeout, quiet=quiet)
+    if rec["status"] in ("done", "skipped"):
+        return Path(rec["path"])
+    tail = rec.get("log_tail") or ""
+    raise RunError(f"{rec['target']}: {rec['status']}: {rec.get('why', '')}" + (f"\n{tail}" if tail else ""), rec)

@@ -1,0 +1,256 @@
+"""The Python API (granbench/): load a result as pandas frames, metrics of chute and bodies cases,
+run a case through the runner, and `import granbench` from a folder whose compare.py / cases.py
+would shadow the project's packages."""
+
+import math
+import os
+import subprocess
+import sys
+import textwrap
+
+import numpy as np
+import pandas as pd
+import pytest
+
+import granbench
+from cases import Case, load_case
+from cases import results as R
+from compare import synthetic_bodies as SB
+from compare.metrics import run_metrics
+from compare.synthetic import write_synthetic
+
+ROOT = granbench._isolation.ROOT
+EDGES = np.linspace(0.0, 0.3, 9)
+
+
+def _known_file(path, rows: int = 5):
+    """A chute_40:small result with known rows: force_<wall>_N = (i, 10 i, 100 i) + wall number."""
+    case = load_case("chute_40:small")
+    w = R.ResultWriter(path, case=case, solver="dem", solver_version="test-1", numerics={}, dt=1e-5,
+                       dt_reason="test", channel_width_m=0.15, wall_pressure_edges_m=EDGES)
+    with w:
+        for i in range(rows):
+            row = {"time_s": 0.01 * i, "kinetic_energy_J": 2.0 * i, "front_x_m": 0.1 + i, "mass_lost_kg": 0.0,
+                   "wall_pressure_Pa": np.arange(8) + 100.0 * i}
+            for k, wall in enumerate(R.WALLS):
+                row[f"force_{wall}_N"] = np.array([i, 10 * i, 100 * i], float) + k
+            w.append_timeseries(**row)
+        pts = {"position_m": np.zeros((4, 3)), "velocity_m_s": np.ones((4, 3)), "mass_kg": np.full(4, 0.5),
+               "volume_m3": np.full(4, 1e-6)}
+        for t in (0.0, 0.02, 0.04):
+            w.write_snapshot(t, **{**pts, "position_m": np.full((4, 3), t)})
+        w.set_steps(4000)
+    return path
+
+
+@pytest.fixture(scope="module")
+def chute(tmp_path_factory):
+    return write_synthetic(tmp_path_factory.mktemp("api") / "dem-chute.h5", "dem", seed=1)[0]
+
+
+@pytest.fixture(scope="module")
+def drum(tmp_path_factory):
+    return SB.write_drum(tmp_path_factory.mktemp("api") / "dem-drum.h5", "dem", seed=1)[0]
+
+
+# ------------------------------------------------------------------ load: columns, values, dtypes
+def test_load_splits_vectors_into_named_scalar_columns(tmp_path):
+    r = granbench.load(_known_file(tmp_path / "run.h5"))
+    assert isinstance(r, granbench.Run) and isinstance(r.case, Case) and r.case.label == "chute_40:small"
+    df = r.timeseries
+    assert isinstance(df, pd.DataFrame) and df.index.name == "time_s" and len(df) == 5
+    np.testing.assert_allclose(df.index.to_numpy(), 0.01 * np.arange(5))
+    assert (df.dtypes == "float64").all()
+    expected = {"kinetic_energy_J", "front_x_m", "mass_lost_kg", *(f"wall_pressure_bin{i}_Pa" for i in range(8))}
+    for wall in R.WALLS:
+        expected |= {f"{wall}_Fx_N", f"{wall}_Fy_N", f"{wall}_Fz_N", f"force_{wall}_normal_N",
+                     f"force_{wall}_tangential_N"}
+    assert set(df.columns) == expected
+    assert not {f"force_{wall}_N" for wall in R.WALLS} & set(df.columns)      # the vectors are split
+    i = np.arange(5.0)
+    k = R.WALLS.index("retaining")
+    np.testing.assert_array_equal(df["retaining_Fx_N"], i + k)
+    np.testing.assert_array_equal(df["retaining_Fy_N"], 10 * i + k)
+    np.testing.assert_array_equal(df["retaining_Fz_N"], 100 * i + k)
+    # the derived columns as stored: retaining normal = +x, tangential = +z
+    np.testing.assert_array_equal(df["force_retaining_normal_N"], df["retaining_Fx_N"])
+    np.testing.assert_array_equal(df["force_retaining_tangential_N"], df["retaining_Fz_N"])
+    np.testing.assert_array_equal(df["wall_pressure_bin3_Pa"], 3 + 100 * i)
+    np.testing.assert_array_equal(df["kinetic_energy_J"], 2 * i)
+    units = df.attrs["units"]
+    assert units["retaining_Fx_N"] == "N" and units["wall_pressure_bin0_Pa"] == "Pa" and units["time_s"] == "s"
+    assert set(units) == set(df.columns) | {"time_s"}
+    assert df.attrs["source"]["retaining_Fy_N"] == "force_retaining_N[1]"
+    assert df.attrs["source"]["force_retaining_normal_N"] == "force_retaining_normal_N"
+    assert df.attrs["wall_pressure_edges_m"] == pytest.approx(list(EDGES))
+    # meta: the root attributes as plain Python values
+    m = r.meta
+    assert m["solver"] == "dem" and m["solver_version"] == "test-1" and m["completed"] is True
+    assert m["steps"] == 4000 and type(m["steps"]) is int and m["dt_s"] == 1e-5 and type(m["dt_s"]) is float
+    assert r.channel_width_m == 0.15 and "integrity_sha256" not in m
+    # snapshots: (time_s, fields) in time order; the nearest one (the earlier on a tie)
+    assert [t for t, _ in r.snapshots] == [0.0, 0.02, 0.04]
+    t, fields = r.snapshots[1]
+    assert isinstance(fields["mass_kg"], np.ndarray) and fields["position_m"].shape == (4, 3)
+    assert r.snapshot(0.026).time_s == 0.02 and r.snapshot(1.0).time_s == 0.04 and r.snapshot(0.01).time_s == 0.0
+    np.testing.assert_array_equal(r.snapshot(0.03).fields["position_m"], 0.02)
+
+
+def test_incomplete_files_need_allow_incomplete(tmp_path):
+    case = load_case("chute_40:small")
+    with pytest.raises(RuntimeError):
+        with R.ResultWriter(tmp_path / "x.h5", case=case, solver="dem", solver_version="t", numerics={}, dt=1e-5,
+                            dt_reason="t", channel_width_m=0.15):
+            raise RuntimeError("stopped")
+    bad = tmp_path / "x.incomplete.h5"
+    with pytest.raises(R.IncompleteResultError):
+        granbench.load(bad)
+    r = granbench.load(bad, allow_incomplete=True)
+    assert not r.completed and r.timeseries.empty and r.timeseries.index.name == "time_s"
+    with pytest.raises(LookupError):
+        r.snapshot(0.0)
+
+
+# ------------------------------------------------------------------ metrics
+def test_metrics_of_a_chute_case_are_numeric(chute):
+    r = granbench.load(chute)
+    m = r.metrics()
+    assert list(m.columns) == ["metric", "value", "unit"] and m["value"].dtype == np.float64
+    v = m.set_index("metric")
+    ref = run_metrics(chute)
+    assert v.loc["peak_kN_m", "value"] == pytest.approx(ref["peak_kN_m"]) and v.loc["peak_kN_m", "unit"] == "kN/m"
+    assert v.loc["static_kN_m", "value"] == pytest.approx(0.25, rel=0.05)
+    assert v.loc["completed", "value"] == 1.0 and v.loc["steps", "value"] == float(ref["steps"])
+    assert {"case", "solver", "path", "filter"} <= set(r.info) and not {"case", "filter"} & set(m["metric"])
+    assert r.info["case"] == "chute_40:small" and r.info["solver"] == "dem"
+    assert len(m) + len(r.info) == len(ref)
+
+
+def test_bodies_columns_and_metrics(drum, tmp_path):
+    r = granbench.load(drum)
+    df = r.timeseries
+    raw = r.result.timeseries
+    assert {"drum_Fx_N", "drum_Fy_N", "drum_Fz_N", "drum_Tx_Nm", "drum_Ty_Nm", "drum_Tz_Nm",
+            "body_drum_power_W"} <= set(df.columns)
+    assert not any(c.startswith("body_drum_torque") or c.startswith("body_drum_force") for c in df.columns)
+    np.testing.assert_array_equal(df["drum_Ty_Nm"], raw["body_drum_torque_Nm"][:, 1])
+    assert df.attrs["units"]["drum_Tx_Nm"] == "N·m" and (df.dtypes == "float64").all()
+    m = r.metrics()
+    assert m["value"].dtype == np.float64
+    v = m.set_index("metric")["value"]
+    assert math.isfinite(v["drive_torque_Nm"]) and math.isfinite(v["repose_deg"])
+    assert r.info["case"] == "drum:small" and "filter" in r.info
+    # sphere pairs: tracked grains per index and component
+    pair = granbench.load(SB.write_sphere_pair(tmp_path / "dem-pair.h5", "sphere_pair:double")[0])
+    cols = pair.timeseries.columns
+    assert {"tracked0_x_m", "tracked1_z_m", "tracked0_vz_m_s", "tracked1_vx_m_s"} <= set(cols)
+    np.testing.assert_array_equal(pair.timeseries["tracked1_z_m"],
+                                  pair.result.timeseries["tracked_position_m"][:, 1, 2])
+    assert pair.metrics()["value"].dtype == np.float64
+
+
+# ------------------------------------------------------------------ load_case, run, version
+def test_load_case_and_version():
+    c = granbench.load_case("bounce", ["run.end_time_s=0.05"])
+    assert isinstance(c, Case) and c.run.end_time_s == 0.05
+    assert isinstance(granbench.__version__, str) and granbench.__version__[0].isdigit()
+
+
+def test_a_solver_the_case_leaves_out_is_refused(tmp_path):
+    with pytest.raises(ValueError, match="not run with MPM"):
+        granbench.run("mixer", "mpm", results=tmp_path)
+    assert not any(tmp_path.iterdir())
+
+
+def test_run_the_real_dem_and_load_it(tmp_path, monkeypatch):
+    res = tmp_path / "results"
+    monkeypatch.chdir(tmp_path)       # a relative results folder is the working folder's, not the worker's
+    p = granbench.run("bounce", "dem", overrides=["run.end_time_s=0.05"], results="results")
+    assert p.is_file() and res in p.parents and p.name.startswith("dem-") and p.suffix == ".h5"
+    assert granbench.run("bounce", "dem", overrides=["run.end_time_s=0.05"], results=res) == p   # cached
+    r = granbench.load(p)
+    assert r.completed and r.solver == "dem" and r.meta["target_key"] in p.name
+    assert r.timeseries.index[-1] == pytest.approx(0.05, abs=1e-4) and (r.timeseries.dtypes == "float64").all()
+    assert r.timeseries["kinetic_energy_J"].iloc[-1] > 0 and "retaining_Fx_N" in r.timeseries
+    assert r.metrics()["value"].dtype == np.float64
+
+
+# ------------------------------------------------------------------ shadowing
+def _python(code_or_script, cwd, *args):
+    env = dict(os.environ, PYTHONPATH=str(ROOT))   # '' (the working folder) still comes first
+    return subprocess.run([sys.executable, *args, code_or_script], cwd=cwd, env=env, capture_output=True,
+                          text=True, timeout=120)
+
+
+@pytest.fixture
+def shadowing_folder(tmp_path):
+    """A user's folder whose own modules would break the project's if they were imported."""
+    d = tmp_path / "user"
+    d.mkdir()
+    for name in ("compare", "cases", "dem", "mpm", "benchmarks"):
+        (d / f"{name}.py").write_text(f"raise RuntimeError('the user\\'s {name}.py was imported')\n")
+    return d
+
+
+def test_import_granbench_beside_a_users_compare_py(shadowing_folder, chute, drum):
+    p = _python(f"import granbench, sys; r = granbench.load({str(chute)!r}); print(len(r.timeseries))",
+                shadowing_folder, "-c")
+    assert p.returncode == 0, p.stderr
+    assert p.stdout.strip() == str(len(granbench.load(chute).timeseries))
+    assert "ShadowWarning" in p.stderr and str(shadowing_folder / "compare.py") in p.stderr
+    # a script beside them: metrics (compare imported later, through its own __path__), and the
+    # user's matplotlib backend is left alone by the reports' matplotlib.use("Agg")
+    (shadowing_folder / "analysis.py").write_text(textwrap.dedent(f"""
+        import matplotlib
+        matplotlib.use("svg")
+        import granbench, compare, cases
+        for path in ({str(chute)!r}, {str(drum)!r}):
+            m = granbench.load(path).metrics()
+            assert m["value"].dtype == "float64", m.dtypes
+        print(compare.__file__, cases.__file__, matplotlib.get_backend())
+    """))
+    p = _python("analysis.py", shadowing_folder)
+    assert p.returncode == 0, p.stderr
+    assert p.stdout.split() == [str(ROOT / "compare" / "__init__.py"), str(ROOT / "cases" / "__init__.py"), "svg"]
+
+
+def test_a_users_compare_imported_first_is_a_clear_error(tmp_path):
+    d = tmp_path / "user"
+    d.mkdir()
+    (d / "compare.py").write_text("MINE = 'the user compare'\n")
+    code = textwrap.dedent("""
+        import sys
+        import compare
+        try:
+            import granbench
+        except ImportError as e:
+            print(type(e).__name__, "|", e)
+        print(compare.MINE, sys.modules["compare"] is compare, "cases" in sys.modules)
+    """)
+    p = _python(code, d, "-c")
+    assert p.returncode == 0, p.stderr
+    err, mine = p.stdout.strip().splitlines()
+    assert err.startswith("ShadowError | ") and "'compare'" in err and str(d / "compare.py") in err
+    assert str(ROOT / "compare") in err and "Rename" in err
+    assert mine == "the user compare True False"     # theirs untouched, nothing of ours imported
+
+
+def test_the_project_packages_are_ours_in_this_process():
+    import cases
+    import compare
+    assert granbench._isolation.is_ours(cases, "cases") and granbench._isolation.is_ours(compare, "compare")
+
+
+# ------------------------------------------------------------------ import layers
+def test_granbench_may_import_everything_and_nothing_imports_it(tmp_path):
+    from test_import_rules import _tree, violations
+    root = _tree(tmp_path, {"granbench/__init__.py": "from cases.cli import main\nimport dem.solver\n"
+                                                     "from compare import metrics\nfrom . import api\n",
+                            "granbench/api.py": "from cases.runner import targets\nimport benchmarks\n"})
+    assert violations(root) == []
+    root = _tree(tmp_path, {"compare/metrics.py": "import granbench\n",
+                            "cases/cli/main.py": "from granbench import load\n"})
+    bad = violations(root)
+    assert len(bad) == 2, bad
+    assert any(v.startswith("compare.metrics ") and "imports granbench" in v for v in bad)
+    assert any(v.startswith("cases.cli.main ") and "imports granbench" in v for v in bad)
