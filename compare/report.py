@@ -473,6 +473,13 @@ def provenance_frame(cr: CaseReport) -> pd.DataFrame:
             ("dead zone", lambda r, m: m.get("deadzone_settings")),
             ("design coefficients", lambda r, m: f"k = {cr.settings.k:g}, α = {cr.settings.alpha:g}, "
              f"band α {cr.settings.alpha_band[0]:g}–{cr.settings.alpha_band[1]:g}")]
+    return provenance_rows(cr, keys)
+
+
+def provenance_rows(cr, keys) -> pd.DataFrame:
+    """A provenance table: one row per ``(item, f)`` of ``keys``, one column per solver holding
+    ``f(result, metrics)`` of its analysis ("—" where it has none, or where ``f`` fails: a
+    provenance cell never breaks a report)."""
     rows = []
     for name, f in keys:
         row = {"item": name}
@@ -487,6 +494,24 @@ def provenance_frame(cr: CaseReport) -> pd.DataFrame:
                 row[NAMES[s]] = "—"
         rows.append(row)
     return pd.DataFrame(rows)
+
+
+def render_figures(cr, folder: Path, figures) -> list:
+    """Draw ``figures`` (``(name, fn, caption)``, ``fn(cr)`` → PNG bytes or None when it does not
+    apply) into ``folder/fig_<name>.png``; returns ``[(name, png or None, caption)]``, a figure that
+    fails becoming a caption that says why (one broken figure must not lose the report)."""
+    figs = []
+    for name, fn, caption in figures:
+        try:
+            png = fn(cr)
+        except Exception as e:  # noqa: BLE001 — one broken figure must not lose the report
+            plt.close("all")
+            figs.append((name, None, f"figure '{name}' could not be drawn: {type(e).__name__}: {e}"))
+            continue
+        if png is not None:
+            (folder / f"fig_{name}.png").write_bytes(png)
+            figs.append((name, png, caption))
+    return figs
 
 
 def case_frame(case: Case) -> pd.DataFrame:
@@ -703,18 +728,7 @@ def build_case_report(cr: CaseReport, out_dir: Path) -> Path:
     for old in folder.glob("fig_*.png"):
         old.unlink()
     cr.folder = folder
-    figs = []
-    if cr.available:
-        for name, fn, caption in FIGURES:
-            try:
-                png = fn(cr)
-            except Exception as e:  # noqa: BLE001 — one broken figure must not lose the report
-                plt.close("all")
-                figs.append((name, None, f"figure '{name}' could not be drawn: {type(e).__name__}: {e}"))
-                continue
-            if png is not None:
-                (folder / f"fig_{name}.png").write_bytes(png)
-                figs.append((name, png, caption))
+    figs = render_figures(cr, folder, FIGURES) if cr.available else []
     title = f"granbench report — {cr.label}"
     status = _status_lines(cr)
     notes = _notes(cr)

@@ -35,7 +35,7 @@ from cases.derived import G  # noqa: E402
 
 from . import signals  # noqa: E402
 from .report import (COLORS, NAMES, CaseReport, SolverEntry, _fmt, _png, folder_name,  # noqa: E402
-                     metrics_csv_frame, write_pages)
+                     metrics_csv_frame, provenance_rows, render_figures, write_pages)
 
 PAIR_COLORS = ("tab:blue", "tab:green", "tab:purple", "tab:brown", "tab:olive", "tab:cyan")
 CONTACT_SCALE_LIMIT = 0.25
@@ -853,20 +853,7 @@ def provenance_frame(cr: BodiesCaseReport) -> pd.DataFrame:
              f"mm, line fitted over the central {st.central_fraction:g} of the surface"),
             ("Lacey cells", lambda r, m: f"cubes of {st.cell_diameters:g} d50 = {st.cell_diameters * d50 * 1e3:.3g} mm, "
              f"≥ {st.min_cell_count} grains, grid anchored at the lattice box's middle")]
-    rows = []
-    for name, f in keys:
-        row = {"item": name}
-        for s in ("dem", "mpm"):
-            e = cr.entries.get(s)
-            if e and e.analysis:
-                try:
-                    row[NAMES[s]] = _fmt(f(e.analysis.result, e.analysis.metrics))
-                except Exception:  # noqa: BLE001 — a provenance cell never breaks a report
-                    row[NAMES[s]] = "—"
-            else:
-                row[NAMES[s]] = "—"
-        rows.append(row)
-    return pd.DataFrame(rows)
+    return provenance_rows(cr, keys)
 
 
 # ------------------------------------------------------------------ page text
@@ -1001,20 +988,14 @@ def build_bodies_report(cr: BodiesCaseReport, out_dir: Path) -> Path:
     cr.folder = folder
     figs = []
     if cr.available:
+        todo = []
         for name in KIND_FIGURES[cr.kind]:
             fn, caption = FIGURES[name]
             if name == "torque":
                 w = cr.available[0].analysis.window
                 caption += f" Filter: {cr.settings.filter.describe()}. Steady window: {w.rule}."
-            try:
-                png = fn(cr)
-            except Exception as e:  # noqa: BLE001 — one broken figure must not lose the report
-                plt.close("all")
-                figs.append((name, None, f"figure '{name}' could not be drawn: {type(e).__name__}: {e}"))
-                continue
-            if png is not None:
-                (folder / f"fig_{name}.png").write_bytes(png)
-                figs.append((name, png, caption))
+            todo.append((name, fn, caption))
+        figs = render_figures(cr, folder, todo)
     title = f"granbench report — {cr.label}"
     status = _status_lines(cr)
     notes = _notes(cr)
