@@ -598,6 +598,8 @@ def _status_lines(cr: CaseReport) -> list[tuple[str, bool]]:
             out.append((f"{NAMES[s]}: result {Path(e.path).name}", True))
             if e.warning:
                 out.append((f"{NAMES[s]}: {e.warning}", False))
+        elif e.status == "not run":  # the case leaves this solver out (run.solvers): its reason
+            out.append((f"{NAMES[s]}: not run: {e.note or 'the case leaves this solver out (run.solvers)'}", False))
         else:
             out.append((f"{NAMES[s]}: {e.status} — {e.note or 'no result file'}. "
                         f"Its curves and columns are absent from this report.", False))

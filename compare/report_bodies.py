@@ -35,7 +35,7 @@ from cases.derived import G  # noqa: E402
 
 from . import signals  # noqa: E402
 from .report import (COLORS, NAMES, CaseReport, SolverEntry, _fmt, _png, folder_name,  # noqa: E402
-                     metrics_csv_frame, provenance_rows, render_figures, write_pages)
+                     _status_lines, metrics_csv_frame, provenance_rows, render_figures, write_pages)
 
 PAIR_COLORS = ("tab:blue", "tab:green", "tab:purple", "tab:brown", "tab:olive", "tab:cyan")
 CONTACT_SCALE_LIMIT = 0.25
@@ -857,24 +857,6 @@ def provenance_frame(cr: BodiesCaseReport) -> pd.DataFrame:
 
 
 # ------------------------------------------------------------------ page text
-def _status_lines(cr: BodiesCaseReport) -> list[tuple[str, bool]]:
-    out = []
-    for s in ("dem", "mpm"):
-        e = cr.entries.get(s)
-        if e is None:
-            continue
-        if e.analysis is not None:
-            out.append((f"{NAMES[s]}: result {Path(e.path).name}", True))
-            if e.warning:
-                out.append((f"{NAMES[s]}: {e.warning}", False))
-        elif e.status == "not run":
-            out.append((f"{NAMES[s]}: not run: {e.note or 'the case leaves this solver out (run.solvers)'}", False))
-        else:
-            out.append((f"{NAMES[s]}: {e.status} — {e.note or 'no result file'}. "
-                        f"Its curves and columns are absent from this report.", False))
-    return out
-
-
 def headline(cr: BodiesCaseReport) -> str:
     parts = []
     kind = cr.kind
