@@ -620,7 +620,10 @@ def load_case(spec: str, overrides: Iterable[str] = ()) -> Case:
     try:
         return build_case(raw, path, variant, overrides)
     except CaseError as e:
-        hit = [o for o in overrides if e.key and o.split("=", 1)[0].strip() == e.key]
+        def sets(o):  # the override sets this key, or a table/list holding it (bodies=[…] → bodies[0].axis)
+            k = o.split("=", 1)[0].strip()
+            return bool(e.key) and (e.key == k or e.key.startswith(k + ".") or e.key.startswith(k + "["))
+        hit = [o for o in overrides if sets(o)]
         if hit or variant:
             origin = f"{path} (override --set {hit[-1]})" if hit else f"{path} [variant {variant}]"
             raise CaseError(origin, e.key, e.value, e.rule) from None

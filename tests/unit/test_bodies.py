@@ -229,3 +229,9 @@ def test_mpm_refuses_what_it_cannot_run_naming_the_body():
     from mpm.solver import make_model
     with pytest.raises(ValueError, match=r"bodies\[1\] 'blades'.*moving-panel"):
         make_model(load_case("mixer:small"))
+
+
+def test_an_error_inside_an_overridden_list_names_the_override():
+    with pytest.raises(CaseError, match=r"override --set bodies=.*bodies\[0\]\.axis.*zero vector"):
+        load_case("drum:small", ['bodies=[{name="d", kind="cylinder", point_m=[0,0,0], axis=[0,0,0], radius_m=0.05, '
+                                 'length_m=0.03, friction=0.5}]'])
