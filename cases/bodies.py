@@ -28,6 +28,7 @@ from dataclasses import dataclass
 import numpy as np
 
 MOTION_CODES = {"fixed": 0, "rotation": 1, "translation": 2}
+"""The motion codes of the compiled loop (dem.bodies.update_poses, dem.system.Wall)."""
 
 
 def unit(v) -> np.ndarray:
@@ -44,7 +45,8 @@ def reference_direction(axis) -> np.ndarray:
 
 
 def plane_axes(normal) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
-    """(n, u, v): the unit normal and two in-plane unit axes (the rule of dem.system.Wall.axes)."""
+    """(n, u, v): the unit normal and two in-plane unit axes: u = n × (x̂, or ŷ if n is near x̂),
+    normalised, v = n × u (dem.system.Wall.axes uses this for a plane without given axes)."""
     n = unit(normal)
     a = np.array([1.0, 0.0, 0.0]) if abs(n[0]) < 0.9 else np.array([0.0, 1.0, 0.0])
     u = np.cross(n, a)

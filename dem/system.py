@@ -10,16 +10,14 @@ and ``System.scalars``, so that a checkpoint is a dump of both
 from __future__ import annotations
 
 import math
-from dataclasses import dataclass, field
+from dataclasses import dataclass
 
 import numpy as np
 
+from cases.bodies import MOTION_CODES, plane_axes
 from cases.driver import BlowUp
 
 from . import bodies, contact, integrate, neighbours, stepper
-
-
-MOTION_CODES = {"fixed": 0, "rotation": 1, "translation": 2}
 
 
 @dataclass
@@ -60,15 +58,11 @@ class Wall:
     ramp: float = 0.0
 
     def axes(self):
-        n = np.asarray(self.normal, float)
-        n = n / np.linalg.norm(n)
+        """(unit normal, u, v): the given in-plane axes, else those of :func:`cases.bodies.plane_axes`."""
         if self.u is not None and self.v is not None:
-            return n, np.asarray(self.u, float), np.asarray(self.v, float)
-        a = np.array([1.0, 0.0, 0.0]) if abs(n[0]) < 0.9 else np.array([0.0, 1.0, 0.0])
-        u = np.cross(n, a)
-        u /= np.linalg.norm(u)
-        v = np.cross(n, u)
-        return n, u, v
+            n = np.asarray(self.normal, float)
+            return n / np.linalg.norm(n), np.asarray(self.u, float), np.asarray(self.v, float)
+        return plane_axes(self.normal)
 
 
 def box_walls(lo, hi, friction_base, friction_side, top=False):
