@@ -11,6 +11,8 @@ import math
 
 import numpy as np
 
+from . import bodies
+
 G = 9.81
 """Gravitational acceleration, m/s² (the value used by both solvers)."""
 
@@ -390,8 +392,7 @@ def dem_grain_count(case) -> int:
     if case.preparation.dem == "single_sphere":
         return 2
     if not case.geometry.is_chute:
-        from .bodies import sample  # noqa: PLC0415 — the lattice / sphere-pair sample (pure numpy)
-        return len(sample(case).pos)
+        return len(bodies.sample(case).pos)
     m = case.material
     return estimated_particle_count(case.geometry.sample_volume_m3, m.porosity, m.d_min_m, m.d_max_m,
                                     m.size_distribution)
@@ -404,8 +405,7 @@ def dem_memory_estimate(case) -> dict:
     if case.geometry.is_chute:
         walls = 5 + (1 if case.geometry.retaining_wall else 0)   # base, 2 lateral, gate, back (+ retaining)
     else:
-        from .bodies import primitives  # noqa: PLC0415
-        walls = len(primitives(case))
+        walls = len(bodies.primitives(case))
     f = case.numerics.dem.skin_fraction
     pairs = DEM_PAIRS_PER_GRAIN * ((1.0 + f) / 1.2) ** 3
     state = float(n) * (DEM_GRAIN_BYTES + DEM_WALL_SPRING_BYTES * walls)

@@ -23,7 +23,7 @@ import tomllib
 from pathlib import Path
 from typing import Any, Iterable
 
-from . import derived
+from . import bodies, derived
 from .schema import (BLOCKS, LIST_BLOCKS, MAX_DESCRIPTION_CHARS, MAX_LIST_ITEMS, MAX_NAME_CHARS, MAX_SNAPSHOTS,
                      MAX_TEXT_CHARS, MAX_TIMESERIES_ROWS, NAME_PATTERN, NUMERICS_BLOCKS, Case, Numerics)
 
@@ -427,7 +427,6 @@ def _norm(v) -> float:
 def _bodies_checks(file, c: Case):
     """geometry.kind = 'bodies': no chute keys, a domain box, bodies whose shapes make sense and that
     do not cut into the sample at t = 0 (:func:`cases.bodies.overlap_at_start`)."""
-    from . import bodies as _bodies  # noqa: PLC0415 — geometry helpers, pure (cases/bodies.py)
     g, m, p = c.geometry, c.material, c.preparation
     for k in _CHUTE_KEYS:
         if getattr(g, k) is not None:
@@ -517,7 +516,7 @@ def _bodies_checks(file, c: Case):
             raise CaseError(file, f"{key}.velocity_m_s", list(b.velocity_m_s), f"given, but {key}.motion = {b.motion!r}")
         if b.motion == "fixed" and (b.start_time_s or b.ramp_time_s):
             raise CaseError(file, f"{key}.start_time_s", b.start_time_s, f"given, but {key}.motion = 'fixed'")
-    hit = _bodies.overlap_at_start(c)
+    hit = bodies.overlap_at_start(c)
     if hit is not None:
         i, what = hit
         raise CaseError(file, f"bodies[{i}]", c.bodies[i].name, f"overlaps the sample at t = 0: {what}")
@@ -604,6 +603,13 @@ def build_case(raw: dict, file, variant: str | None = None, overrides: tuple = (
     return case
 
 
+def _override_sets(override: str, key: str | None) -> bool:
+    """Whether ``override`` (``k=v``) sets ``key``, or a table or list holding it (``bodies=[…]`` sets
+    ``bodies[0].axis``)."""
+    k = override.split("=", 1)[0].strip()
+    return bool(key) and (key == k or key.startswith(k + ".") or key.startswith(k + "["))
+
+
 def load_case(spec: str, overrides: Iterable[str] = ()) -> Case:
     """Load ``NAME[:variant]`` (library) or ``path.toml[:variant]`` with overrides."""
     path, variant = resolve_path(spec)
@@ -620,10 +626,7 @@ def load_case(spec: str, overrides: Iterable[str] = ()) -> Case:
     try:
         return build_case(raw, path, variant, overrides)
     except CaseError as e:
-        def sets(o):  # the override sets this key, or a table/list holding it (bodies=[…] → bodies[0].axis)
-            k = o.split("=", 1)[0].strip()
-            return bool(e.key) and (e.key == k or e.key.startswith(k + ".") or e.key.startswith(k + "["))
-        hit = [o for o in overrides if sets(o)]
+        hit = [o for o in overrides if _override_sets(o, e.key)]
         if hit or variant:
             origin = f"{path} (override --set {hit[-1]})" if hit else f"{path} [variant {variant}]"
             raise CaseError(origin, e.key, e.value, e.rule) from None
