@@ -223,6 +223,14 @@ def package_source_hash(folder: Path | str, digits: int = 16) -> str:
     return h.hexdigest()[:digits]
 
 
+def solver_version(folder: Path | str) -> str:
+    """The version string a solver writes into its results: the project's release and the hash of
+    the solver package's source, ``<release>+<12 hex>`` (e.g. ``0.1.0+3f2a…``), the same form for
+    DEM and MPM."""
+    from . import __version__
+    return f"{__version__}+{package_source_hash(folder, 12)}"
+
+
 def git_commit(repo: Path | None = None) -> str:
     """HEAD of the repository holding this package, '+dirty' if modified, else 'unknown'."""
     repo = repo or Path(__file__).resolve().parents[1]

@@ -29,11 +29,11 @@ import numpy as np
 from cases import bodies as case_bodies
 from cases import driver
 from cases.derived import G, bulk_density, contact_parameters, dem_time_step
-from cases.results import body_column
+from cases.results import body_column, solver_version
 from cases.driver import Setup, TimeStep
 from cases.walls import wall as _wall
 
-from . import __version__, packing
+from . import packing
 from .system import DemBlowUp, Health, System, Wall  # noqa: F401  (DemBlowUp is part of the API)
 
 CONTACT_CONVENTION = ("linear spring-dashpot, normal force clamped at zero (contact ends when it returns to "
@@ -203,7 +203,7 @@ class DemModel:
     """
 
     solver = "dem"
-    version = __version__
+    version = solver_version(Path(__file__).resolve().parent)   # same form as MPM: release+source hash
 
     def __init__(self, case, log=None):
         import numba

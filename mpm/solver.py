@@ -55,7 +55,7 @@ import numpy as np
 
 from cases import derived, driver
 from cases.driver import BlowUp, Setup, TimeStep
-from cases.results import body_column, package_source_hash
+from cases.results import body_column, solver_version
 
 from mpm import bodies as mb
 from mpm import runtime
@@ -77,7 +77,7 @@ class MpmBlowUp(BlowUp):
     """The run produced NaN or a point faster than numerics.mpm.max_speed_m_s."""
 
 
-SOLVER_VERSION = f"0.1+{package_source_hash(Path(__file__).resolve().parent, 12)}"
+SOLVER_VERSION = solver_version(Path(__file__).resolve().parent)
 
 
 def time_step(dx: float, c_p: float, v_max: float, cfl: float, dt_explicit: float | None = None):
