@@ -42,7 +42,7 @@ def test_measurements_with_provenance_match_the_cases():
         m = R.measurement(name)
         case = load_case(name)
         assert m.peak_kN_m == case.reference.measured_peak_force_kN_m
-        assert "seeds/002" in m.source and m.applies
+        assert "founding paper" in m.source and "Impact of dry granular flows" in m.source and m.applies
         assert "ref. [5]" in m.original
     assert R.measurement("chute_30").peak_kN_m == 0.3 and R.measurement("chute_40").peak_kN_m == 0.8
     small = R.for_case(load_case("chute_40:small"))
