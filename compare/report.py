@@ -36,9 +36,42 @@ from cases.schema import Case  # noqa: E402
 from . import kinematics, metrics, references  # noqa: E402
 from . import formulas as FM  # noqa: E402
 
-COLORS = {"dem": "tab:blue", "mpm": "tab:red"}
-NAMES = {"dem": "DEM", "mpm": "MPM"}
-DPI = 90
+OWN_SOLVERS = ("dem", "mpm")
+EXTERNAL_PREFIX = "external:"     # an imported result of another code or an experiment (cases/external.py)
+_EXTRA_COLORS = ("tab:green", "tab:purple", "tab:brown", "tab:olive", "tab:cyan", "tab:pink", "tab:gray")
+
+
+class _SolverNames(dict):
+    """Display name of a solver: DEM, MPM, or "<name> (imported)" for ``external:<name>``."""
+
+    def __missing__(self, key):
+        key = str(key)
+        return f"{key[len(EXTERNAL_PREFIX):]} (imported)" if key.startswith(EXTERNAL_PREFIX) else key
+
+
+class _SolverColors(dict):
+    """Curve colour of a solver: DEM blue, MPM red, others a fixed colour from their name (the same
+    imported code gets the same colour in every report)."""
+
+    def __missing__(self, key):
+        import zlib
+        return _EXTRA_COLORS[zlib.crc32(str(key).encode()) % len(_EXTRA_COLORS)]
+
+
+COLORS = _SolverColors({"dem": "tab:blue", "mpm": "tab:red"})
+NAMES = _SolverNames({"dem": "DEM", "mpm": "MPM"})
+DPI = 150              # PNG resolution (issue 13: ≥ 150 dpi for papers); an SVG is written beside each PNG
+MIN_FONT_PT = 9.0      # no text in a report figure is smaller (legible at 100 % zoom at DPI)
+# every report figure is drawn with these sizes (legends and ticks ≥ MIN_FONT_PT)
+FONTS = {"font.size": 10.0, "axes.titlesize": 10.0, "axes.labelsize": 10.0, "xtick.labelsize": 9.5,
+         "ytick.labelsize": 9.5, "legend.fontsize": 9.0, "legend.title_fontsize": 9.0, "figure.titlesize": 11.0}
+plt.rcParams.update(FONTS)
+
+
+def solver_order(solvers) -> list:
+    """DEM, MPM, then the others (imported results) in the order given."""
+    solvers = list(solvers)
+    return [s for s in OWN_SOLVERS if s in solvers] + [s for s in solvers if s not in OWN_SOLVERS]
 
 
 @dataclass
@@ -51,6 +84,8 @@ class SolverEntry:
     note: str = ""                  # why it is not there (plain words)
     path: str = ""
     warning: str = ""               # shown beside a result that is there (e.g. stale)
+    members: list = field(default_factory=list)   # ensemble (--seeds N): RunAnalysis of every member
+    member_labels: list = field(default_factory=list)   # what varies per member, e.g. "seed 3"
 
 
 @dataclass
@@ -62,8 +97,13 @@ class CaseReport:
     folder: Path | None = None
 
     @property
+    def solvers(self) -> list:
+        """The solvers of this report: DEM, MPM, then imported results."""
+        return solver_order(self.entries)
+
+    @property
     def available(self):
-        return [e for e in self.entries.values() if e.analysis is not None]
+        return [self.entries[s] for s in self.solvers if self.entries[s].analysis is not None]
 
     @property
     def case(self) -> Case | None:
@@ -77,21 +117,50 @@ def folder_name(label: str) -> str:
 
 
 # ------------------------------------------------------------------ figures
-def _png(fig) -> bytes:
-    """PNG bytes of a figure, reduced to a 256-colour palette (about 3× smaller, so
-    the committed reports stay small; line plots lose nothing visible)."""
+class FigureBytes(bytes):
+    """The PNG bytes of a report figure, with its vector twin in ``.svg`` (the bytes of an SVG
+    file; None when it could not be made). Everything that handles a figure as PNG bytes keeps
+    doing so; :func:`render_figures` writes both files."""
+
+    svg: bytes | None = None
+
+
+def small_texts(fig, min_pt: float = MIN_FONT_PT) -> list:
+    """The visible texts of ``fig`` smaller than ``min_pt`` points: ``[(text, size)]``."""
+    from matplotlib.text import Text
+    out = []
+    for t in fig.findobj(Text):
+        if t.get_visible() and t.get_text().strip() and t.get_fontsize() < min_pt - 1e-9:
+            out.append((t.get_text(), t.get_fontsize()))
+    return out
+
+
+def _png(fig) -> FigureBytes:
+    """PNG bytes of a figure at :data:`DPI`, reduced to a 256-colour palette (about 3× smaller;
+    line plots lose nothing visible), with the SVG of the same figure in ``.svg`` (point clouds
+    are drawn rasterized, so the SVG stays small)."""
     buf = io.BytesIO()
     fig.savefig(buf, format="png", dpi=DPI, bbox_inches="tight")
+    svg = io.BytesIO()
+    try:
+        fig.savefig(svg, format="svg", dpi=DPI, bbox_inches="tight", metadata={"Date": None})
+        svg_bytes = svg.getvalue()
+    except Exception:  # noqa: BLE001 — the PNG is the figure; a failed SVG is only missing
+        svg_bytes = None
     plt.close(fig)
+    png = buf.getvalue()
     try:
         from PIL import Image
-        im = Image.open(io.BytesIO(buf.getvalue())).convert("RGB")
+        im = Image.open(io.BytesIO(png)).convert("RGB")
         out = io.BytesIO()
         im.quantize(colors=256, method=Image.Quantize.MEDIANCUT, dither=Image.Dither.NONE).save(
-            out, format="PNG", optimize=True)
-        return out.getvalue()
+            out, format="PNG", optimize=True, dpi=(DPI, DPI))
+        png = out.getvalue()
     except Exception:  # noqa: BLE001 — Pillow is a matplotlib dependency; fall back to the plain PNG
-        return buf.getvalue()
+        pass
+    fb = FigureBytes(png)
+    fb.svg = svg_bytes
+    return fb
 
 
 def fig_force(cr: CaseReport) -> bytes | None:
@@ -136,12 +205,12 @@ def fig_force(cr: CaseReport) -> bytes | None:
     ax.set_title(f"{cr.label}: wall force per unit width" + (f" (raw clipped; raw max {raw_max:.3g} kN/m)"
                  if clipped else "") + "\n" + (cr.available[0].analysis.force.settings["filter"]
                                                if cr.available else st.filter.describe()), fontsize=10)
-    ax.legend(fontsize=7, loc="upper center", bbox_to_anchor=(0.5, -0.2), ncol=2)
+    ax.legend(fontsize=9, loc="upper center", bbox_to_anchor=(0.5, -0.2), ncol=2)
     ax.grid(alpha=0.3)
     ax2.set_xlabel("time since first contact t − t_contact (s)")
     ax2.set_ylabel("filtered normal force (kN/m)")
     ax2.set_title(f"aligned at first contact ({st.arrival_fraction:g} × peak)", fontsize=10)
-    ax2.legend(fontsize=7, loc="upper right")
+    ax2.legend(fontsize=9, loc="upper right")
     ax2.grid(alpha=0.3)
     fig.tight_layout()
     return _png(fig)
@@ -191,7 +260,7 @@ def fig_pressure(cr: CaseReport) -> bytes | None:
     axes[1].set_title("at rest (plateau window)", fontsize=10)
     for ax in axes:
         ax.set_xlabel("normal pressure on the retaining wall (kPa)")
-        ax.legend(fontsize=7)
+        ax.legend(fontsize=9)
         ax.grid(alpha=0.3)
         ax.set_xlim(left=0)
     axes[0].set_ylabel("height above the base z (m)")
@@ -203,9 +272,10 @@ def fig_pressure(cr: CaseReport) -> bytes | None:
 def snapshot_times(cr: CaseReport, n: int = 5) -> list[float]:
     """Times shown side by side: release, half-way to contact, contact, peak, end (snapshot times)."""
     av = cr.available
-    if not av:
+    snap = [e for e in av if e.analysis.result.snapshots]
+    if not snap:
         return []
-    times = np.array([s.time_s for s in av[0].analysis.result.snapshots])
+    times = np.array([s.time_s for s in snap[0].analysis.result.snapshots])
     if len(times) == 0:
         return []
     arr = [e.analysis.force.arrival for e in av if math.isfinite(e.analysis.force.arrival)]
@@ -231,7 +301,9 @@ def _snap_at(r, t):
 
 def fig_snapshots(cr: CaseReport) -> bytes | None:
     times = snapshot_times(cr)
-    solvers = [s for s in ("dem", "mpm") if s in cr.entries]
+    # DEM and MPM (their status where absent), and imported results that carry snapshots
+    solvers = [s for s in cr.solvers if s in OWN_SOLVERS or (cr.entries[s].analysis is not None
+                                                              and cr.entries[s].analysis.result.snapshots)]
     if not times:
         return None
     case = cr.case
@@ -269,13 +341,13 @@ def fig_snapshots(cr: CaseReport) -> bytes | None:
                     o = np.argsort(p[:, 1])  # draw back to front across the width
                     size = 4 if len(p) > 3000 else 7
                     sc = ax.scatter(p[o, 0], p[o, 2], c=sp[o], s=size, cmap="viridis", vmin=0, vmax=vmax,
-                                    linewidths=0)
+                                    linewidths=0, rasterized=True)
             ax.set_aspect("equal")
             ax.set_xlim(0, x1)
             ax.set_ylim(-0.01, ztop)
             if i == 0:
                 ax.set_title(NAMES[sv] + ("" if e.analysis else f" ({e.status})"), fontsize=10)
-            ax.text(0.01, 0.88, f"t = {t:.2f} s", transform=ax.transAxes, fontsize=8)
+            ax.text(0.01, 0.88, f"t = {t:.2f} s", transform=ax.transAxes, fontsize=9)
             if i == len(times) - 1:
                 ax.set_xlabel("x along the chute (m)")
             if j == 0:
@@ -312,7 +384,7 @@ def fig_profiles(cr: CaseReport) -> bytes | None:
                      f"{kinematics.SURFACE_QUANTILE:g}-quantile of z / {kinematics.SURFACE_QUANTILE:g}, "
                      f"bins {grid.dx[0] * 1e3:.3g} mm; bins under d50/4 of material empty)", fontsize=9)
         ax.grid(alpha=0.3)
-        ax.legend(fontsize=6, ncol=1, loc="upper left", bbox_to_anchor=(1.005, 1.0), title="time", title_fontsize=7)
+        ax.legend(fontsize=9, ncol=1, loc="upper left", bbox_to_anchor=(1.005, 1.0), title="time", title_fontsize=9)
         ax.set_ylim(bottom=0)
     axes[-1, 0].set_xlabel("x along the chute (m)")
     fig.tight_layout()
@@ -336,13 +408,24 @@ def fig_deadzone(cr: CaseReport) -> bytes | None:
         ax.set_xlabel("time since release t (s)")
         ax.set_ylabel(yl)
         ax.grid(alpha=0.3)
-        ax.legend(fontsize=8)
-    sub = gs[1, :].subgridspec(1, 2)
+        ax.legend(fontsize=9)
+    # one panel per solver with snapshots (DEM and MPM always shown, an imported result when it has them)
+    panel = [s for s in cr.solvers if s in OWN_SOLVERS or any(e.solver == s for e in av)]
+    sub = gs[1, :].subgridspec(1, max(2, len(panel)))
     by = {e.solver: e for e in av}
-    for k, sv in enumerate(("dem", "mpm")):
+
+    def shown(e):    # the zone map drawn: the one nearest to peak + 0.1 s
+        zones = e.analysis.deadzones
+        times = np.array([z.time_s for z in zones])
+        return zones[int(np.argmin(np.abs(times - (e.analysis.force.t_peak + 0.1))))]
+
+    # one colour scale for every solver's map (issue 13): the largest time-averaged speed shown, ≥ 0.5 m/s
+    vmax = max([0.5] + [float(np.nanmax(shown(e).speed)) for e in av if e.analysis.deadzones
+                        and np.isfinite(shown(e).speed).any()])
+    for k, sv in enumerate(panel):
         ax = fig.add_subplot(sub[0, k])
         e = by.get(sv)
-        if e is None:
+        if e is None or not e.analysis.deadzones:
             ent = cr.entries.get(sv)
             ax.text(0.5, 0.5, f"{NAMES[sv]}: {ent.status if ent else 'not requested'}", transform=ax.transAxes,
                     ha="center", va="center", color="0.4")
@@ -350,10 +433,8 @@ def fig_deadzone(cr: CaseReport) -> bytes | None:
             continue
         zones = e.analysis.deadzones
         times = np.array([z.time_s for z in zones])
-        t_show = e.analysis.force.t_peak + 0.1
-        zb = zones[int(np.argmin(np.abs(times - t_show)))]
+        zb = shown(e)
         spd = np.ma.masked_invalid(zb.speed)
-        vmax = max(0.5, float(np.nanmax(zb.speed))) if np.isfinite(zb.speed).any() else 0.5
         im = ax.pcolormesh(zb.x_edges, zb.z_edges, spd, cmap="viridis", vmin=0, vmax=vmax)
         xc, zc = 0.5 * (zb.x_edges[1:] + zb.x_edges[:-1]), 0.5 * (zb.z_edges[1:] + zb.z_edges[:-1])
         ta = e.analysis.force.arrival
@@ -369,14 +450,14 @@ def fig_deadzone(cr: CaseReport) -> bytes | None:
             ax.contour(xc, zc, z.mask.astype(float), levels=[0.5], colors=[cmap(z.time_s / tmax)], linewidths=1.5)
             ax.plot([], [], color=cmap(z.time_s / tmax), label=f"{z.time_s:.2f} s: L {z.length_m:.2f}, H {z.height_m:.2f} m")
         if pick:
-            ax.legend(fontsize=6, loc="upper left", title="dead-zone outline", title_fontsize=6)
+            ax.legend(fontsize=9, loc="upper left", title="dead-zone outline", title_fontsize=9)
         ax.set_aspect("equal", adjustable="box")
         ax.set_xlabel("x along the chute (m)")
         ax.set_ylabel("z (m)")
         ax.set_title(f"{NAMES[e.solver]}: time-averaged speed at t = {zb.time_s:.2f} s (peak + 0.1 s);\n"
-                     "dead-zone outlines at later times", fontsize=8)
+                     "dead-zone outlines at later times", fontsize=9)
         cb = fig.colorbar(im, ax=ax, shrink=0.8)
-        cb.set_label("time-avg. speed (m/s)")
+        cb.set_label(f"time-avg. speed (m/s; one scale, 0–{vmax:.2g})")
     fig.suptitle(f"{cr.label}: dead zone — {av[0].analysis.deadzone_settings.describe()}", fontsize=10)
     fig.tight_layout()
     return _png(fig)
@@ -394,6 +475,40 @@ FIGURES = (
     ("deadzone", fig_deadzone, "Dead zone over time (length along the base, height at the wall, area); below, the "
      "time-averaged speed field shortly after the peak with the dead-zone outlines at later times (empty cells white)."),
 )
+
+
+def _paper(cr: CaseReport):
+    """The founding paper's Figs 2–6 for this report (:mod:`compare.paper_figures`), computed once;
+    an exception is kept and shown as the figure's caption. Only for a case with a retaining wall."""
+    if not (cr.case and cr.case.geometry.retaining_wall and cr.available):
+        return []
+    if "_paper" not in cr.__dict__:
+        try:
+            from . import paper_figures
+            cr.__dict__["_paper"] = paper_figures.paper_figures({e.solver: e.analysis for e in cr.available})
+        except Exception as e:  # noqa: BLE001 — a broken paper figure must not lose the report
+            plt.close("all")
+            cr.__dict__["_paper"] = e
+    return cr.__dict__["_paper"]
+
+
+def paper_figure_specs(cr: CaseReport) -> list:
+    """``(name, fn, caption)`` of each paper figure, for :func:`render_figures`."""
+    got = _paper(cr)
+    if isinstance(got, Exception):
+        def fail(_cr, err=got):
+            raise err
+        return [("paper", fail, "")]
+    return [(pf.key, (lambda _cr, pf=pf: _png(pf.fig)), f"{pf.title}. {pf.caption} Measured: {pf.finding}")
+            for pf in got]
+
+
+def paper_findings_frame(cr: CaseReport) -> pd.DataFrame | None:
+    """One row per paper figure: the paper's observation checked on our runs, in one sentence."""
+    got = _paper(cr)
+    if isinstance(got, Exception) or not got:
+        return None
+    return pd.DataFrame([{"figure": pf.title, "measured in our runs": pf.finding} for pf in got])
 
 
 # ------------------------------------------------------------------ tables
@@ -436,22 +551,136 @@ METRIC_ROWS = [
 
 REL_DIFF_ROWS = set(metrics.DISCREPANCY_METRICS) | {"peak_raw_kN_m", "dynamic_static_ratio", "froude",
                                                     "impulse_impact_kNs_m", "front_speed_m_s", "combined_kN_m"}
+LABELS = dict(METRIC_ROWS)        # metric key → the words a report shows
+
+
+def _pct(v) -> str:
+    """A relative difference (a fraction) as a signed percentage, "—" when missing."""
+    try:
+        v = float(v)
+    except (TypeError, ValueError):
+        return "—"
+    return f"{100.0 * v:+.3g} %" if math.isfinite(v) else "—"
+
+
+def rel_column(solver: str) -> str:
+    """Header of the column of (X − DEM)/|DEM| in percent."""
+    return f"({NAMES[solver]} − DEM)/|DEM| (%)"
+
+
+def _cell(cr: CaseReport, solver: str, key: str) -> str:
+    """One metric of one solver as a table cell (an ensemble adds its spread: see ensemble_cell)."""
+    e = cr.entries.get(solver)
+    if not (e and e.analysis):
+        return "—"
+    text = _fmt(e.analysis.metrics.get(key, math.nan))
+    spread = ensemble_cell(e, key)
+    return f"{text} {spread}" if spread else text
+
+
+def ensemble_cell(e: SolverEntry, key: str) -> str:
+    """"(mean ± std, min–max, n)" of ``key`` over an entry's ensemble members; "" without one."""
+    members = getattr(e, "members", None) or []
+    vals = [m.metrics.get(key) for m in members]
+    vals = [float(v) for v in vals if isinstance(v, (int, float, np.floating, np.integer))
+            and not isinstance(v, (bool, np.bool_)) and math.isfinite(float(v))]
+    if len(members) < 2 or len(vals) < 2:
+        return ""
+    v = np.array(vals)
+    return f"[{v.mean():.4g} ± {v.std(ddof=1):.2g}, {v.min():.4g}–{v.max():.4g}, n {len(v)}]"
 
 
 def metrics_frame(cr: CaseReport) -> pd.DataFrame:
+    """The metrics table: one column per solver (its nominal run; with an ensemble, its spread
+    beside it), then each other solver's relative difference to DEM in percent."""
+    sv = cr.solvers
+    dem = cr.entries.get("dem")
+    others = [s for s in sv if s != "dem"] if dem and dem.analysis else []
     rows = []
     for key, name in METRIC_ROWS:
         row = {"quantity": name, "unit": metrics.UNITS.get(key, "")}
-        for s in ("dem", "mpm"):
-            e = cr.entries.get(s)
-            row[NAMES[s]] = _fmt(e.analysis.metrics.get(key, math.nan)) if e and e.analysis else "—"
-        a, b = (cr.entries.get(s) for s in ("dem", "mpm"))
-        if a and b and a.analysis and b.analysis and key in REL_DIFF_ROWS:
-            row["(MPM − DEM)/|DEM|"] = _fmt(metrics.rel_diff(b.analysis.metrics.get(key), a.analysis.metrics.get(key)))
-        else:
-            row["(MPM − DEM)/|DEM|"] = "—"
+        for s in sv:
+            row[NAMES[s]] = _cell(cr, s, key)
+        for s in others:
+            e = cr.entries[s]
+            row[rel_column(s)] = (_pct(metrics.rel_diff(e.analysis.metrics.get(key), dem.analysis.metrics.get(key)))
+                                  if e.analysis and key in REL_DIFF_ROWS else "—")
         rows.append(row)
     return pd.DataFrame(rows)
+
+
+def key_numbers_frame(cr: CaseReport) -> pd.DataFrame | None:
+    """The headline as a small table: the normal force on the retaining wall per unit width
+    (filtered) — peak and its time, static plateau, first contact, the design-formula band —
+    per solver, and the experiment's measured maximum."""
+    av = cr.available
+    if not av:
+        return None
+    meas = references.for_case(cr.case) if cr.case else None
+    rows = [("peak force (filtered)", "kN/m", "peak_kN_m"), ("time of peak", "s", "t_peak_s"),
+            ("static force (plateau mean)", "kN/m", "static_kN_m"), ("first contact (arrival)", "s", "arrival_s")]
+    out = []
+    for name, unit, key in rows:
+        row = {"quantity": name, "unit": unit}
+        for e in av:
+            row[NAMES[e.solver]] = _cell(cr, e.solver, key)
+            if key == "static_kN_m" and not e.analysis.metrics.get("plateau_found"):
+                row[NAMES[e.solver]] += " (plateau not reached)"
+        out.append(row)
+    row = {"quantity": "design ½kρgh²cosθ + αρv²h (band of α)", "unit": "kN/m"}
+    for e in av:
+        m = e.analysis.metrics
+        row[NAMES[e.solver]] = (f"{m['combined_band_lo_kN_m']:.3g}–{m['combined_band_hi_kN_m']:.3g} "
+                                f"(h {m['impact_depth_m']:.3g} m, v {m['impact_speed_m_s']:.3g} m/s, "
+                                f"Fr {m['froude']:.3g})" if math.isfinite(m.get("combined_band_lo_kN_m", math.nan))
+                                else "—")
+    out.append(row)
+    df = pd.DataFrame(out)
+    if meas is not None:
+        df["experiment"] = ([_fmt(meas.peak_kN_m) + ("" if meas.applies else " (full-size test; orientation only)")]
+                            + ["—"] * (len(df) - 1))
+    return df
+
+
+def _setup_model(r) -> str:
+    """What a solver modelled, in words (method, dimension, width)."""
+    n, w = r.numerics, r.channel_width_m
+    if r.solver == "dem":
+        return f"DEM, 3-D spheres (linear spring-dashpot, Coulomb friction), channel {w:g} m wide between side walls"
+    if r.solver == "mpm":
+        dim = int(n.get("dim", 2))
+        return (f"MPM, {'2-D plane strain' if dim == 2 else '3-D'} Mohr-Coulomb continuum, "
+                + (f"slice {w:g} m wide (forces per unit width)" if dim == 2 else f"channel {w:g} m wide"))
+    x = r.extra or {}
+    who = ", ".join(f"{k} {x[k]}" for k in ("code", "version", "who") if x.get(k))
+    return f"imported result ({who or 'external'}), model width {w:g} m"
+
+
+def setup_frame(cr: CaseReport) -> pd.DataFrame | None:
+    """The solver set-up beside the headline: model and dimension, points, resolution, dt and why,
+    wall time, version."""
+    av = cr.available
+    if not av:
+        return None
+
+    def resolution(r):
+        n = r.numerics
+        if r.solver == "mpm":
+            return f"cell {float(n.get('cell_size_m', math.nan)) * 1e3:.3g} mm, {n.get('points_per_cell', '—')} " \
+                   "points per cell direction" if "cell_size_m" in n else "—"
+        if r.solver == "dem":
+            m = r.case.material
+            return f"d50 {m.d50_m * 1e3:g} mm ({m.d_min_m * 1e3:g}–{m.d_max_m * 1e3:g} mm)"
+        return "—"
+
+    items = [("model", lambda r, m: _setup_model(r)),
+             ("points (DEM particles / MPM material points)", lambda r, m: m.get("points")),
+             ("resolution", lambda r, m: resolution(r)),
+             ("time step dt (s)", lambda r, m: r.attrs.get("dt_s")),
+             ("dt set by", lambda r, m: r.attrs.get("dt_reason")),
+             ("wall time (s)", lambda r, m: r.attrs.get("wall_seconds")),
+             ("solver version", lambda r, m: r.attrs.get("solver_version"))]
+    return provenance_rows(cr, items)
 
 
 def provenance_frame(cr: CaseReport) -> pd.DataFrame:
@@ -469,7 +698,9 @@ def provenance_frame(cr: CaseReport) -> pd.DataFrame:
             ("force filter", lambda r, m: m.get("filter")),
             ("plateau detection", lambda r, m: f"band ±max({cr.settings.plateau_rel_tol:g}·static, "
              f"{cr.settings.plateau_abs_tol:g}·peak, 3σ), min {cr.settings.min_plateau_s:g} s"),
-            ("arrival", lambda r, m: f"{cr.settings.arrival_fraction:g} × peak, on the filtered force"),
+            ("arrival (first contact)", lambda r, m: f"last upward crossing, before the peak, of "
+             f"{cr.settings.arrival_fraction:g} × the filtered peak by the RAW force (the zero-phase filter "
+             "would move a sharp onset earlier)"),
             ("dead zone", lambda r, m: m.get("deadzone_settings")),
             ("design coefficients", lambda r, m: f"k = {cr.settings.k:g}, α = {cr.settings.alpha:g}, "
              f"band α {cr.settings.alpha_band[0]:g}–{cr.settings.alpha_band[1]:g}")]
@@ -483,7 +714,7 @@ def provenance_rows(cr, keys) -> pd.DataFrame:
     rows = []
     for name, f in keys:
         row = {"item": name}
-        for s in ("dem", "mpm"):
+        for s in getattr(cr, "solvers", None) or solver_order(cr.entries):
             e = cr.entries.get(s)
             if e and e.analysis:
                 try:
@@ -498,7 +729,8 @@ def provenance_rows(cr, keys) -> pd.DataFrame:
 
 def render_figures(cr, folder: Path, figures) -> list:
     """Draw ``figures`` (``(name, fn, caption)``, ``fn(cr)`` → PNG bytes or None when it does not
-    apply) into ``folder/fig_<name>.png``; returns ``[(name, png or None, caption)]``, a figure that
+    apply) into ``folder/fig_<name>.png`` and, where the figure has one (:class:`FigureBytes`), its
+    vector twin ``folder/fig_<name>.svg``; returns ``[(name, png or None, caption)]``, a figure that
     fails becoming a caption that says why (one broken figure must not lose the report)."""
     figs = []
     for name, fn, caption in figures:
@@ -510,6 +742,9 @@ def render_figures(cr, folder: Path, figures) -> list:
             continue
         if png is not None:
             (folder / f"fig_{name}.png").write_bytes(png)
+            svg = getattr(png, "svg", None)
+            if svg:
+                (folder / f"fig_{name}.svg").write_bytes(svg)
             figs.append((name, png, caption))
     return figs
 
@@ -542,12 +777,25 @@ def case_frame(case: Case) -> pd.DataFrame:
     return pd.DataFrame([{"quantity": a, "value": _fmt(b), "unit": u} for a, b, u in rows])
 
 
-def discrepancy_frame(cr: CaseReport) -> pd.DataFrame | None:
-    a, b = cr.entries.get("dem"), cr.entries.get("mpm")
+def discrepancy_frame(cr: CaseReport, other: str = "mpm") -> pd.DataFrame | None:
+    """DEM against ``other`` (MPM, or an imported result): per measure its label, unit, both values,
+    the difference and the relative difference in percent; then the normalised errors of the
+    filtered force histories (in percent)."""
+    a, b = cr.entries.get("dem"), cr.entries.get(other)
     if not (a and b and a.analysis and b.analysis):
         return None
     d = metrics.discrepancy(a.analysis, b.analysis)
-    return d.map(_fmt) if hasattr(d, "map") else d.applymap(_fmt)
+    n = NAMES[other]
+    rows = []
+    for _, r in d.iterrows():
+        key = r["metric"]
+        label = LABELS.get(key, key).replace("MPM", n).replace("F_MPM", f"F_{n}")
+        rows.append({"quantity": label, "unit": r["unit"] if key in LABELS else "%",
+                     "DEM": _fmt(r["DEM"]) if key in LABELS else "—",
+                     n: _fmt(r["MPM"]) if key in LABELS else "—",
+                     f"{n} − DEM": _fmt(r["MPM − DEM"]) if key in LABELS else "—",
+                     rel_column(other): _pct(r["(MPM − DEM)/|DEM|"])})
+    return pd.DataFrame(rows)
 
 
 # ------------------------------------------------------------------ pages
@@ -590,12 +838,14 @@ img{max-width:100%;border:1px solid #eee} .warn{background:#fff3cd;padding:0.6em
 
 def _status_lines(cr: CaseReport) -> list[tuple[str, bool]]:
     out = []
-    for s in ("dem", "mpm"):
+    for s in getattr(cr, "solvers", None) or solver_order(cr.entries):
         e = cr.entries.get(s)
         if e is None:
             continue
         if e.analysis is not None:
-            out.append((f"{NAMES[s]}: result {Path(e.path).name}", True))
+            extra = (f"; ensemble of {len(e.members)} runs ({', '.join(e.member_labels)})"
+                     if len(e.members) > 1 else "")
+            out.append((f"{NAMES[s]}: result {Path(e.path).name}{extra}", True))
             if e.warning:
                 out.append((f"{NAMES[s]}: {e.warning}", False))
         elif e.status == "not run":  # the case leaves this solver out (run.solvers): its reason
@@ -637,21 +887,9 @@ def _notes(cr: CaseReport) -> list[str]:
 
 
 def headline(cr: CaseReport) -> str:
-    """One sentence with the key numbers of the case."""
-    parts = []
-    for e in cr.available:
-        m = e.analysis.metrics
-        txt = (f"{NAMES[e.solver]} peak {m['peak_kN_m']:.3g} kN/m at {m['t_peak_s']:.3f} s, static "
-               f"{m['static_kN_m']:.3g} kN/m" + ("" if m.get("plateau_found") else " (plateau not reached)")
-               + f", first contact {m['arrival_s']:.3f} s")
-        if math.isfinite(m.get("combined_band_lo_kN_m", math.nan)):
-            txt += (f", design ½kρgh²cosθ + αρv²h {m['combined_band_lo_kN_m']:.3g}–{m['combined_band_hi_kN_m']:.3g}"
-                    f" kN/m (h {m['impact_depth_m']:.3g} m, v {m['impact_speed_m_s']:.3g} m/s, Fr {m['froude']:.3g})")
-        parts.append(txt)
-    meas = references.for_case(cr.case) if cr.case else None
-    if meas is not None:
-        parts.append(f"experiment maximum {meas.peak_kN_m:g} kN/m" + ("" if meas.applies else " (full-size test)"))
-    return ("Normal force on the retaining wall per unit width (filtered): " + "; ".join(parts) + ".") if parts else ""
+    """The line above the key-numbers table (the numbers themselves: :func:`key_numbers_frame`)."""
+    return ("Normal force on the retaining wall per unit width, filtered (the key numbers and the solver set-up "
+            "are in the two tables below)") if cr.available else ""
 
 
 def write_pages(folder: Path, title: str, desc: str, status, hl: str, notes, tables, figs, generator: str):
@@ -660,7 +898,8 @@ def write_pages(folder: Path, title: str, desc: str, status, hl: str, notes, tab
     the "Case summary" table, the figures ``(name, png or None, caption)`` (None: the caption says
     why it is missing), then the other tables ``(name, DataFrame)``. Every text but our own markup
     goes through :func:`md_escape` / ``html.escape`` (case-provided text is inert)."""
-    order = ["Case summary"]
+    order = ["Key numbers", "Solver set-up", "Case summary"]     # before the figures, in this order
+    tables = sorted(tables, key=lambda t: order.index(t[0]) if t[0] in order else len(order))
     h = [f"<!DOCTYPE html><html><head><meta charset='utf-8'><title>{html.escape(title)}</title>"
          f"<style>{CSS}</style></head><body>", f"<h1>{html.escape(title)}</h1>", f"<p>{html.escape(desc)}</p>"]
     for line, ok in status:
@@ -677,8 +916,9 @@ def write_pages(folder: Path, title: str, desc: str, status, hl: str, notes, tab
             h.append(f"<p class='warn'>{html.escape(caption)}</p>")
             continue
         b64 = base64.b64encode(png).decode()
+        vec = f" <a href='fig_{name}.svg'>SVG</a>" if getattr(png, "svg", None) else ""
         h.append(f"<figure><img alt='{name}' src='data:image/png;base64,{b64}'>"
-                 f"<figcaption>{html.escape(caption)}</figcaption></figure>")
+                 f"<figcaption>{html.escape(caption)}{vec}</figcaption></figure>")
     for name, df in tables:
         if name not in order:
             h.append(f"<h2>{name}</h2>{_html_table(df)}")
@@ -698,7 +938,8 @@ def write_pages(folder: Path, title: str, desc: str, status, hl: str, notes, tab
         if png is None:
             md += [f"**{md_escape(caption)}**", ""]
         else:
-            md += [f"![{name}](fig_{name}.png)", "", f"*{md_escape(caption)}*", ""]
+            vec = f" ([SVG](fig_{name}.svg))" if getattr(png, "svg", None) else ""
+            md += [f"![{name}](fig_{name}.png)", "", f"*{md_escape(caption)}*{vec}", ""]
     for name, df in tables:
         if name not in order:
             md += [f"## {name}", "", _md_table(df), ""]
@@ -717,6 +958,8 @@ def metrics_csv_frame(cr: CaseReport, units: dict) -> pd.DataFrame:
     for e in cr.available:
         for k, v in e.analysis.metrics.items():
             numeric = isinstance(v, (bool, np.bool_, int, float, np.integer, np.floating))
+            if k == "path" and v:     # the file's name, never the folder it sat in on the machine that ran it
+                v = Path(str(v)).name
             rows.append({"case": cr.label, "solver": e.solver, "metric": k,
                          "value": float(v) if numeric else math.nan,
                          "text": "" if numeric or v is None else str(v), "unit": units.get(k, "")})
@@ -727,21 +970,28 @@ def build_case_report(cr: CaseReport, out_dir: Path) -> Path:
     """Render figures and write report.html / report.md / fig_*.png / metrics.csv."""
     folder = Path(out_dir) / folder_name(cr.label)
     folder.mkdir(parents=True, exist_ok=True)
-    for old in folder.glob("fig_*.png"):
+    for old in (*folder.glob("fig_*.png"), *folder.glob("fig_*.svg")):
         old.unlink()
     cr.folder = folder
-    figs = render_figures(cr, folder, FIGURES) if cr.available else []
+    figs = render_figures(cr, folder, (*FIGURES, *paper_figure_specs(cr))) if cr.available else []
     title = f"granbench report — {cr.label}"
     status = _status_lines(cr)
     notes = _notes(cr)
     tables = []
+    if cr.available:
+        tables.append(("Key numbers", key_numbers_frame(cr)))
+        tables.append(("Solver set-up", setup_frame(cr)))
     if cr.case:
         tables.append(("Case summary", case_frame(cr.case)))
     if cr.available:
         tables.append(("Metrics", metrics_frame(cr)))
-        d = discrepancy_frame(cr)
-        if d is not None:
-            tables.append(("DEM vs MPM discrepancy", d))
+        for other in cr.solvers:
+            d = discrepancy_frame(cr, other) if other != "dem" else None
+            if d is not None:
+                tables.append((f"DEM vs {NAMES[other]} discrepancy", d))
+        findings = paper_findings_frame(cr)
+        if findings is not None:
+            tables.append(("The founding paper's observations, measured", findings))
         tables.append(("Provenance", provenance_frame(cr)))
         metrics_csv_frame(cr, metrics.UNITS).to_csv(folder / "metrics.csv", index=False)
     desc = cr.case.description if cr.case else ""
@@ -758,11 +1008,13 @@ def build_index(reports: list[CaseReport], out_dir: Path) -> Path:
     # a bodies case (compare/report_bodies.py: is_bodies, index_cells) shows its key measures in
     # columns of their own; the chute columns stay as they were (and appear alone without one)
     bodies = any(getattr(cr, "is_bodies", False) for cr in reports)
+    # DEM, MPM and every imported result of any case: a column pair each
+    every = solver_order(dict.fromkeys(["dem", "mpm", *(s for cr in reports for s in cr.entries)]))
     for cr in reports:
         row = {"case": cr.label}
         if getattr(cr, "is_bodies", False):
             cells = cr.index_cells()
-            for s in ("dem", "mpm"):
+            for s in every:
                 row[f"{NAMES[s]} peak (kN/m)"] = row[f"{NAMES[s]} static (kN/m)"] = "—"
             row["experiment max (kN/m)"] = "—"
             for s in ("dem", "mpm"):
@@ -770,7 +1022,7 @@ def build_index(reports: list[CaseReport], out_dir: Path) -> Path:
             rows.append(row)
             continue
         meas = references.for_case(cr.case) if cr.case else None
-        for s in ("dem", "mpm"):
+        for s in every:
             e = cr.entries.get(s)
             if e is None:
                 row[f"{NAMES[s]} peak (kN/m)"] = row[f"{NAMES[s]} static (kN/m)"] = "not requested"

@@ -422,8 +422,8 @@ def fig_torque(cr: BodiesCaseReport) -> bytes | None:
     for b in _rotating(case):
         ax.axvline(b.start_time_s, color="0.4", ls="-.", lw=0.8)
         ax.axvline(b.start_time_s + b.ramp_time_s, color="0.4", ls="-.", lw=0.8)
-        ax.text(b.start_time_s, 1.0, " start", transform=ax.get_xaxis_transform(), fontsize=7, va="top", color="0.3")
-        ax.text(b.start_time_s + b.ramp_time_s, 0.93, " full speed", transform=ax.get_xaxis_transform(), fontsize=7,
+        ax.text(b.start_time_s, 1.0, " start", transform=ax.get_xaxis_transform(), fontsize=9, va="top", color="0.3")
+        ax.text(b.start_time_s + b.ramp_time_s, 0.93, " full speed", transform=ax.get_xaxis_transform(), fontsize=9,
                 va="top", color="0.3")
     top = 1.3 * max([t for t in tops if math.isfinite(t)] or [1.0])
     low = min(lows)
@@ -438,7 +438,7 @@ def fig_torque(cr: BodiesCaseReport) -> bytes | None:
     ax.set_xlabel("time since release t (s)")
     ax.set_ylabel("torque about the axis (N·m)")
     ax.grid(alpha=0.3)
-    ax.legend(fontsize=7, loc="upper center", bbox_to_anchor=(0.5, -0.14), ncol=2)
+    ax.legend(fontsize=9, loc="upper center", bbox_to_anchor=(0.5, -0.14), ncol=2)
     fig.tight_layout()
     return _png(fig)
 
@@ -470,7 +470,7 @@ def fig_repose(cr: BodiesCaseReport) -> bytes | None:
         ax.plot(R * np.cos(th) * 1e3, R * np.sin(th) * 1e3, color="k", lw=1.5)
         ax.plot([0], [0], "+", color="k", ms=8)
         size = 6 if e.solver == "dem" else 4
-        sc = ax.scatter(h * 1e3, v * 1e3, c=sp, s=size, cmap="viridis", vmin=0, vmax=vmax, linewidths=0)
+        sc = ax.scatter(h * 1e3, v * 1e3, c=sp, s=size, cmap="viridis", vmin=0, vmax=vmax, linewidths=0, rasterized=True)
         if math.isfinite(fit.angle_deg):
             ax.plot(fit.surface_h * 1e3, fit.surface_v * 1e3, "+", color="tab:orange", ms=6,
                     label="surface: highest top per column")
@@ -486,7 +486,7 @@ def fig_repose(cr: BodiesCaseReport) -> bytes | None:
         if i == 0:
             ax.set_ylabel("z − z_axis (mm)")
         ax.set_title(f"{n}: cross-section at t = {s.time_s:.2f} s\n(all points along the axis projected)", fontsize=9)
-        ax.legend(fontsize=7, loc="upper right")
+        ax.legend(fontsize=9, loc="upper right")
         ax.grid(alpha=0.2)
     if sc is not None:
         cb = fig.colorbar(sc, ax=axes[len(av) - 1], shrink=0.75, pad=0.02)
@@ -503,7 +503,7 @@ def fig_repose(cr: BodiesCaseReport) -> bytes | None:
     axt.set_ylabel("dynamic angle of repose (°)")
     axt.set_title("angle of the fitted surface over time", fontsize=9)
     axt.grid(alpha=0.3)
-    axt.legend(fontsize=7, loc="lower right")
+    axt.legend(fontsize=9, loc="lower right")
     axt.set_ylim(bottom=0)
     return _png(fig)
 
@@ -521,10 +521,10 @@ def fig_mixing(cr: BodiesCaseReport) -> bytes | None:
                 label=f"{n}: {m['lacey_start']:.2f} at the start of the motion → {m['lacey_end']:.2f} at the end")
     for b in _rotating(cr.case):
         ax.axvline(b.start_time_s, color="0.4", ls="-.", lw=0.8)
-        ax.text(b.start_time_s, 0.02, f" {b.name} start", fontsize=7, color="0.3", transform=ax.get_xaxis_transform())
+        ax.text(b.start_time_s, 0.02, f" {b.name} start", fontsize=9, color="0.3", transform=ax.get_xaxis_transform())
     ax.axhline(0, color="0.5", lw=0.8)
     ax.axhline(1, color="0.5", lw=0.8, ls="--")
-    ax.text(ax.get_xlim()[0], 1.01, " random mixture (M = 1)", fontsize=7, color="0.3", va="bottom")
+    ax.text(ax.get_xlim()[0], 1.01, " random mixture (M = 1)", fontsize=9, color="0.3", va="bottom")
     ax.set_ylim(-0.1, 1.15)
     ax.set_xlabel("time since release t (s)")
     ax.set_ylabel("Lacey mixing index M (1)")
@@ -533,7 +533,7 @@ def fig_mixing(cr: BodiesCaseReport) -> bytes | None:
                  f"cubic cells {st.cell_diameters:g} d50 = {st.cell_diameters * d50 * 1e3:.3g} mm holding ≥ "
                  f"{st.min_cell_count} grains, grid anchored at the lattice box's middle", fontsize=9)
     ax.grid(alpha=0.3)
-    ax.legend(fontsize=8, loc="center right")
+    ax.legend(fontsize=9, loc="center right")
     fig.tight_layout()
     return _png(fig)
 
@@ -559,7 +559,7 @@ def fig_topview(cr: BodiesCaseReport) -> bytes | None:
         p, col = s["position_m"], s["colour"]
         o = np.argsort(p[:, 2])
         cmap = {0: "tab:purple", 1: "tab:orange", -1: "0.7"}
-        ax.scatter(p[o, 0] * 1e3, p[o, 1] * 1e3, c=[cmap[int(x)] for x in col[o]], s=10, linewidths=0)
+        ax.scatter(p[o, 0] * 1e3, p[o, 1] * 1e3, c=[cmap[int(x)] for x in col[o]], s=10, linewidths=0, rasterized=True)
         if vessel is not None:
             th = np.linspace(0, 2 * np.pi, 200)
             ax.plot(vessel.radius_m * np.cos(th) * 1e3, vessel.radius_m * np.sin(th) * 1e3, color="k", lw=1.5)
@@ -578,7 +578,7 @@ def fig_topview(cr: BodiesCaseReport) -> bytes | None:
         ax.set_ylabel("y (mm)")
     axes[0].scatter([], [], c="tab:purple", label="colour 0 (x < 0 at t = 0)")
     axes[0].scatter([], [], c="tab:orange", label="colour 1 (x > 0 at t = 0)")
-    axes[0].legend(fontsize=7, loc="lower left")
+    axes[0].legend(fontsize=9, loc="lower left")
     fig.suptitle(f"{cr.label}: top view of the {NAMES[e.solver]} grains (seen from above, all heights) and the "
                  f"blades' position", fontsize=10)
     fig.tight_layout()
@@ -625,21 +625,21 @@ def fig_bounce(cr: BodiesCaseReport) -> bytes | None:
     if math.isfinite(t_stop) and t_stop > 0:
         axz.set_xlim(-0.02 * t_stop * 1e3, min(1.2 * t_stop, float(an.result.time_s[-1])) * 1e3)
     axz.set_title(f"{cr.label}: free sphere over its fixed partner ({NAMES[e.solver]})", fontsize=9)
-    axz.legend(fontsize=7, loc="upper right", ncol=2)
+    axz.legend(fontsize=9, loc="upper right", ncol=2)
     axz.grid(alpha=0.3)
     axv.axhline(0, color="0.4", lw=0.8)
     axv.set_xlabel("time since release t (ms)")
     axv.set_ylabel("vertical velocity v_z (m/s)")
     axv.grid(alpha=0.3)
     if tv is not None:
-        axv.legend(fontsize=7, loc="upper right")
+        axv.legend(fontsize=9, loc="upper right")
     axr.axhline(0, color="k", lw=1)
     axr.set_xlabel("bounce k")
     axr.set_ylabel("relative deviation from e_n² (%)")
     axr.set_title("rebound ratio against e_n², per bounce\n(dotted: ± the bound from gravity during the contact)",
                   fontsize=9)
     axr.grid(alpha=0.3)
-    axr.legend(fontsize=7, loc="upper left")
+    axr.legend(fontsize=9, loc="upper left")
     fig.tight_layout()
     return _png(fig)
 

@@ -262,3 +262,80 @@ def test_index_lists_every_report_in_the_folder(tmp_path, pair):
     html_ = (tmp_path / "index.html").read_text()
     assert "(chute_40__small/report.md)" in md and "- [chute\\_40](chute_40/report.md) (not rebuilt" in md
     assert "href='chute_40/report.html'" in html_
+
+
+# ---------------------------------------------------------------- issue 13, items 4 and 5
+def test_figures_for_papers_svg_dpi_fonts_and_one_deadzone_scale(tmp_path, pair, monkeypatch):
+    """Every figure: a PNG at report.DPI ≥ 150 with an SVG beside it, and no text smaller than
+    report.MIN_FONT_PT (9 pt: at 150 dpi a 9 pt letter is 19 px high in the PNG, legible at 100 %
+    zoom); the DEM and MPM dead-zone maps share one colour scale."""
+    import io
+
+    from PIL import Image
+    pd_, pm_, _, _ = pair
+    seen = {}
+    real_png = report._png
+
+    def spy(fig):
+        seen[fig.number] = (report.small_texts(fig), fig)
+        if fig.get_suptitle().find("dead zone") >= 0:
+            from matplotlib.collections import QuadMesh
+            seen["clims"] = [m.get_clim() for m in fig.findobj(QuadMesh)]
+        return real_png(fig)
+
+    monkeypatch.setattr(report, "_png", spy)
+    cr = report.case_report_from_paths("chute_40:small", {"dem": pd_, "mpm": pm_})
+    page = report.build_case_report(cr, tmp_path)
+    folder = page.parent
+    assert report.DPI >= 150
+    pngs = sorted(folder.glob("fig_*.png"))
+    assert len(pngs) >= 5
+    for p in pngs:
+        im = Image.open(io.BytesIO(p.read_bytes()))
+        assert round(im.info["dpi"][0]) == report.DPI, p.name
+        svg = p.with_suffix(".svg")
+        assert svg.exists() and svg.read_bytes().lstrip().startswith(b"<?xml") and b"<svg" in svg.read_bytes()
+    small = {k: v[0] for k, v in seen.items() if k != "clims" and v[0]}
+    assert not small, small
+    clims = seen["clims"]
+    assert len(clims) >= 2 and len(set(clims)) == 1, clims   # both maps and their colour bars
+
+
+def test_report_content_tables_labels_percent_setup_and_no_paths(tmp_path, pair):
+    pd_, pm_, _, _ = pair
+    cr = report.case_report_from_paths("chute_40:small", {"dem": pd_, "mpm": pm_})
+    page = report.build_case_report(cr, tmp_path)
+    h = page.read_text()
+    md = page.with_name("report.md").read_text()
+    # the headline is a small table, with the solver set-up (MPM's dimension) before the first figure
+    first_fig = md.index("![")
+    for needle in ("## Key numbers", "## Solver set-up", "2-D plane strain", "slice 0.025 m wide"):
+        assert needle in md[:first_fig], needle
+    kn = report.key_numbers_frame(cr)
+    assert list(kn.columns)[:4] == ["quantity", "unit", "DEM", "MPM"] and "experiment" in kn.columns
+    assert kn.loc[kn.quantity == "peak force (filtered)", "DEM"].iloc[0] == report._fmt(
+        cr.entries["dem"].analysis.metrics["peak_kN_m"])
+    # the discrepancy table: labels, not keys; relative differences in percent
+    d = report.discrepancy_frame(cr)
+    from compare.metrics import UNITS
+    assert "peak force (filtered)" in set(d.quantity) and not set(d.quantity) & set(UNITS)
+    a, b = (cr.entries[s].analysis.metrics["peak_kN_m"] for s in ("dem", "mpm"))
+    rel = d.loc[d.quantity == "peak force (filtered)", "(MPM − DEM)/|DEM| (%)"].iloc[0]
+    assert rel == f"{100 * (b - a) / abs(a):+.3g} %"
+    assert "peak_kN_m" not in h and "static_kN_m" not in h
+    # the provenance says what the code does: arrival on the raw force
+    assert "by the RAW force" in h
+    # no folder of this machine, no seed file path in the page or the metrics table
+    for text in (h, md, page.with_name("metrics.csv").read_text()):
+        assert str(tmp_path) not in text and str(pd_.parent) not in text and "shared/seeds" not in text
+    csv = pd.read_csv(page.with_name("metrics.csv"))
+    assert csv.loc[csv.metric == "path", "text"].tolist() == [pd_.name, pm_.name]
+
+
+def test_solver_version_strings_have_one_form():
+    """DEM and MPM write '<release>+<12 hex of the solver package source>' (issue 13, item 5)."""
+    import dem.solver
+    import mpm.solver
+    from cases import __version__
+    for v in (dem.solver.DemModel.version, mpm.solver.MpmModel.version):
+        assert re.fullmatch(re.escape(__version__) + r"\+[0-9a-f]{12}", v), v

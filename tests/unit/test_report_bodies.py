@@ -44,7 +44,11 @@ def _page_checks(page, n_figs, needles):
     for needle in ("Case summary", "Metrics", "Provenance", "SYNTHETIC") + tuple(needles):
         assert needle in h, needle
     md = page.with_name("report.md").read_text()
-    assert md.count("](fig_") == n_figs
+    assert len(re.findall(r"!\[[^]]*\]\(fig_[a-z0-9_]+\.png\)", md)) == n_figs
+    # every figure has its vector twin beside the PNG, linked from the page (issue 13, item 4)
+    assert len(re.findall(r"\]\(fig_[a-z0-9_]+\.svg\)", md)) == n_figs
+    for name in re.findall(r"\]\((fig_[a-z0-9_]+\.svg)\)", md):
+        assert page.with_name(name).read_bytes().lstrip().startswith(b"<?xml"), name
     assert page.with_name("metrics.csv").exists()
     csv = pd.read_csv(page.with_name("metrics.csv"))
     assert list(csv.columns) == ["case", "solver", "metric", "value", "text", "unit"]
