@@ -26,6 +26,10 @@ A baseline also records the solver's hash of the case (what the solver reads:
 :meth:`cases.schema.Case.solver_hash`); :func:`provenance_mismatch` reports a
 case edited since its baseline was measured.
 
+An imported result (solver ``external:<name>``, cases/external.py) is set against these
+intervals by :func:`interval_check` (``granbench baseline check CASE --external NAME``): which of
+its metrics fall inside our DEM / MPM baseline ± tolerance; the baselines themselves are ours only.
+
 Baselines change only through ``granbench baseline update CASE --solver S
 --reason "…"``, which appends the reason and every old → new value to
 ``tests/baselines/CHANGELOG.md``. ``granbench baseline check`` compares the
@@ -123,6 +127,38 @@ def variability_overrides(spec: str, solver: str, seeds=DEFAULT_SEEDS, cell_fact
     return [(f"numerics.mpm.cell_size_m={dx * f:.6g}",) for f in cell_factors]
 
 
+def ensemble_overrides(case, solver: str, n: int) -> list:
+    """The members of a report's ensemble (``granbench report --seeds N``) besides the nominal run:
+    ``[(label, overrides)]``. DEM: N − 1 other packing seeds, the baseline's seeds first (2, 3, …, so
+    the runs a baseline made are reused), or, for a lattice sample, dt_safety × the baseline's
+    factors; MPM: the grid spacing × 0.8 and × 1.25 (three spacings with the nominal), whatever N.
+    The nominal member's own label: :func:`nominal_label`."""
+    if n < 2:
+        return []
+    if solver == "dem" and case.preparation.dem == "lattice":
+        f0 = case.numerics.dem.dt_safety
+        return [(f"dt_safety {f0 * f:.4g}", (f"numerics.dem.dt_safety={f0 * f:.6g}",))
+                for f in DEFAULT_DT_FACTORS[:n - 1]]
+    if solver == "dem":
+        seeds, k = [s for s in DEFAULT_SEEDS if s != case.run.seed], max(DEFAULT_SEEDS) + 1
+        while len(seeds) < n - 1:
+            if k != case.run.seed:
+                seeds.append(k)
+            k += 1
+        return [(f"seed {s}", (f"run.seed={s}",)) for s in seeds[:n - 1]]
+    dx = case.numerics.mpm.cell_size_m
+    return [(f"cell {dx * f * 1e3:.4g} mm", (f"numerics.mpm.cell_size_m={dx * f:.6g}",)) for f in DEFAULT_CELL_FACTORS]
+
+
+def nominal_label(case, solver: str) -> str:
+    """What the nominal run is within an ensemble: its seed, dt_safety or grid spacing."""
+    if solver == "dem" and case.preparation.dem == "lattice":
+        return f"dt_safety {case.numerics.dem.dt_safety:.4g} (nominal)"
+    if solver == "dem":
+        return f"seed {case.run.seed} (nominal)"
+    return f"cell {case.numerics.mpm.cell_size_m * 1e3:.4g} mm (nominal)"
+
+
 def _floor(metric: str, nominal: float, interval: float) -> float:
     rule = METRICS[metric][1]
     if rule == "interval":
@@ -161,6 +197,31 @@ def compare_to_baseline(metrics: dict, baseline: dict) -> list[str]:
                        f"{b['value']:.5g} ± {b['tolerance']:.3g} {b['unit']} ({b['rule']}; "
                        f"off by {v - b['value']:+.4g})")
     return bad
+
+
+def interval_check(metrics: dict, baseline: dict) -> list[dict]:
+    """Where another result's metrics (an import, ``external:<name>``) fall against one of our
+    baselines: per baseline metric a row with ``metric``, ``unit``, ``value``, the baseline
+    ``nominal`` and ``tolerance``, the interval ``lo``, ``hi`` (nominal ∓ tolerance) and ``verdict``:
+    "inside" (|value − nominal| ≤ tolerance, the rule of :func:`compare_to_baseline`), "outside",
+    or "not given" (the value is NaN or missing: e.g. a deposit measure of an import without
+    snapshots; never counted either way)."""
+    rows = []
+    for m, b in baseline["metrics"].items():
+        try:
+            v = float(metrics.get(m, math.nan))
+        except (TypeError, ValueError):
+            v = math.nan
+        nom, tol = float(b["value"]), float(b["tolerance"])
+        if not math.isfinite(v):
+            verdict = "not given"
+        elif math.isfinite(nom) and abs(v - nom) <= tol:
+            verdict = "inside"
+        else:
+            verdict = "outside"
+        rows.append({"metric": m, "unit": b.get("unit", ""), "value": v, "nominal": nom, "tolerance": tol,
+                     "lo": nom - tol, "hi": nom + tol, "verdict": verdict})
+    return rows
 
 
 def provenance_mismatch(baseline: dict, case, solver: str) -> str:

@@ -185,6 +185,12 @@ def fig_force(cr: CaseReport) -> bytes | None:
             ax.axhspan(d.band_kN_m[0], d.band_kN_m[1], color=c, alpha=0.08,
                        label=f"{n} design ½kρgh²cosθ + αρv²h, α {d.alpha_band[0]:g}–{d.alpha_band[1]:g}: "
                              f"{d.band_kN_m[0]:.2g}–{d.band_kN_m[1]:.2g} kN/m")
+        band = ensemble_force_band(e)
+        if band is not None:
+            tb, mean, lo_b, hi_b = band
+            ax.fill_between(tb, lo_b, hi_b, color=c, alpha=0.2, lw=0,
+                            label=f"{n} ensemble of {len(e.members)} (filtered): min–max")
+            ax.plot(tb, mean, color=c, lw=1.2, ls="--", label=f"{n} ensemble mean")
         if math.isfinite(fa.arrival):
             ta = fa.arrival
             ax2.plot(fa.t - ta, fa.filtered, color=c, lw=2, label=f"{n} (first contact {ta:.3f} s)")
@@ -214,6 +220,50 @@ def fig_force(cr: CaseReport) -> bytes | None:
     ax2.grid(alpha=0.3)
     fig.tight_layout()
     return _png(fig)
+
+
+def ensemble_force_band(e: SolverEntry):
+    """(t, mean, min, max) of the filtered force (kN/m) over an entry's ensemble members, on the
+    nominal run's time base (each member linearly interpolated onto it, held at its last value past
+    its end); None without an ensemble of at least two members."""
+    members = getattr(e, "members", None) or []
+    if len(members) < 2 or e.analysis is None:
+        return None
+    t = e.analysis.force.t
+    f = np.array([np.interp(t, m.force.t, m.force.filtered) for m in members])
+    return t, f.mean(axis=0), f.min(axis=0), f.max(axis=0)
+
+
+def attach_members(cr: CaseReport, solver: str, members, settings: metrics.Settings | None = None) -> list:
+    """Give the entry of ``solver`` its ensemble: ``members`` is ``[(label, path)]`` of the runs
+    (the nominal run first); each readable one is analysed with the report's settings. Returns the
+    ``[(label, why)]`` of members that could not be used (their count is named in the status)."""
+    from cases.results import ResultFormatError, read_result
+    e = cr.entries.get(solver)
+    if e is None or e.analysis is None:
+        return [(lab, "the nominal run is missing") for lab, _ in members]
+    settings = settings or cr.settings
+    bad = []
+    e.members, e.member_labels = [], []
+    for lab, path in members:
+        if path is None:
+            bad.append((lab, "no result"))
+            continue
+        if str(path) == str(e.path):
+            e.members.append(e.analysis)
+            e.member_labels.append(lab)
+            continue
+        try:
+            e.members.append(metrics.analyse_run(read_result(path), settings))
+            e.member_labels.append(lab)
+        except (ResultFormatError, OSError, KeyError, ValueError) as err:
+            bad.append((lab, f"{type(err).__name__}: {err}"))
+    if len(e.members) < 2:
+        e.members, e.member_labels = [], []
+    if bad:
+        e.warning = ((e.warning + " ") if e.warning else "") + (
+            f"{len(bad)} ensemble member(s) missing: " + "; ".join(f"{lab} ({why})" for lab, why in bad))
+    return bad
 
 
 def _pressure_rows(r, t0: float, t1: float):

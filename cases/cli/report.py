@@ -40,6 +40,11 @@ def build_parser() -> argparse.ArgumentParser:
     ap.add_argument("--results", default=None, metavar="DIR", help=RESULTS_HELP)
     ap.add_argument("--set", action="append", default=[], dest="overrides", metavar="KEY=VALUE",
                     help=SET_HELP + "; applied to every case")
+    ap.add_argument("--seeds", type=positive_int, default=1, metavar="N",
+                    help="ensemble: N DEM packing seeds (the nominal one and N − 1 others) and MPM at three grid "
+                         "spacings (× 0.8, 1, 1.25); the force figure shows each solver's mean and min–max band, "
+                         "the tables [mean ± std, min–max, n] beside every number; each member is a cached run "
+                         "(default 1: no ensemble; chute cases only)")
     ap.add_argument("--no-run", action="store_true", help="do not run anything; report on existing results only")
     ap.add_argument("--timeout", type=positive_float, default=None, help="seconds before a run is killed")
     ap.add_argument("-q", "--quiet", action="store_true", help="no progress lines from the runs")
@@ -72,12 +77,26 @@ def main(argv=None) -> int:
         left_out = {(spec, s) for spec in a.case for s in solvers if s not in cases[spec].run.solvers}
         targets = {(spec, s): Target(spec, s, tuple(a.overrides), results_dir=rdir) for spec in a.case for s in solvers
                    if (spec, s) not in left_out}
+        # ensemble members (--seeds N): per (case, solver) [(label, Target)], the nominal first
+        members = {}
+        if a.seeds > 1:
+            from compare.baseline import ensemble_overrides, nominal_label
+            for (spec, s), t in targets.items():
+                if cases[spec].geometry.kind != "chute":
+                    continue
+                members[(spec, s)] = [(nominal_label(cases[spec], s), t)] + [
+                    (lab, Target(spec, s, tuple(a.overrides) + ov, results_dir=rdir))
+                    for lab, ov in ensemble_overrides(cases[spec], s, a.seeds)]
+            skipped = sorted({spec for spec in a.case if cases[spec].geometry.kind != "chute"})
+            if skipped:
+                print(f"note: --seeds applies to chute cases; no ensemble for {', '.join(skipped)}", flush=True)
     except CaseError as e:
         print(f"error: {e}", file=sys.stderr)
         return 2
     records = {}
     if not a.no_run:
-        todo = [t for t in targets.values() if t.state()[0] != "done"]
+        extra = [t for ms in members.values() for _, t in ms[1:]]
+        todo = [t for t in (*targets.values(), *extra) if t.state()[0] != "done"]
         if todo:
             print(f"running {len(todo)} missing/stale target(s) with {a.jobs} job(s) → {rdir}", flush=True)
             try:
@@ -85,8 +104,10 @@ def main(argv=None) -> int:
             except KeyboardInterrupt:  # cases.runner.Interrupted: finished results are kept
                 print("interrupted: no report built; finished results are kept", file=sys.stderr)
                 return 130
+            nominal = {id(t) for t in targets.values()}
             for t, rec in zip(todo, recs):
-                records[(t.spec, t.solver)] = rec
+                if id(t) in nominal:      # a member's record never stands for the nominal run
+                    records[(t.spec, t.solver)] = rec
     cutoff = DEFAULT_CUTOFF_HZ if a.cutoff_hz is None else (None if a.cutoff_hz == 0 else a.cutoff_hz)
     settings = metrics.Settings(filter=FilterSpec(cutoff))
     out = Path(a.out)
@@ -137,6 +158,10 @@ def main(argv=None) -> int:
             cr = report.case_report_from_paths(labels[spec], paths, notes, settings)
         for s, w in warnings.items():
             cr.entries[s].warning = w
+        for s in solvers:
+            if (spec, s) in members:
+                report.attach_members(cr, s, [(lab, t.path if t.state()[0] == "done" else None)
+                                              for lab, t in members[(spec, s)]], settings)
         page = (report_bodies.build_bodies_report(cr, out) if cases[spec].geometry.kind == "bodies"
                 else report.build_case_report(cr, out))
         missing = [f"{report.NAMES[s]} {e.status}" for s, e in cr.entries.items() if e.analysis is None]

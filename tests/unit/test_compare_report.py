@@ -339,3 +339,50 @@ def test_solver_version_strings_have_one_form():
     from cases import __version__
     for v in (dem.solver.DemModel.version, mpm.solver.MpmModel.version):
         assert re.fullmatch(re.escape(__version__) + r"\+[0-9a-f]{12}", v), v
+
+
+# ---------------------------------------------------------------- issue 13, item 7: ensembles
+def test_ensemble_band_and_cells_are_the_members_statistics(tmp_path, pair):
+    """attach_members: the force band is the pointwise min/mean/max of the members' filtered forces
+    on the nominal time base; a table cell carries [mean ± sample std, min–max, n] of the metric."""
+    import numpy as np
+    pd_, pm_, _, _ = pair
+    others = [write_synthetic(tmp_path / f"dem-{k}.h5", "dem", seed=10 + k, peak_part_kN_m=0.5 + 0.1 * k)[0]
+              for k in range(2)]
+    cr = report.case_report_from_paths("chute_40:small", {"dem": pd_, "mpm": pm_})
+    bad = report.attach_members(cr, "dem", [("seed 1 (nominal)", pd_), ("seed 2", others[0]),
+                                            ("seed 3", others[1]), ("seed 4", None)])
+    assert bad == [("seed 4", "no result")]
+    e = cr.entries["dem"]
+    assert len(e.members) == 3 and e.members[0] is e.analysis and "1 ensemble member(s) missing" in e.warning
+    t, mean, lo, hi = report.ensemble_force_band(e)
+    f = np.array([np.interp(t, m.force.t, m.force.filtered) for m in e.members])
+    np.testing.assert_allclose(mean, f.mean(axis=0))
+    assert (lo <= mean + 1e-15).all() and (mean <= hi + 1e-15).all() and (hi - lo).max() > 0
+    peaks = np.array([m.metrics["peak_kN_m"] for m in e.members])
+    cell = report.metrics_frame(cr).set_index("quantity").loc["peak force (filtered)", "DEM"]
+    assert cell == (f"{report._fmt(peaks[0])} [{peaks.mean():.4g} ± {peaks.std(ddof=1):.2g}, "
+                    f"{peaks.min():.4g}–{peaks.max():.4g}, n 3]")
+    assert report.ensemble_force_band(cr.entries["mpm"]) is None      # no ensemble: no band
+    page = report.build_case_report(cr, tmp_path / "rep")
+    assert "ensemble of 3 runs (seed 1 (nominal), seed 2, seed 3)" in page.read_text()
+
+
+def test_cli_report_seeds_runs_and_caches_each_member(tmp_path, monkeypatch, capsys):
+    monkeypatch.setenv("GRANBENCH_SOLVER_MODULE_DEM", "tests.fakes.fake_solver")
+    from compare.baseline import ensemble_overrides
+    from cases import load_case
+    case = load_case("chute_40:small")
+    ov = ensemble_overrides(case, "dem", 3)
+    assert [o for _, o in ov] == [("run.seed=2",), ("run.seed=3",)] and case.run.seed not in (2, 3)
+    assert len(ensemble_overrides(case, "mpm", 5)) == 2          # MPM: three grid spacings, whatever N
+    rdir, out = tmp_path / "results", tmp_path / "reports"
+    args = ["chute_40:small", "--solver", "dem", "--seeds", "3", "--results", str(rdir), "--out", str(out), "-q"]
+    assert cli_report.main(args) == 0
+    o = capsys.readouterr().out
+    assert "running 3 missing/stale target(s)" in o
+    assert len(list((rdir / "chute_40__small").glob("dem-*.h5"))) == 3
+    h = (out / "chute_40__small" / "report.html").read_text()
+    assert f"ensemble of 3 runs (seed {case.run.seed} (nominal), seed 2, seed 3)" in h and ", n 3]" in h
+    assert cli_report.main(args) == 0                             # cached: nothing runs again
+    assert "running" not in capsys.readouterr().out
