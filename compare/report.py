@@ -445,7 +445,7 @@ def fig_deadzone(cr: CaseReport) -> bytes | None:
     av = [e for e in cr.available if not e.analysis.deadzone.empty]
     if not av:
         return None
-    fig = plt.figure(figsize=(12, 6.4))
+    fig = plt.figure(figsize=(12, 7.6))
     gs = fig.add_gridspec(2, 3)
     axl, axh, axa = (fig.add_subplot(gs[0, k]) for k in range(3))
     for e in av:
@@ -485,7 +485,7 @@ def fig_deadzone(cr: CaseReport) -> bytes | None:
         times = np.array([z.time_s for z in zones])
         zb = shown(e)
         spd = np.ma.masked_invalid(zb.speed)
-        im = ax.pcolormesh(zb.x_edges, zb.z_edges, spd, cmap="viridis", vmin=0, vmax=vmax)
+        im = ax.pcolormesh(zb.x_edges, zb.z_edges, spd, cmap="viridis", vmin=0, vmax=vmax, rasterized=True)
         xc, zc = 0.5 * (zb.x_edges[1:] + zb.x_edges[:-1]), 0.5 * (zb.z_edges[1:] + zb.z_edges[:-1])
         ta = e.analysis.force.arrival
         later = [z for z in zones if z.mask.any() and (not math.isfinite(ta) or z.time_s >= ta)]
@@ -500,7 +500,9 @@ def fig_deadzone(cr: CaseReport) -> bytes | None:
             ax.contour(xc, zc, z.mask.astype(float), levels=[0.5], colors=[cmap(z.time_s / tmax)], linewidths=1.5)
             ax.plot([], [], color=cmap(z.time_s / tmax), label=f"{z.time_s:.2f} s: L {z.length_m:.2f}, H {z.height_m:.2f} m")
         if pick:
-            ax.legend(fontsize=9, loc="upper left", title="dead-zone outline", title_fontsize=9)
+            # below the axes, clear of the tick and axis labels (the pad is in font sizes)
+            ax.legend(fontsize=9, loc="upper center", bbox_to_anchor=(0.5, 0.0), borderaxespad=3.9, ncol=2,
+                      title="dead-zone outline", title_fontsize=9)
         ax.set_aspect("equal", adjustable="box")
         ax.set_xlabel("x along the chute (m)")
         ax.set_ylabel("z (m)")
