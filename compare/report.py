@@ -718,8 +718,10 @@ def setup_frame(cr: CaseReport) -> pd.DataFrame | None:
     def resolution(r):
         n = r.numerics
         if r.solver == "mpm":
-            return f"cell {float(n.get('cell_size_m', math.nan)) * 1e3:.3g} mm, {n.get('points_per_cell', '—')} " \
-                   "points per cell direction" if "cell_size_m" in n else "—"
+            if "cell_size_m" not in n:
+                return "—"
+            return (f"cell {float(n['cell_size_m']) * 1e3:.3g} mm, {n.get('particles_per_cell', '—')} points per cell "
+                    f"along each axis, {n.get('shape', '')} {n.get('transfer', '')}, {n.get('precision', '')}").strip()
         if r.solver == "dem":
             m = r.case.material
             return f"d50 {m.d50_m * 1e3:g} mm ({m.d_min_m * 1e3:g}–{m.d_max_m * 1e3:g} mm)"
