@@ -6,7 +6,7 @@ BIN    := $(VENV)/bin
 GB     := $(BIN)/granbench
 JOBS   ?= 2
 
-.PHONY: install test test-all validation demo report bodies paper bench status clean-venv
+.PHONY: install test test-all validation demo report bodies paper bench status clean-venv example-external
 
 $(BIN)/.installed: pyproject.toml
 	$(PYTHON) -m venv $(VENV)
@@ -48,6 +48,16 @@ bench: install
 
 status: install
 	$(GB) status
+
+# The example file of README "Importing another code's results": our own chute_40:small DEM result
+# (run if missing, ~1 min) exported in the import format, then imported back as external:granbench-dem
+# (forces only: its snapshots would be ~3 MB); `granbench baseline check chute_40:small --external
+# granbench-dem --solver dem` then shows every measure on the DEM baseline's nominal value.
+EXAMPLE_EXTERNAL := examples/external/chute_40_small_granbench_dem.csv
+example-external: install
+	$(GB) run chute_40:small --solver dem
+	$(GB) export --case chute_40:small --solver dem --csv $(EXAMPLE_EXTERNAL) --who "granbench (make example-external)"
+	$(GB) import $(EXAMPLE_EXTERNAL) --name granbench-dem --force
 
 clean-venv:
 	rm -rf $(VENV)

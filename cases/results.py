@@ -23,6 +23,11 @@ the case, ``body_B_force_N`` (force by the grains on it, N), ``body_B_torque_Nm`
 the body's centre, N·m) and ``body_B_power_W`` (the power the body gives the grains, W), interval
 means (:data:`BODY_COLUMNS`).
 
+An imported result (solver ``external:<name>``: another code's or an experiment's, written by
+:mod:`cases.external`) has the same layout; a column or force component the other code does not give
+is NaN (its /provenance extra_json lists them under "not_given"), and a NaN component where a wall's
+n or t is 0 does not enter that wall's normal or tangential force.
+
 A file is written as ``NAME.h5.tmp`` and renamed to ``NAME.h5`` on a completed
 close; a failed run is renamed to ``NAME.incomplete.h5`` with ``completed =
 False`` and the failure message; a killed run leaves only the ``.tmp`` file.
@@ -43,6 +48,7 @@ import datetime as _dt
 import hashlib
 import json
 import os
+import re
 import subprocess
 import time
 from dataclasses import dataclass, field
@@ -140,6 +146,37 @@ _CHUNK_ROWS = 256
 CHECKSUM = {"fletcher32": True}          # on every dataset the writer creates
 DIGEST_ATTR = "integrity_sha256"          # root attribute: digest of attributes + layout (see attrs_digest)
 UNSEALED_PREFIX = "target_"               # root attributes stamped after close, outside the digest
+
+
+# a result's solver: "dem", "mpm", or "external:<name>" for the results of another code or an
+# experiment imported through cases/external.py (name: lower-case letters, digits, "_" and "-")
+SOLVER_NAMES = ("dem", "mpm")
+EXTERNAL_PREFIX = "external:"
+EXTERNAL_NAME = re.compile(r"^[a-z0-9][a-z0-9_-]{0,63}$")
+
+
+def is_external(solver: str) -> bool:
+    """Whether ``solver`` names an imported result (``external:<name>``)."""
+    return isinstance(solver, str) and solver.startswith(EXTERNAL_PREFIX)
+
+
+def check_solver(solver: str) -> str:
+    """``solver`` if it is "dem", "mpm" or ``external:<name>`` with a valid name, else ValueError."""
+    if solver in SOLVER_NAMES:
+        return solver
+    if is_external(solver) and EXTERNAL_NAME.match(solver[len(EXTERNAL_PREFIX):]):
+        return solver
+    raise ValueError(f"solver must be 'dem', 'mpm' or 'external:<name>' (name: 1-64 of a-z, 0-9, '_', '-', "
+                     f"starting with a letter or digit), got {solver!r}")
+
+
+def _project(F: np.ndarray, d: np.ndarray) -> np.ndarray:
+    """F·d of a (T, 3) force history along a unit direction d (3,). A component that is NaN where
+    d is 0 does not enter (an imported result that gives only some components: cases/external.py);
+    finite data take exactly the plain product F @ d."""
+    if np.isnan(F).any():
+        F = np.where(np.isnan(F) & (d == 0), 0.0, F)
+    return F @ d
 
 
 class ResultFormatError(ValueError):
@@ -267,8 +304,8 @@ class ResultWriter:
     """Write one run's result file; use as a context manager.
 
     Parameters: ``path`` (final ``.h5`` name), ``case`` (a :class:`cases.schema.Case`),
-    ``solver`` ("dem" | "mpm"), ``solver_version``, ``numerics`` (dict of what the
-    solver actually used), ``dt`` (s) and ``dt_reason``, ``channel_width_m`` (the
+    ``solver`` ("dem" | "mpm" | "external:<name>": :func:`check_solver`), ``solver_version``,
+    ``numerics`` (dict of what the solver actually used), ``dt`` (s) and ``dt_reason``, ``channel_width_m`` (the
     model's own width, by which forces are divided per unit width),
     ``wall_pressure_edges_m`` (bin edges over the retaining wall's height, m).
     """
@@ -276,8 +313,7 @@ class ResultWriter:
     def __init__(self, path, *, case, solver: str, solver_version: str, numerics: dict,
                  dt: float, dt_reason: str, channel_width_m: float,
                  wall_pressure_edges_m=None, extra: dict | None = None):
-        if solver not in ("dem", "mpm"):
-            raise ValueError(f"solver must be 'dem' or 'mpm', got {solver!r}")
+        check_solver(solver)
         self.path = final_path(path)
         self.path.parent.mkdir(parents=True, exist_ok=True)
         self.tmp = tmp_path(self.path)
@@ -366,8 +402,8 @@ class ResultWriter:
             key = f"force_{w}_N"
             if key in cols:
                 n, t = (np.asarray(v) for v in WALL_FRAME[w])
-                cols[f"force_{w}_normal_N"] = cols[key] @ n
-                cols[f"force_{w}_tangential_N"] = cols[key] @ t
+                cols[f"force_{w}_normal_N"] = _project(cols[key], n)
+                cols[f"force_{w}_tangential_N"] = _project(cols[key], t)
         n_new = len(self._buf)
         for k, v in cols.items():
             if k not in ts:

@@ -6,6 +6,10 @@ naming the file. ``update`` runs the targets (nominal + variability runs,
 through the runner, so finished results are reused) and hands their result files to compare's pure
 baseline functions (:mod:`compare.baseline`: metrics, tolerances, comparison,
 the stored JSON and its changelog). The help text is compare.baseline's.
+
+``check CASE --external NAME`` sets an imported result (``granbench import … --name NAME``, solver
+``external:NAME``) against our baselines instead: per metric its value, our nominal ± tolerance and
+whether it falls inside (exit 0: every given metric inside; 1: some outside; 2: no current import).
 """
 
 from __future__ import annotations
@@ -82,6 +86,47 @@ def check(spec: str, solver: str, results_dir, run: bool = False, quiet: bool = 
     return ([why] if why else []) + bad
 
 
+def check_external(spec: str, name: str, solvers, results_dir, out=None) -> int:
+    """Print where the import ``external:<name>`` of ``spec`` falls against our baselines of
+    ``solvers``; 0 if every metric it gives is inside, 1 if some is outside. Raises
+    :class:`CheckError` when there is no current import (none, or only a stale one: why)."""
+    from ..external import check_name, imported_results
+    B = _baseline()
+    out = out or sys.stdout
+    check_name(name)
+    case = load_case(spec)
+    found = imported_results(results_dir, case)
+    solver = f"external:{name}"
+    if solver not in found:
+        if solver in found.stale:
+            p, why = found.stale[solver]
+            raise CheckError(f"{p}: stale: {why}")
+        have = ", ".join(sorted(found)) or "none"
+        raise CheckError(f"no import {solver} of {case.label} in {Path(results_dir) / 'external'} (imports of this "
+                         f"case: {have}); make one with granbench import FILE.csv --name {name} --case {spec}")
+    path = found[solver]
+    try:
+        metrics = B.metrics_of(path)
+    except Exception as e:  # noqa: BLE001 — ResultFormatError and whatever a bad import raises in compare
+        raise CheckError(f"{path}: {type(e).__name__}: {e}") from None
+    status = 0
+    for s in solvers:
+        base = B.load_baseline(spec, s)
+        rows = B.interval_check(metrics, base)
+        print(f"{solver} ({path}) against the {s} baseline of {spec}:", file=out)
+        why = B.provenance_mismatch(base, case, s)
+        if why:
+            print(f"  note: {why}", file=out)
+        for r in rows:
+            val = "—" if r["verdict"] == "not given" else f"{r['value']:.5g}"
+            print(f"  {r['metric']:<22} {val:>10} {r['unit']:<5} baseline {r['nominal']:.5g} ± {r['tolerance']:.3g} "
+                  f"[{r['lo']:.5g}, {r['hi']:.5g}]  {r['verdict']}", file=out)
+        n = {v: sum(r["verdict"] == v for r in rows) for v in ("inside", "outside", "not given")}
+        print(f"  {n['inside']} inside, {n['outside']} outside, {n['not given']} not given", file=out)
+        status = max(status, int(n["outside"] > 0))
+    return status
+
+
 def build_parser() -> argparse.ArgumentParser:
     ap = argparse.ArgumentParser(prog="granbench baseline", description=_baseline().__doc__,
                                  formatter_class=argparse.RawDescriptionHelpFormatter)
@@ -98,6 +143,10 @@ def build_parser() -> argparse.ArgumentParser:
             p.add_argument("--run", action="store_true",
                            help="run the nominal target when its result is missing, stale or damaged "
                                 "(default: say so and exit 2)")
+            p.add_argument("--external", action="append", default=[], metavar="NAME",
+                           help="instead of our nominal result, set the import external:NAME (granbench import "
+                                "… --name NAME) against our --solver baselines and say which metrics fall "
+                                "inside; repeatable; e.g. granbench baseline check chute_40:small --external yade")
         if name == "update":
             p.add_argument("--reason", required=True, help="why the answer changed (goes in the changelog)")
     return ap
@@ -118,12 +167,27 @@ def main(argv=None) -> int:
                 B.load_baseline(spec, s)
         if a.action == "update":
             B.require_reason(a.reason)
+        if getattr(a, "external", None):
+            from ..external import check_name
+            for name in a.external:
+                check_name(name)
+            if a.run:
+                raise ValueError("--run runs our solvers; it does not go with --external")
     except (CaseError, FileNotFoundError, ValueError) as e:   # ValueError: require_reason
         bad = bad or f"error: {e}"
     if bad:
         print(bad, file=sys.stderr)
         return 2
     status = 0
+    if getattr(a, "external", None):
+        for spec in a.case:
+            for name in a.external:
+                try:
+                    status = max(status, check_external(spec, name, solvers, results))
+                except CheckError as e:
+                    print(f"error: {e}", file=sys.stderr)
+                    status = 2
+        return status
     for spec in a.case:
         for s in solvers:
             if a.action == "show":

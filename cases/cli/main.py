@@ -9,7 +9,8 @@
     granbench sweep CASE --grid K=a,b …  parameter sweep (granbench sweep --help)
     granbench bench dem-bed|dem-chute|mpm-collapse …
     granbench report CASE… [--out reports/]
-    granbench export RESULT.h5           XDMF beside the file for ParaView
+    granbench export RESULT.h5           XDMF beside the file for ParaView (--csv: the import format)
+    granbench import FILE.csv --name N   another code's or an experiment's result, as solver external:N
     granbench baseline show|check|update CASE…   regression baselines
 
 CASE is a library name (``granbench cases``) or a path to a TOML file, with an
@@ -253,7 +254,13 @@ def cmd_baseline(rest) -> int:
     return baseline.main(rest)
 
 
-OWN_PARSER = {"sweep": cmd_sweep, "report": cmd_report, "export": cmd_export, "baseline": cmd_baseline}
+def cmd_import(rest) -> int:
+    from . import imports
+    return imports.main(rest)
+
+
+OWN_PARSER = {"sweep": cmd_sweep, "report": cmd_report, "export": cmd_export, "baseline": cmd_baseline,
+              "import": cmd_import}
 
 
 def _option_errors(a) -> str | None:
@@ -334,6 +341,8 @@ def build_parser() -> argparse.ArgumentParser:
     p = sub.add_parser("export", help="write an XDMF description for ParaView", add_help=False)
     p = sub.add_parser("sweep", help="expand a parameter grid into targets and run them", add_help=False)
     p = sub.add_parser("baseline", help="show or update regression baselines", add_help=False)
+    p = sub.add_parser("import", help="import another code's or an experiment's wall forces (CSV) as "
+                                      "solver external:NAME", add_help=False)
     return ap
 
 

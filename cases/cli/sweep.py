@@ -18,6 +18,12 @@ At the end a sweep table (printed, and CSV) and a figure (PNG: peak force vs
 the first grid parameter, one line per solver and combination of the other
 parameters) are written to ``--out`` (default ``<results>/sweeps``).
 
+``--external NAME`` (repeatable) adds, for each point, the row of the imported result
+``external:NAME`` (``granbench import … --name NAME``) whose case matches the point's (the case
+with that point's overrides: :func:`cases.external.imported_results`), measured like the
+solvers' rows; a point without one gets a row with state "no import" (or "stale import: why").
+Nothing is run for it.
+
 The table's measures are compare's (``compare.metrics.run_metrics``: filtered
 peak and its time, static force over the detected plateau, arrival, runout,
 dead-zone length and area), handed to the runner's sweep table
@@ -50,6 +56,46 @@ def sweep_metrics(path) -> dict:
 
 
 
+def external_rows(spec: str, points, names, results_dir, metrics_fn) -> list[list[dict]]:
+    """Per point, the rows of the imports ``external:<name>`` for ``names`` (see the module doc):
+    grid values, solver, state ("imported", "no import", "stale import (why)", "unreadable (…)"),
+    the measures (NaN where there is none) and the result path or why there is none."""
+    import math
+
+    from ..external import imported_results
+    out = []
+    for p in points:
+        found = imported_results(results_dir, load_case(spec, p.overrides))
+        rows = []
+        for name in names:
+            solver = f"external:{name}"
+            row = {k: v for k, v in p.values}
+            row.update(solver=solver, **{m: math.nan for m in sweep.METRICS})
+            if solver in found:
+                row.update(state="imported", result=str(found[solver]))
+                try:
+                    row.update(metrics_fn(found[solver]))
+                except (OSError, KeyError, ValueError) as e:
+                    row.update(state=f"unreadable ({e})")
+            elif solver in found.stale:
+                path, why = found.stale[solver]
+                row.update(state=f"stale import ({why})", result=str(path))
+            else:
+                row.update(state="no import", result=f"granbench import FILE.csv --name {name} --case {spec}"
+                           + "".join(f" --set {o}" for o in p.overrides))
+            rows.append(row)
+        out.append(rows)
+    return out
+
+
+def _merge(rows, ext, nsolvers: int) -> list[dict]:
+    """The solvers' rows (``nsolvers`` per point, in point order) with each point's import rows after them."""
+    out = []
+    for i, extra in enumerate(ext):
+        out += rows[i * nsolvers:(i + 1) * nsolvers] + extra
+    return out
+
+
 def build_parser() -> argparse.ArgumentParser:
     ap = argparse.ArgumentParser(prog="granbench sweep", description=__doc__,
                                  formatter_class=argparse.RawDescriptionHelpFormatter)
@@ -69,6 +115,9 @@ def build_parser() -> argparse.ArgumentParser:
     ap.add_argument("--results", default=None, metavar="DIR", help=RESULTS_HELP)
     ap.add_argument("--out", default=None, help="folder of the sweep table and figure (default <results>/sweeps)")
     ap.add_argument("-q", "--quiet", action="store_true", help="no progress lines")
+    ap.add_argument("--external", action="append", default=[], metavar="NAME",
+                    help="add the rows of the imported results external:NAME whose case matches each point "
+                         "(granbench import … --name NAME); repeatable")
     return ap
 
 
@@ -94,6 +143,13 @@ def main(argv=None, metrics_fn=None) -> int:
         for e in errors:
             print(f"  {e}", file=sys.stderr)
         return 2
+    try:
+        from ..external import check_name
+        for name in a.external:
+            check_name(name)
+    except CaseError as e:
+        print(f"error: {e}", file=sys.stderr)
+        return 2
     solvers = ("dem", "mpm") if a.solver == "both" else (a.solver,)
     results = Path(a.results) if a.results else default_results()
     if not a.dry_run:  # the folders a sweep writes into, checked before anything runs
@@ -116,12 +172,19 @@ def main(argv=None, metrics_fn=None) -> int:
                 state, why = t.state()
                 counts[state] = counts.get(state, 0) + 1
                 rows.append([state, s, *(v for _, v in p.values), t.key, why])
+        for i, extra in enumerate(external_rows(a.case, points, a.external, results, lambda path: {})
+                                  if a.external else []):
+            for r in extra:
+                counts[r["state"].split(" (")[0]] = counts.get(r["state"].split(" (")[0], 0) + 1
+                rows.append([r["state"], r["solver"], *(v for _, v in points[i].values), "—", r["result"]])
         head = ["state", "solver", *keys, "key", "why"]
         w = [max(len(h), *(len(str(r[i])) for r in rows)) for i, h in enumerate(head[:-1])]
         print("  ".join(h.ljust(w[i]) for i, h in enumerate(head[:-1])) + "  why")
         for r in rows:
             print("  ".join(str(x).ljust(w[i]) for i, x in enumerate(r[:-1])) + f"  {r[-1]}")
-        todo = sum(v for k, v in counts.items() if k != "done") if not a.force else len(targets)
+        imports = ("imported", "no import", "stale import", "unreadable")   # --external rows: nothing runs
+        todo = sum(v for k, v in counts.items() if k != "done" and k not in imports) if not a.force \
+            else len(targets)
         print(f"dry run: nothing was run ({', '.join(f'{v} {k}' for k, v in sorted(counts.items()))}; "
               f"{todo} would run)")
         return 0
@@ -134,6 +197,8 @@ def main(argv=None, metrics_fn=None) -> int:
         return 130
 
     rows = sweep.table_rows(points, solvers, targets, recs, metrics_fn)
+    if a.external:
+        rows = _merge(rows, external_rows(a.case, points, a.external, results, metrics_fn), len(solvers))
     tag = hashlib.sha256(json.dumps([a.case, grid, a.overrides, solvers]).encode()).hexdigest()[:8]
     out = Path(a.out) if a.out else results / "sweeps"
     stem = f"{slug(base.label)}-{'-'.join(k.split('.')[-1] for k in keys)}-{tag}"
