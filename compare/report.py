@@ -211,12 +211,13 @@ def fig_force(cr: CaseReport) -> bytes | None:
     ax.set_title(f"{cr.label}: wall force per unit width" + (f" (raw clipped; raw max {raw_max:.3g} kN/m)"
                  if clipped else "") + "\n" + (cr.available[0].analysis.force.settings["filter"]
                                                if cr.available else st.filter.describe()), fontsize=10)
-    ax.legend(fontsize=9, loc="upper center", bbox_to_anchor=(0.5, -0.2), ncol=2)
+    # legends below the axes, clear of the tick and axis labels (the pad is in font sizes)
+    ax.legend(fontsize=9, loc="upper center", bbox_to_anchor=(0.5, 0.0), borderaxespad=3.9, ncol=2)
     ax.grid(alpha=0.3)
     ax2.set_xlabel("time since first contact t − t_contact (s)")
     ax2.set_ylabel("filtered normal force (kN/m)")
     ax2.set_title(f"aligned at first contact ({st.arrival_fraction:g} × peak)", fontsize=10)
-    ax2.legend(fontsize=9, loc="upper right")
+    ax2.legend(fontsize=9, loc="upper center", bbox_to_anchor=(0.5, 0.0), borderaxespad=3.9, ncol=1)
     ax2.grid(alpha=0.3)
     fig.tight_layout()
     return _png(fig)
@@ -703,9 +704,11 @@ def _setup_model(r) -> str:
         dim = int(n.get("dim", 2))
         return (f"MPM, {'2-D plane strain' if dim == 2 else '3-D'} Mohr-Coulomb continuum, "
                 + (f"slice {w:g} m wide (forces per unit width)" if dim == 2 else f"channel {w:g} m wide"))
-    x = r.extra or {}
-    who = ", ".join(f"{k} {x[k]}" for k in ("code", "version", "who") if x.get(k))
-    return f"imported result ({who or 'external'}), model width {w:g} m"
+    from cases.external import external_info
+    x = external_info(r)
+    who = "; ".join(f"{k} {x[k]}" for k in ("code", "version", "who") if x.get(k))
+    return (f"imported result of another code or an experiment ({who or 'no provenance given'}), "
+            f"model width {w:g} m" + (f"; not given: {', '.join(x['not_given'])}" if x.get("not_given") else ""))
 
 
 def setup_frame(cr: CaseReport) -> pd.DataFrame | None:
@@ -756,9 +759,22 @@ def provenance_frame(cr: CaseReport) -> pd.DataFrame:
              f"{cr.settings.arrival_fraction:g} × the filtered peak by the RAW force (the zero-phase filter "
              "would move a sharp onset earlier)"),
             ("dead zone", lambda r, m: m.get("deadzone_settings")),
+            ("imported from (other codes)", lambda r, m: _import_source(r)),
             ("design coefficients", lambda r, m: f"k = {cr.settings.k:g}, α = {cr.settings.alpha:g}, "
              f"band α {cr.settings.alpha_band[0]:g}–{cr.settings.alpha_band[1]:g}")]
     return provenance_rows(cr, keys)
+
+
+def _import_source(r) -> str:
+    """An imported result's source: its file, SHA-256, the code's parameters; "—" for our solvers."""
+    from cases.external import external_info
+    x = external_info(r)
+    if not x:
+        return "—"
+    par = x.get("parameters")
+    par = ", ".join(f"{k}={v}" for k, v in par.items()) if isinstance(par, dict) else str(par or "")
+    return (f"{x.get('file', '?')} (sha256 {str(x.get('file_sha256', ''))[:16]}…), imported {x.get('imported_at', '?')}"
+            + (f"; source {x['source']}" if x.get("source") else "") + (f"; parameters {par[:200]}" if par else ""))
 
 
 def provenance_rows(cr, keys) -> pd.DataFrame:

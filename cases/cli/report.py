@@ -1,11 +1,13 @@
-"""``granbench report CASE… [--solver dem|mpm|both] [-j N] [--out reports/]``
+"""``granbench report CASE… [--solver dem|mpm|both] [--seeds N] [-j N] [--out reports/]``
 
 Runs whatever runs are missing or stale (through the make-style runner, so
 finished results are reused), then builds per case a self-contained HTML page
 and a Markdown page with its PNG figures, plus an index page across cases.
 A solver whose run is missing or failed is named in the report, which is
 built from what exists. With --no-run nothing runs, and a stale result (case
-or solver source changed since) is shown with a plain warning.
+or solver source changed since) is shown with a plain warning. Results of
+other codes imported for the case (``granbench import``, solver
+``external:NAME``) appear beside DEM and MPM with the same filter and measures.
 
 Layout: OUT/index.html, OUT/index.md, OUT/<case>/report.html (self-contained),
 OUT/<case>/report.md + fig_*.png, OUT/<case>/metrics.csv (tidy metrics).
@@ -22,6 +24,7 @@ import json
 import sys
 from pathlib import Path
 
+from ..external import imported_results
 from ..loader import CaseError
 from ..results import verify_result
 from ..runner import Target, default_results, run_targets
@@ -46,6 +49,9 @@ def build_parser() -> argparse.ArgumentParser:
                          "the tables [mean ± std, min–max, n] beside every number; each member is a cached run "
                          "(default 1: no ensemble; chute cases only)")
     ap.add_argument("--no-run", action="store_true", help="do not run anything; report on existing results only")
+    ap.add_argument("--no-external", action="store_true",
+                    help="leave out the imported results of other codes (granbench import; by default every import "
+                         "of the case in the results folder is a column and a curve beside DEM and MPM)")
     ap.add_argument("--timeout", type=positive_float, default=None, help="seconds before a run is killed")
     ap.add_argument("-q", "--quiet", action="store_true", help="no progress lines from the runs")
     return ap
@@ -152,6 +158,13 @@ def main(argv=None) -> int:
                 notes[s] = (state, f"{why} (not run: --no-run)")
             else:
                 notes[s] = (state, why)
+        if cases[spec].geometry.kind == "chute" and not a.no_external:   # other codes' results (cases/external.py)
+            imported = imported_results(rdir, cases[spec])
+            for s, p in imported.items():
+                paths[s] = p
+            for s, (p, why) in imported.stale.items():
+                paths[s] = p
+                warnings[s] = f"STALE import shown: {why}"
         if cases[spec].geometry.kind == "bodies":     # drum, mixer, sphere pairs: compare/report_bodies.py
             cr = report_bodies.bodies_case_report(labels[spec], paths, notes, settings, case=cases[spec])
         else:

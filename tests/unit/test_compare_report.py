@@ -33,12 +33,15 @@ def test_report_from_two_synthetic_files(tmp_path, pair):
     folder = tmp_path / "chute_40__small"
     assert page == folder / "report.html" and idx == tmp_path / "index.html"
     pngs = sorted(p.name for p in folder.glob("fig_*.png"))
-    assert pngs == ["fig_deadzone.png", "fig_force.png", "fig_pressure.png", "fig_profiles.png",
-                    "fig_snapshots.png"]
+    # the report's five figures and the founding paper's Figs 2–6 (compare/paper_figures.py)
+    assert pngs == ["fig_deadzone.png", "fig_fig2_initial.png", "fig_fig3_deformed.png", "fig_fig4_velocity.png",
+                    "fig_fig5_bands.png", "fig_fig6_force.png", "fig_force.png", "fig_pressure.png",
+                    "fig_profiles.png", "fig_snapshots.png"]
     for p in folder.glob("fig_*.png"):
         assert p.read_bytes()[:8] == b"\x89PNG\r\n\x1a\n" and p.stat().st_size > 10_000
     h = page.read_text()
-    assert len(re.findall(r"<img [^>]*src='data:image/png;base64,", h)) == 5
+    assert len(re.findall(r"<img [^>]*src='data:image/png;base64,", h)) == 10
+    assert "The founding paper&#x27;s observations, measured" in h or "The founding paper's observations" in h
     assert "src='fig_" not in h  # self-contained: no external image
     for needle in ("Metrics", "Provenance", "DEM vs MPM discrepancy", "Case summary", "cut-off 20 Hz",
                    "SYNTHETIC", "orientation only", "synthetic-dem-1", "synthetic-mpm-1"):
@@ -386,3 +389,30 @@ def test_cli_report_seeds_runs_and_caches_each_member(tmp_path, monkeypatch, cap
     assert f"ensemble of 3 runs (seed {case.run.seed} (nominal), seed 2, seed 3)" in h and ", n 3]" in h
     assert cli_report.main(args) == 0                             # cached: nothing runs again
     assert "running" not in capsys.readouterr().out
+
+
+# ---------------------------------------------------------------- issue 13, item 2: imported results
+def test_cli_report_shows_an_imported_result_beside_dem(tmp_path, monkeypatch, capsys):
+    """Our DEM result exported in the import format and imported as external:copy appears in the
+    report as its own column and curve, with the same measures as the DEM column (the round trip is
+    exact: cases/external.py writes every value as its shortest float64 repr)."""
+    monkeypatch.setenv("GRANBENCH_SOLVER_MODULE_DEM", "tests.fakes.fake_solver")
+    from cases.external import export_csv, import_external
+    rdir, out = tmp_path / "results", tmp_path / "reports"
+    args = ["chute_40:small", "--solver", "dem", "--results", str(rdir), "--out", str(out), "-q"]
+    assert cli_report.main(args) == 0
+    dem = Target("chute_40:small", "dem", results_dir=rdir).path
+    csv, npz, _ = export_csv(dem, tmp_path / "copy.csv", tmp_path / "copy.npz", who="test")
+    import_external(csv, "copy", rdir, snapshots=npz)
+    capsys.readouterr()
+    assert cli_report.main(args) == 0
+    folder = out / "chute_40__small"
+    h = (folder / "report.html").read_text()
+    assert "copy (imported): result copy-" in h and "(copy (imported) − DEM)/|DEM| (%)" in h
+    csvm = pd.read_csv(folder / "metrics.csv")
+    got = csvm.pivot_table(index="metric", columns="solver", values="value", aggfunc="first")
+    for m in ("peak_kN_m", "static_kN_m", "arrival_s", "impulse_kNs_m", "runout_m", "deadzone_area_m2"):
+        assert got.loc[m, "external:copy"] == got.loc[m, "dem"], m
+    # --no-external leaves it out
+    assert cli_report.main(args + ["--no-external"]) == 0
+    assert "copy (imported)" not in (folder / "report.html").read_text()
