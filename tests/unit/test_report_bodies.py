@@ -199,3 +199,24 @@ def test_cli_report_on_bodies_cases(tmp_path, monkeypatch, capsys):
     assert rc == 0
     h = (out / "e" / "mixer__small" / "report.html").read_text()
     assert "DEM: missing" in h and "MPM: not run" in h and "Case summary" in h
+
+
+def test_bodies_figures_have_no_text_under_the_minimum(tmp_path, results, monkeypatch):
+    """Every bodies figure (drum, mixer) keeps its text ≥ compare.report.MIN_FONT_PT (legible at
+    100 % zoom at compare.report.DPI), as the chute figures do."""
+    from compare import report
+    small, seen = {}, []
+    real = RB._png
+
+    def spy(fig):
+        seen.append(fig)
+        got = report.small_texts(fig)
+        if got:
+            small[fig.get_suptitle() or fig.axes[0].get_title()] = got
+        return real(fig)
+
+    monkeypatch.setattr(RB, "_png", spy)
+    for key, spec in (("drum_dem", "drum:small"), ("mixer", "mixer:small"), ("pair", "sphere_pair")):
+        cr = RB.bodies_case_report(spec, {"dem": results[key][0]})
+        RB.build_bodies_report(cr, tmp_path)
+    assert len(seen) >= 6 and not small, small      # torque, repose, mixing, topview, bounce, …
