@@ -79,13 +79,80 @@ def run_bench(case_spec="chute_40", steps=40000, threads=0, repeat=1, busy_k=0, 
     return res
 
 
+PHASES = ("kick + drift", "neighbour rebuild", "pair forces", "walls, gravity, gather", "kick")
+
+
+def phase_profile(system, steps: int) -> dict:
+    """Where a DEM step's time goes: ``steps`` steps driven kernel by kernel
+    (:meth:`dem.system.System.step_python`, the same compiled kernels as the fused driver, one
+    call each), each kernel timed with ``time.perf_counter``. Returns phase → seconds per step
+    (:data:`PHASES`) plus "total". The fused driver (:func:`dem.stepper.advance`) does the kick
+    inside the gather pass, so "kick" is what that fusion saves; Python's call overhead (a few µs
+    per call) is inside each phase."""
+    from dem import contact, integrate
+    acc = dict.fromkeys(PHASES, 0.0)
+
+    def timed(name, f):
+        def g(*a, **k):
+            t0 = time.perf_counter()
+            out = f(*a, **k)
+            acc[name] += time.perf_counter() - t0
+            return out
+        return g
+
+    saved = [(integrate, "kick_drift"), (integrate, "kick"), (contact, "pair_forces"), (contact, "gather_walls")]
+    orig = {(mod, name): getattr(mod, name) for mod, name in saved}
+    rebuild = system.rebuild
+    try:
+        integrate.kick_drift = timed("kick + drift", orig[(integrate, "kick_drift")])
+        integrate.kick = timed("kick", orig[(integrate, "kick")])
+        contact.pair_forces = timed("pair forces", orig[(contact, "pair_forces")])
+        contact.gather_walls = timed("walls, gravity, gather", orig[(contact, "gather_walls")])
+        system.rebuild = timed("neighbour rebuild", rebuild)
+        t0 = time.perf_counter()
+        system.step_python(int(steps))
+        total = time.perf_counter() - t0
+    finally:
+        for (mod, name), f in orig.items():
+            setattr(mod, name, f)
+        del system.rebuild
+    out = {k: v / steps for k, v in acc.items()}
+    out["total"] = total / steps
+    return out
+
+
 def main(argv=None):
     ap = argparse.ArgumentParser(prog="granbench bench dem-chute", description=__doc__.splitlines()[0])
     ap.add_argument("--case", default="chute_40", help="library chute case or .toml (default chute_40, full size)")
     ap.add_argument("--steps", type=positive_int, default=40000, help="steps after release timed (default 40000)")
     ap.add_argument("--threads", type=nonneg_int, default=0, help="numba threads (0 = all cores)")
     ap.add_argument("--json", action="store_true", help="print one JSON object")
+    ap.add_argument("--profile", type=nonneg_int, default=0, metavar="STEPS",
+                    help="instead of the timed windows: drive STEPS steps after release kernel by kernel and print "
+                         "the time per step of each phase (kick+drift, rebuild, pair forces, walls+gather, kick)")
     add_common_arguments(ap, positive_int, nonneg_int, positive_float, seconds=False)
     a = ap.parse_args(argv)
+    if a.profile:
+        import numba
+
+        from cases.loader import load_case
+        case = load_case(a.case, [f"numerics.dem.threads={a.threads}"] if a.threads else [])
+        m = _released_model(case)
+        m.sysm.step_python(3)                       # compile the kernels outside the timing
+        m = _released_model(case)
+        prof = phase_profile(m.sysm, a.profile)
+        if a.json:
+            print(json.dumps({"workload": "dem-chute-profile", "case": case.label, "steps": a.profile,
+                              "threads": int(numba.get_num_threads()), "s_per_step": prof}))
+        else:
+            tot = prof["total"]
+            print(f"dem-chute profile {case.label} n={len(m.rad)} steps={a.profile} threads="
+                  f"{numba.get_num_threads()}: {tot * 1e3:.3f} ms/step kernel by kernel "
+                  f"({len(m.rad) / tot:.3e} particle-steps/s)")
+            for k in PHASES:
+                print(f"  {k:<24s} {prof[k] * 1e3:8.4f} ms/step  {100 * prof[k] / tot:5.1f} %")
+            rest = tot - sum(prof[k] for k in PHASES)
+            print(f"  {'other (Python, checks)':<24s} {rest * 1e3:8.4f} ms/step  {100 * rest / tot:5.1f} %")
+        return 0
     run_bench(a.case, a.steps, a.threads, a.repeat, a.busy, a.json)
     return 0
