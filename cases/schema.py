@@ -363,7 +363,8 @@ class RunControl:
 class DemNumerics:
     """DEM numerics: change accuracy and cost, not the physics."""
 
-    dt_safety: float = spec("1", "dt = dt_safety × the smallest damped contact duration", default=0.05, gt=0, le=0.2)
+    dt_safety: float = spec("1", "dt = dt_safety × the smallest damped contact duration (0.1: about YADE/LIGGGHTS practice, "
+                            "0.1 of the undamped one; docs/DECISIONS.md)", default=0.1, gt=0, le=0.2)
     dt_s: Optional[float] = spec("s", "explicit time step (refused above the stability bound)", default=None, gt=0)
     skin_fraction: float = spec("1", "Verlet skin as a fraction of d_max", default=0.2, gt=0, le=2)
     threads: int = spec("1", "numba threads (0 = all cores); not part of the result key (results are bitwise "

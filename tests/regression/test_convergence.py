@@ -5,14 +5,15 @@ The peak and static wall forces must converge: the change from 5 → 4 mm is
 smaller than from 6.25 → 5 mm (a first-order-or-better method on a refined
 grid), and the finest two agree within 10 % (the plateau ripple is ~5 %).
 
-DEM: impact_block:small at dt_safety 0.05 (t_c/20) and 0.025 (t_c/40). A
-dense granular impact is chaotic: any perturbation, a smaller dt included,
-decorrelates the grain-scale history, so the answer cannot converge to
-round-off. The claim tested is that halving dt moves the peak and static
-forces by less than twice the spread between packing seeds recorded in the
-baseline file (tests/baselines/impact_block__small__dem.json): the time step
-is not what sets the answer. (Measured here: peak 0.981 → 0.927 kN/m, −5.5 %,
-seed σ 5 %; static 0.145 → 0.148 kN/m.)
+DEM: impact_block:small at dt_safety 0.1 (t_c/10, the library's default: docs/DECISIONS.md
+"DEM time step") and 0.05 (t_c/20). A dense granular impact is chaotic: any perturbation, a
+smaller dt included, decorrelates the grain-scale history, so the answer cannot converge to
+round-off. The claim tested is that halving dt moves the peak and static forces by less than
+twice the spread between packing seeds recorded in the baseline file
+(tests/baselines/impact_block__small__dem.json): the time step is not what sets the answer.
+(Measured, `granbench sweep impact_block:small --grid numerics.dem.dt_safety=0.025,0.05,0.1,0.15`:
+peak 0.927 / 0.981 / 0.973 / 0.981 kN/m, static 0.148 / 0.145 / 0.139 / 0.144 kN/m, seed σ of
+the peak 0.041 kN/m.)
 """
 
 import os
@@ -47,7 +48,7 @@ def test_mpm_grid_convergence():
 def test_dem_time_step_convergence():
     from compare.baseline import load_baseline
     spread = {k: v["spread"] for k, v in load_baseline("impact_block:small", "dem")["metrics"].items()}
-    base, half = _metrics("impact_block:small", "dem", [(), ("numerics.dem.dt_safety=0.025",)])
+    base, half = _metrics("impact_block:small", "dem", [(), ("numerics.dem.dt_safety=0.05",)])
     for key in ("peak_kN_m", "static_kN_m"):
         assert abs(half[key] - base[key]) < 2 * spread[key], (
             f"{key}: dt/2 moves it {half[key] - base[key]:+.4g} kN/m, seed spread {spread[key]:.3g}")

@@ -3,9 +3,9 @@
 The full-size reconstructed chute cases with both solvers, through the runner
 (results in ``$GRANBENCH_RESULTS`` or ./results, so a later ``granbench report
 chute_30 chute_40`` reuses them). Expected wall time on 2 idle cores: DEM about
-13 min per case (5 000 grains, 3 s at dt = 6.25e-6 s, settling included), MPM
-about 1 min per case (10 000 points) — about 30 min in all (measured 13 Dec 2026:
-28:55 with one fresh and one cached packing; DEM 1 115 s and 520 s, MPM 49 s and 46 s).
+5 min per case (5 000 grains, 3 s at dt = 1.25e-5 s, settling included; it was 9–19 min
+at the former dt = 6.25e-6 s), MPM about 1 min per case (10 000 points). Figures of
+each session: benchmarks/README.md.
 
 The peak and static normal forces on the retaining wall per unit width are
 printed beside the measured maximum (0.3 kN/m at 30°, 0.8 kN/m at 40°). The
