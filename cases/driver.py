@@ -65,6 +65,7 @@ from dataclasses import dataclass, field
 from pathlib import Path
 
 from .checkpoint import Checkpoints
+from .cores import RunSlot
 from .results import ResultWriter
 
 
@@ -156,14 +157,30 @@ def run(model, case, out_path, *, progress=None, log=None, checkpoints: Checkpoi
     from the last usable one. Returns the path of the completed file; raises what the
     model raised (the file is then kept as ``….incomplete.h5``).
     """
+    # every run holds a slot in the machine-wide registry of granbench runs (cases/cores.py); a model
+    # with ``share_cores(slot)`` (DEM) follows its fair share of the cores as runs come and go
+    with RunSlot(f"{case.label} {model.solver}") as slot:
+        return _run(model, case, out_path, progress=progress, log=log, checkpoints=checkpoints, resume=resume,
+                    slot=slot)
+
+
+def _run(model, case, out_path, *, progress, log, checkpoints, resume, slot) -> Path:
     log = log or _quiet
     end = float(case.run.end_time_s)
     o = case.output
     ts = model.time_step
     log(f"dt = {ts.dt:.4g} s ({ts.reason}; stability bound {ts.bound:.4g} s)")
     got_ck = checkpoints is not None and resume and checkpoints.exists()
+    share_cores = getattr(model, "share_cores", None)
+
+    def retune():
+        if share_cores is not None and slot.due():
+            share_cores(slot)
+
+    retune()
 
     def prep_progress(sim_t, end_t, steps, steps_per_s):
+        retune()
         if progress is not None:
             progress(sim_t, end_t, steps, steps_per_s, "preparation")
 
@@ -192,6 +209,7 @@ def run(model, case, out_path, *, progress=None, log=None, checkpoints: Checkpoi
         while model.time < end - 1e-9 * model.dt:
             model.advance(sched.next_time())
             model.check_health()
+            retune()
             row_due, snap_due = sched.due(model.time)
             if row_due or model.time >= end - 1e-9 * model.dt:
                 w.append_timeseries(**model.row())

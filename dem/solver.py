@@ -21,6 +21,7 @@ from __future__ import annotations
 import dataclasses
 import json
 import math
+import os
 import time
 from pathlib import Path
 
@@ -218,6 +219,10 @@ class DemModel:
         nd = case.numerics.dem
         numba.set_num_threads(nd.threads or numba.config.NUMBA_NUM_THREADS)
         self.threads = numba.get_num_threads()
+        # threads fixed by the case or by NUMBA_NUM_THREADS (the user's, or the runner's C // N for
+        # -j N) stay; otherwise the run follows its share of the cores (share_cores)
+        self.threads_fixed = bool(nd.threads) or "NUMBA_NUM_THREADS" in os.environ
+        self.threads_seen = set()        # the counts share_cores set (none: self.threads throughout)
         self.time_step = TimeStep(*time_step(case))
         self.wall_t0 = time.perf_counter()
         self.sysm = None
@@ -367,10 +372,25 @@ class DemModel:
         extra = load_state(self.sysm, path)
         self.peak = tuple(extra["peak"])
 
+    def share_cores(self, slot):
+        """Take this run's fair share of the cores now (cases/cores.py), unless the case or the
+        environment fixes the thread count; the result is bitwise the same for any count."""
+        if self.threads_fixed:
+            return
+        import numba
+        n = slot.threads(numba.config.NUMBA_NUM_THREADS)
+        if n != numba.get_num_threads():
+            numba.set_num_threads(n)
+            self.log(f"threads: {n} (share of the cores among the granbench runs on this machine)")
+        self.threads = n
+        self.threads_seen.add(n)
+
     # -- completion
     def final_attrs(self, loop_wall_s):
         sysm, n = self.sysm, len(self.rad)
-        return dict(dem_particles=int(n), dem_threads=self.threads, dem_contact_convention=self.convention,
+        seen = self.threads_seen or {self.threads}
+        return dict(dem_particles=int(n), dem_threads=self.threads, dem_threads_min=min(seen),
+                    dem_threads_max=max(seen), dem_contact_convention=self.convention,
                     dem_packing=json.dumps(self.pack, default=float), dem_loop_wall_s=loop_wall_s,
                     dem_total_wall_s=time.perf_counter() - self.wall_t0,
                     dem_particle_steps_per_s=n * sysm.steps / max(loop_wall_s, 1e-9),

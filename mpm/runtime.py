@@ -19,13 +19,20 @@ def init(arch: str = "cpu", precision: str = "f64", threads: int | None = None) 
 
     arch: "cpu" or "gpu" (CUDA; falls back to an error if CUDA is absent).
     precision: "f64" or "f32" (default float type of all kernels and state arrays).
-    threads: CPU worker threads (None: Taichi's default, all cores; or $GRANBENCH_MPM_THREADS).
+    threads: CPU worker threads (None: $GRANBENCH_MPM_THREADS, else the process's share of the cores
+    among the granbench runs alive on this machine, cases/cores.py: all of them when it runs alone).
     """
     global _STATE
     import taichi as ti
 
     if threads is None and os.environ.get("GRANBENCH_MPM_THREADS"):
         threads = int(os.environ["GRANBENCH_MPM_THREADS"])
+    if threads is None and _STATE is None and arch == "cpu":
+        # nothing fixes the count: this run's share of the cores among the granbench runs alive on the
+        # machine (cases/cores.py; Taichi fixes its threads here, for the life of the process)
+        from cases.cores import share, usable_cores
+        n = share()
+        threads = n if n < usable_cores() else None
     want = {"arch": arch, "precision": precision, "threads": threads}
     if _STATE is not None:
         same = (_STATE["arch"] == arch and _STATE["precision"] == precision
