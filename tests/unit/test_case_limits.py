@@ -184,7 +184,7 @@ def test_show_prints_the_estimate_per_solver(capsys):
     (["output.snapshot_interval_s=1e-4"], "output.snapshot_interval_s' = 0.0001",
      f"at most {MAX_SNAPSHOTS:,} are allowed"),
     (["run.end_time_s=0.001", "output.timeseries_interval_s=1e-6", "output.snapshot_interval_s=0.001"],
-     "output.timeseries_interval_s' = 1e-06", "must not be shorter than the DEM time step (6.25e-06 s)"),
+     "output.timeseries_interval_s' = 1e-06", "must not be shorter than the DEM time step (1.25e-05 s)"),
     (["run.end_time_s=0.01", "output.snapshot_interval_s=2e-6", "output.timeseries_interval_s=0.001"],
      "output.snapshot_interval_s' = 2e-06", "must not be shorter than the DEM time step"),
     (["numerics.mpm.dt_s=1e-4", "run.end_time_s=0.01", "output.timeseries_interval_s=5e-5",
