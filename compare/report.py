@@ -167,7 +167,7 @@ def fig_force(cr: CaseReport) -> bytes | None:
     """Wall-force figure; None for a case without a retaining wall (nothing measures a force)."""
     if cr.case and not cr.case.geometry.retaining_wall:
         return None
-    fig, axes = plt.subplots(1, 2, figsize=(12, 4.4), gridspec_kw={"width_ratios": [3, 2]})
+    fig, axes = plt.subplots(1, 2, figsize=(12, 6.2), gridspec_kw={"width_ratios": [3, 2]})
     ax, ax2 = axes
     st = cr.settings
     meas = references.for_case(cr.case) if cr.case else None
