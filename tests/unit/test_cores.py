@@ -68,15 +68,20 @@ def test_a_dem_run_by_hand_takes_its_share_beside_another_run(tmp_path, registry
     monkeypatch.delenv("NUMBA_NUM_THREADS", raising=False)
     full = min(numba.config.NUMBA_NUM_THREADS, cores.usable_cores())
     try:
-        r = read_result(solver.run(load_case("bounce", ["run.end_time_s=0.05"]), tmp_path / "b.h5"))
+        spec = ("impact_block:small", ["run.end_time_s=0.03"])      # 500 grains hitting the wall
+        r = read_result(solver.run(load_case(*spec), tmp_path / "b.h5"))
         assert r.attrs["dem_threads_max"] == max(1, full // 2) < full
         alone = tmp_path / "alone"
         monkeypatch.setenv("GRANBENCH_RUNS_DIR", str(alone))     # nobody else: every core
-        r2 = read_result(solver.run(load_case("bounce", ["run.end_time_s=0.05"]), tmp_path / "c.h5"))
+        r2 = read_result(solver.run(load_case(*spec), tmp_path / "c.h5"))
         assert r2.attrs["dem_threads_max"] == full
+        # the share changes the thread count, never the answer (fixed particle chunks)
+        for k in r.timeseries:
+            assert (r.timeseries[k] == r2.timeseries[k]).all(), k
+        assert (r.snapshots[-1]["position_m"] == r2.snapshots[-1]["position_m"]).all()
         # a thread count the case fixes is kept whatever the others do
         monkeypatch.setenv("GRANBENCH_RUNS_DIR", str(registry))
-        r3 = read_result(solver.run(load_case("bounce", ["run.end_time_s=0.05", f"numerics.dem.threads={full}"]),
+        r3 = read_result(solver.run(load_case(spec[0], spec[1] + [f"numerics.dem.threads={full}"]),
                                     tmp_path / "d.h5"))
         assert r3.attrs["dem_threads_max"] == full
     finally:
