@@ -378,6 +378,9 @@ def _chute_checks(file, c: Case):
         if getattr(g, k) is not None:
             raise CaseError(file, f"geometry.{k}", list(getattr(g, k)), "given, but geometry.kind = 'chute' "
                             "(the chute's domain follows from its geometry)")
+    if g.periodic_x:
+        raise CaseError(file, "geometry.periodic_x", True, "periodic boundaries are for geometry.kind = 'bodies' "
+                        "(a chute has a back wall and an end)")
     if c.bodies:
         raise CaseError(file, "bodies", NO_VALUE, "bodies beside the chute are not supported yet: use "
                         "geometry.kind = 'bodies'")
@@ -470,6 +473,19 @@ def _bodies_checks(file, c: Case):
             if not (lo[i] <= llo[i] and lhi[i] <= hi[i]):
                 raise CaseError(file, "preparation.lattice_hi_m", list(lhi), "the lattice box must lie inside the "
                                 f"domain box [{list(lo)}, {list(hi)}]")
+    if g.periodic_x:
+        if "mpm" in c.run.solvers:
+            raise CaseError(file, "geometry.periodic_x", True, "the MPM model has no periodic boundaries: set "
+                            "run.solvers = ['dem'] (and say why in run.solver_notes)")
+        for i, b in enumerate(c.bodies):
+            if b.kind != "plane" or abs(b.normal[0]) > 1e-12 * _norm(b.normal):
+                raise CaseError(file, f"bodies[{i}]", b.name, "geometry.periodic_x needs every body to be a plane "
+                                f"whose normal has no x component (this is a {b.kind}"
+                                + (f" with normal {list(b.normal)}" if b.kind == "plane" else "") + ")")
+        cut = 3.0 * m.d_max_m * (1.0 + c.numerics.dem.skin_fraction)
+        if not hi[0] - lo[0] >= cut:
+            raise CaseError(file, "geometry.domain_hi_m", list(hi), f"the periodic length along x, {hi[0] - lo[0]:g} m, "
+                            f"must hold 3 neighbour cells: at least {cut:.4g} m (3 × (d_max + skin))")
     if len(c.bodies) > MAX_BODIES:
         raise CaseError(file, "bodies", NO_VALUE, f"{len(c.bodies)} bodies; at most {MAX_BODIES} are allowed")
     names = []

@@ -52,6 +52,7 @@ HASH_NEUTRAL = {
     ("geometry", "kind"): "chute",
     ("geometry", "domain_lo_m"): None,
     ("geometry", "domain_hi_m"): None,
+    ("geometry", "periodic_x"): False,
     ("contact", "contact_time_s"): None,
     ("contact", "restitution_normal"): None,
     ("contact", "restitution_tangential"): None,
@@ -115,6 +116,9 @@ class Geometry:
                                        "their mass counted lost)", default=None, required_if=("kind", "bodies"))
     domain_hi_m: Optional[Vec3] = spec("m", "bodies: upper corner of the domain box", default=None,
                                        required_if=("kind", "bodies"))
+    periodic_x: bool = spec("1", "bodies, DEM: periodic along x over [domain_lo_m.x, domain_hi_m.x) (a grain "
+                            "leaving one side re-enters the other with its contacts); every body a plane "
+                            "with normal·x = 0", default=False)
 
     @property
     def is_chute(self) -> bool:

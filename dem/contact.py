@@ -84,7 +84,7 @@ def contact_law(delta, nx, ny, nz, vx, vy, vz, hx, hy, hz, meff, kn, ks, gn, gt,
 
 @njit(cache=True, parallel=True)
 def pair_forces(pos, vel, omega, radius, mass, mat, cpar, pair_i, pair_j, hist, pforce, ptorque,
-                dt, chunk_ovl):
+                dt, chunk_ovl, period_x=0.0):
     """Force of every listed pair (prange over pairs; each pair writes its own slot).
 
     Contact parameters per pair of grain materials ``a = mat[i]``, ``b = mat[j]``:
@@ -95,6 +95,8 @@ def pair_forces(pos, vel, omega, radius, mass, mat, cpar, pair_i, pair_j, hist, 
     negative); ``ptorque[p] = n × F_t`` so that the torque on i is ``r_i·ptorque``
     and on j ``r_j·ptorque``. ``hist`` is updated in place (zeroed out of contact).
     ``chunk_ovl[c]`` receives the largest overlap / smaller diameter of pair chunk c.
+    ``period_x`` > 0: periodic along x with that period, the branch vector by minimum image
+    (dx − L·⌊dx / L + ½⌋), as the neighbour list (dem.neighbours.build_pairs) found the pair.
     """
     npair = pair_i.shape[0]
     nchunk = chunk_ovl.shape[0]
@@ -108,6 +110,8 @@ def pair_forces(pos, vel, omega, radius, mass, mat, cpar, pair_i, pair_j, hist, 
             i = pair_i[p]
             j = pair_j[p]
             dx = pos[j, 0] - pos[i, 0]
+            if period_x > 0.0:
+                dx -= period_x * math.floor(dx / period_x + 0.5)
             dy = pos[j, 1] - pos[i, 1]
             dz = pos[j, 2] - pos[i, 2]
             ri = radius[i]

@@ -45,8 +45,10 @@ def _cell_sort(pos, active, lo, h, nx, ny, nz):
 
 
 @njit(cache=True, parallel=True)
-def _scan(pos, radius, skin, cell_of, cell_start, cell_pid, nx, ny, nz, pstart, pair_j, fill):
-    """Count (fill=False) or write (fill=True) the pairs of every particle i."""
+def _scan(pos, radius, skin, cell_of, cell_start, cell_pid, nx, ny, nz, pstart, pair_j, fill, period_x):
+    """Count (fill=False) or write (fill=True) the pairs of every particle i. With ``period_x`` > 0
+    the cells wrap along x (nx ≥ 3 cells tile the period exactly) and the distance is the
+    minimum image, ex − L·⌊ex / L + ½⌋."""
     n = pos.shape[0]
     counts = np.zeros(n, np.int64)
     for i in prange(n):
@@ -70,7 +72,9 @@ def _scan(pos, radius, skin, cell_of, cell_start, cell_pid, nx, ny, nz, pstart, 
                     continue
                 for dx in range(-1, 2):
                     x = cx + dx
-                    if x < 0 or x >= nx:
+                    if period_x > 0.0:
+                        x = (x + nx) % nx
+                    elif x < 0 or x >= nx:
                         continue
                     cc = (z * ny + y) * nx + x
                     for q in range(cell_start[cc], cell_start[cc + 1]):
@@ -78,6 +82,8 @@ def _scan(pos, radius, skin, cell_of, cell_start, cell_pid, nx, ny, nz, pstart, 
                         if j <= i:
                             continue
                         ex = pos[j, 0] - pos[i, 0]
+                        if period_x > 0.0:
+                            ex -= period_x * np.floor(ex / period_x + 0.5)
                         ey = pos[j, 1] - pos[i, 1]
                         ez = pos[j, 2] - pos[i, 2]
                         cut = radius[i] + radius[j] + skin
@@ -146,11 +152,14 @@ def carry_history(old_pstart, old_pair_j, old_hist, pstart, pair_j, hist):
                 hist[p, 2] = 0.0
 
 
-def build_pairs(pos, radius, active, skin, max_cells=None):
+def build_pairs(pos, radius, active, skin, max_cells=None, period=None):
     """Verlet pair list of the active particles.
 
-    Returns ``(pstart, pair_i, pair_j, gstart, gidx)``: int64 CSR offsets by i,
-    int32 pair indices (i < j, sorted by (i, j)), and the per-particle pair CSR.
+    ``period = (x0, L)``: periodic along x with period L from x0 (the positions must lie in
+    [x0, x0 + L); :meth:`dem.system.System.rebuild` wraps them); pairs across the seam are found
+    by minimum image. L must hold at least 3 cells of the cut-off 2 r_max + skin (else one
+    neighbour cell would be visited twice). Returns ``(pstart, pair_i, pair_j, gstart, gidx)``:
+    int64 CSR offsets by i, int32 pair indices (i < j, sorted by (i, j)), and the per-particle pair CSR.
     """
     n = pos.shape[0]
     act = active.astype(np.bool_)
@@ -162,36 +171,50 @@ def build_pairs(pos, radius, active, skin, max_cells=None):
     lo = p.min(axis=0) - 1e-9
     hi = p.max(axis=0) + 1e-9
     h = 2.0 * float(radius[act].max()) + skin
+    period_x = 0.0
+    if period is not None:
+        x0, period_x = float(period[0]), float(period[1])
+        if not period_x >= 3.0 * h:
+            raise ValueError(f"a periodic length of {period_x:g} m along x holds fewer than 3 neighbour cells of "
+                             f"{h:g} m (2 r_max + skin): make the domain longer")
+        lo[0], hi[0] = x0, x0 + period_x
     # cap the number of cells (a stray particle far away must not explode memory)
     max_cells = max_cells or max(64, 8 * int(act.sum()))
     while True:
         dims = np.maximum(1, np.floor((hi - lo) / h).astype(np.int64))
-        if int(np.prod(dims)) <= max_cells:
+        if int(np.prod(dims)) <= max_cells or (period_x and dims[0] < 6):
             break
         h *= 1.5
+    if period_x and dims[0] < 3:
+        raise ValueError(f"a periodic length of {period_x:g} m along x holds fewer than 3 neighbour cells")
     nx, ny, nz = (int(d) for d in dims)
     # cells of width h ≥ cut-off; the last cell along each axis absorbs the remainder
     cell_of, cell_start, cell_pid = _cell_sort(pos, act, lo, h, nx, ny, nz)
     dummy_start = np.zeros(n + 1, np.int64)
     dummy_j = np.zeros(0, np.int32)
-    counts = _scan(pos, radius, skin, cell_of, cell_start, cell_pid, nx, ny, nz, dummy_start, dummy_j, False)
+    counts = _scan(pos, radius, skin, cell_of, cell_start, cell_pid, nx, ny, nz, dummy_start, dummy_j, False,
+                   period_x)
     pstart = np.zeros(n + 1, np.int64)
     np.cumsum(counts, out=pstart[1:])
     npair = int(pstart[-1])
     pair_j = np.empty(npair, np.int32)
-    _scan(pos, radius, skin, cell_of, cell_start, cell_pid, nx, ny, nz, pstart, pair_j, True)
+    _scan(pos, radius, skin, cell_of, cell_start, cell_pid, nx, ny, nz, pstart, pair_j, True, period_x)
     pair_i = np.repeat(np.arange(n, dtype=np.int32), counts)
     gstart, gidx = _gather_csr(n, pstart, pair_i, pair_j)
     return pstart, pair_i, pair_j, gstart, gidx
 
 
-def brute_force_pairs(pos, radius, active, skin):
-    """Slow twin: every active pair (i < j) with |x_i − x_j| < r_i + r_j + skin, as a set."""
+def brute_force_pairs(pos, radius, active, skin, period_x=0.0):
+    """Slow twin: every active pair (i < j) with |x_i − x_j| < r_i + r_j + skin, as a set (with
+    ``period_x`` > 0, the minimum-image distance along x)."""
     idx = np.flatnonzero(np.asarray(active, bool))
     out = set()
     for a in range(len(idx)):
         i = idx[a]
-        d = np.sqrt(((pos[idx[a + 1:]] - pos[i]) ** 2).sum(axis=1))
+        e = pos[idx[a + 1:]] - pos[i]
+        if period_x:
+            e[:, 0] -= period_x * np.floor(e[:, 0] / period_x + 0.5)
+        d = np.sqrt((e ** 2).sum(axis=1))
         cut = radius[i] + radius[idx[a + 1:]] + skin
         for j in idx[a + 1:][d < cut]:
             out.add((int(i), int(j)))

@@ -121,7 +121,15 @@ def _system(case, pos, radius, walls, gravity, dt, vel=None, omega=None, fixed=N
                   walls=walls, gravity=gravity, dt=dt, skin=nd.skin_fraction * m.d_max_m,
                   vel=vel, omega=omega, pressure_wall=pw, nbins=case.output.wall_pressure_bins if pw is not None else 0,
                   bounds=domain_bounds(case), health=Health(nd.max_overlap_fraction, nd.max_speed_m_s),
-                  rolling_friction=c.rolling_friction, fixed=fixed, history=history)
+                  rolling_friction=c.rolling_friction, fixed=fixed, history=history, periodic_x=periodic_x(case))
+
+
+def periodic_x(case):
+    """(x0, L) of a bodies case periodic along x (geometry.periodic_x), else None."""
+    g = case.geometry
+    if g.is_chute or not g.periodic_x:
+        return None
+    return float(g.domain_lo_m[0]), float(g.domain_hi_m[0] - g.domain_lo_m[0])
 
 
 def _cpar(case):

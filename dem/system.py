@@ -94,10 +94,16 @@ class System:
 
     def __init__(self, pos, radius, *, density, walls, gravity, dt, skin, kn=None, ks=None, beta=None, mu=None,
                  cpar=None, mat=None, vel=None, omega=None, lock_rotation=False, pressure_wall=None, nbins=0,
-                 bounds=None, nchunk=None, health=None, rolling_friction=0.0, fixed=None, history=None):
+                 bounds=None, nchunk=None, health=None, rolling_friction=0.0, fixed=None, history=None,
+                 periodic_x=None):
         """Contact parameters: either ``kn, ks, beta, mu`` (one stiffness-form material) or
         ``cpar`` (7, M, M) = (kn_c, kn_m, ks_c, ks_m, gn, gt, mu) per pair of grain materials
-        (:func:`cases.derived.contact_parameters`) with ``mat`` (N,) each grain's material."""
+        (:func:`cases.derived.contact_parameters`) with ``mat`` (N,) each grain's material.
+        ``periodic_x = (x0, L)``: periodic along x over [x0, x0 + L): a grain leaving one side
+        re-enters the other (wrapped at each neighbour rebuild; between rebuilds it may lie up to
+        skin/2 outside), pairs act across the seam by minimum image, and contacts keep their
+        springs (pairs are keyed by grain index, not position). Walls must be invariant along x
+        (planes with n·x̂ = 0: the caller's check); ``bounds`` then limit y and z only."""
         if rolling_friction:
             raise NotImplementedError("rolling resistance is not implemented (contact.rolling_friction must be 0)")
         pos = np.ascontiguousarray(pos, dtype=np.float64)
@@ -157,6 +163,10 @@ class System:
         self.nbins = int(nbins)
         self.pwall = -1 if pressure_wall is None else int(pressure_wall)
         self.bounds = bounds
+        self.period = None if periodic_x is None else (float(periodic_x[0]), float(periodic_x[1]))
+        self.period_x = 0.0 if self.period is None else self.period[1]
+        if self.period is not None and not self.period[1] > 0:
+            raise ValueError(f"periodic_x length must be > 0, got {self.period[1]!r}")
         self.health = health or Health()
         self._set_wall_arrays()
         self._pforce = np.zeros((0, 3))
@@ -288,7 +298,9 @@ class System:
         s = self.state
         lo, hi = self.bounds
         p = s["pos"]
-        out = s["active"] & (np.any(p < lo, axis=1) | np.any(p > hi, axis=1) | ~np.isfinite(p).all(axis=1))
+        ax = slice(1, 3) if self.period is not None else slice(0, 3)     # periodic x: no bound along x
+        out = s["active"] & (np.any(p[:, ax] < np.asarray(lo)[ax], axis=1) | np.any(p[:, ax] > np.asarray(hi)[ax], axis=1)
+                             | ~np.isfinite(p).all(axis=1))
         k = int(out.sum())
         if k:
             self.scalars["lost_mass"] += float(s["mass"][out].sum())
@@ -306,7 +318,11 @@ class System:
         self.remove_outside()
         if not np.isfinite(s["pos"][s["active"]]).all():
             raise DemBlowUp(f"non-finite particle position at t = {self.time:.6g} s (step {self.steps})")
-        pstart, pair_i, pair_j, gstart, gidx = neighbours.build_pairs(s["pos"], s["radius"], s["active"], self.skin)
+        if self.period is not None:     # back into [x0, x0 + L): the same grain, the same pairs and springs
+            x0, L = self.period
+            s["pos"][:, 0] = x0 + np.mod(s["pos"][:, 0] - x0, L)
+        pstart, pair_i, pair_j, gstart, gidx = neighbours.build_pairs(s["pos"], s["radius"], s["active"], self.skin,
+                                                                      period=self.period)
         hist = np.zeros((pair_i.shape[0], 3))
         if s["hist"].shape[0]:
             neighbours.carry_history(s["pstart"], s["pair_j"], s["hist"], pstart, pair_j, hist)
@@ -328,7 +344,7 @@ class System:
         if s["pair_i"].shape[0]:
             contact.pair_forces(s["pos"], s["vel"], s["omega"], s["radius"], s["mass"], s["mat"], self.cpar,
                                 s["pair_i"], s["pair_j"], s["hist"], self._pforce, self._ptorque,
-                                dt_hist, self._chunk_ovl)
+                                dt_hist, self._chunk_ovl, self.period_x)
             ovl_p = self._chunk_ovl.max()
         contact.gather_walls(s["pos"], s["vel"], s["omega"], s["radius"], s["mass"], s["mat"], self.cpar,
                              s["active"], s["force"], s["torque"], self._gstart, self._gidx, s["pair_i"],
@@ -359,7 +375,7 @@ class System:
                 s["gravity"], self.dt, 0.5 * self.skin, self.nchunk,
                 s["wall_acc"], s["wall_tacc"], s["wall_pacc"], s["p_acc"], self.pwall, self.nbins,
                 self._chunk_disp, self._chunk_ovl, self._wall_ovl, self.health.max_overlap_fraction,
-                self.any_moving)
+                self.any_moving, self.period_x)
             remaining -= done
             self.scalars["steps"] += done
             self.scalars["time"] += done * self.dt
