@@ -731,7 +731,7 @@ def setup_frame(cr: CaseReport) -> pd.DataFrame | None:
         return "—"
 
     items = [("model", lambda r, m: _setup_model(r)),
-             ("points (DEM particles / MPM material points)", lambda r, m: m.get("points")),
+             ("points (DEM particles / MPM material points)", lambda r, m: m.get("points") or "— (no snapshots)"),
              ("resolution", lambda r, m: resolution(r)),
              ("time step dt (s)", lambda r, m: r.attrs.get("dt_s")),
              ("dt set by", lambda r, m: r.attrs.get("dt_reason")),
