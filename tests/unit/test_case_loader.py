@@ -244,9 +244,9 @@ def test_physics_never_silently_defaulted():
     conditional |= {("preparation", k) for k in ("pair_spacing_m", "lattice_lo_m", "lattice_hi_m", "lattice_gap_m",
                                                  "mpm_stress")}
     # value defaults that are not physics: a case without geometry.kind is a chute (every case before bodies),
-    # one pressure bin, both solvers, one sphere pair, no colours
+    # one pressure bin, both solvers, one sphere pair, no colours, no periodic boundary unless asked for
     valued = {("geometry", "kind"), ("output", "wall_pressure_bins"), ("run", "solvers"), ("run", "solver_notes"),
-              ("preparation", "pairs"), ("preparation", "colour_axis")}
+              ("preparation", "pairs"), ("preparation", "colour_axis"), ("geometry", "periodic_x")}
     for key in conditional:
         f = {f.name: f for f in dataclasses.fields(BLOCKS[key[0]])}[key[1]]
         assert f.default is None, key
