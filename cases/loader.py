@@ -412,7 +412,7 @@ def _chute_checks(file, c: Case):
                         "the sample must span at least two cells in x and z")
 
 
-_CHUTE_KEYS = ("chute_length_m", "chute_width_m", "inclination_deg", "gate_x_m", "sample_height_m",
+_CHUTE_KEYS = ("chute_length_m", "chute_width_m", "gate_x_m", "sample_height_m",
                "retaining_wall", "wall_x_m", "wall_height_m")
 # which optional body keys each kind reads (the rest must be absent)
 _BODY_KEYS = {"plane": {"normal"}, "panel": {"edge_u_m", "edge_v_m"},
@@ -473,6 +473,10 @@ def _bodies_checks(file, c: Case):
             if not (lo[i] <= llo[i] and lhi[i] <= hi[i]):
                 raise CaseError(file, "preparation.lattice_hi_m", list(lhi), "the lattice box must lie inside the "
                                 f"domain box [{list(lo)}, {list(hi)}]")
+    if g.inclination_deg is not None and not g.periodic_x:
+        raise CaseError(file, "geometry.inclination_deg", g.inclination_deg, "in a bodies case it tilts gravity for "
+                        "an inclined periodic flow (the base plane z = 0 becomes the incline): needs "
+                        "geometry.periodic_x = true")
     if g.periodic_x:
         if "mpm" in c.run.solvers:
             raise CaseError(file, "geometry.periodic_x", True, "the MPM model has no periodic boundaries: set "

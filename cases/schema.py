@@ -100,7 +100,9 @@ class Geometry:
                                            default=None, gt=0, required_if=("kind", "chute"))
     chute_width_m: Optional[float] = spec("m", "channel width W between the lateral walls (y = ±W/2)", default=None,
                                           gt=0, required_if=("kind", "chute"))
-    inclination_deg: Optional[float] = spec("deg", "chute inclination θ to the horizontal", default=None, ge=0,
+    inclination_deg: Optional[float] = spec("deg", "chute inclination θ to the horizontal; in a periodic bodies "
+                                            "case (periodic_x) the tilt of gravity g(sin θ, 0, −cos θ), the plane "
+                                            "z = 0 then an incline with x downhill", default=None, ge=0,
                                             lt=90, required_if=("kind", "chute"))
     gate_x_m: Optional[float] = spec("m", "gate position; the sample fills x ∈ [0, gate_x] behind it", default=None,
                                      gt=0, required_if=("kind", "chute"))
@@ -131,7 +133,8 @@ class Geometry:
     @property
     def gravity(self) -> np.ndarray:
         """Gravity after release, m/s², shape (3,): g(sin θ, 0, −cos θ) in the chute frame,
-        (0, 0, −g) in the lab frame of a bodies geometry."""
+        (0, 0, −g) in the lab frame of a bodies geometry (tilted the same way by inclination_deg
+        in a periodic bodies case)."""
         t = self.inclination_rad
         return np.array([G * math.sin(t), 0.0, -G * math.cos(t)])
 

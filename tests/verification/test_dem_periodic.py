@@ -273,3 +273,44 @@ def test_a_chute_cannot_be_periodic():
     from cases.loader import CaseError
     with pytest.raises(CaseError, match="geometry.periodic_x.*bodies"):
         load_case("chute_40:small", ["geometry.periodic_x=true"])
+
+
+def test_a_sphere_rolls_down_a_periodic_incline_at_five_sevenths_g_sin_theta(tmp_path, write_case):
+    """geometry.inclination_deg tilts gravity in a periodic bodies case: one sphere on the plane
+    z = 0 (μ = 0.5 ≥ (2/7) tan θ, so it rolls without slipping) accelerates at a = (5/7) g sin θ
+    (solid sphere: m a = m g sin θ − F, F r = (2/5) m r² a / r), through many crossings of the seam.
+    The model's torque arm is the radius r whatever the overlap, so once the tangential spring
+    carries the steady friction force F = (2/7) m g sin θ the motion is exactly this uniform
+    acceleration (measured: 3e-13 relative); 1e-6 allows for the settling transient's tail in the
+    fit window (t ≥ 0.2 s, snapshot velocities every 0.02 s)."""
+    from cases import load_case
+    from cases.derived import G
+    from cases.results import read_result
+    from dem import solver
+    theta = 20.0
+    text = (BELT.replace("periodic_x = true", f"periodic_x = true\ninclination_deg = {theta}")
+            .replace('motion = "translation"\nvelocity_m_s = [0.5, 0.0, 0.0]\nstart_time_s = 0.05\nramp_time_s = 0.05\n', "")
+            .replace("lattice_lo_m = [0.0, 0.0005, 0.002]", "lattice_lo_m = [0.019, 0.0085, 0.0016]")
+            .replace("lattice_hi_m = [0.04, 0.0195, 0.009]", "lattice_hi_m = [0.0225, 0.0116, 0.0047]")
+            .replace("snapshot_interval_s = 0.05", "snapshot_interval_s = 0.02")
+            .replace("end_time_s = 0.4", "end_time_s = 0.5"))
+    case = load_case(str(write_case(text, "incline.toml")))
+    assert np.allclose(case.geometry.gravity, G * np.array([math.sin(math.radians(theta)), 0, -math.cos(math.radians(theta))]))
+    r = read_result(solver.run(case, tmp_path / "incline.h5"))
+    assert len(r.snapshots[0]["mass_kg"]) == 1
+    t = np.array([s.time_s for s in r.snapshots])
+    vx = np.array([s["velocity_m_s"][0, 0] for s in r.snapshots])
+    sel = t >= 0.2
+    a = np.polyfit(t[sel], vx[sel], 1)[0]
+    want = 5.0 / 7.0 * G * math.sin(math.radians(theta))
+    assert a == pytest.approx(want, rel=1e-6), (a, want)
+    x = np.array([s["position_m"][0, 0] for s in r.snapshots])
+    assert float(vx[-1]) * 0.5 / 2 > 2 * 0.04 and (x >= -0.001).all() and (x < 0.041).all()   # many crossings
+
+
+def test_inclination_in_a_bodies_case_needs_periodic_x(write_case):
+    from cases import load_case
+    from cases.loader import CaseError
+    text = BELT.replace("periodic_x = true", "inclination_deg = 20.0")
+    with pytest.raises(CaseError, match="geometry.inclination_deg.*needs geometry.periodic_x = true"):
+        load_case(str(write_case(text, "tilt.toml")))
