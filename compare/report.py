@@ -740,18 +740,25 @@ def setup_frame(cr: CaseReport) -> pd.DataFrame | None:
     return provenance_rows(cr, items)
 
 
+# provenance rows every report shows (chute and bodies): ``(item, f(result, metrics))``
+RUN_PROVENANCE = [
+    ("git commit", lambda r, m: r.attrs.get("git_commit")), ("case hash", lambda r, m: r.attrs.get("case_hash")),
+    ("target key", lambda r, m: r.attrs.get("target_key", "—")),
+    ("dt (s)", lambda r, m: r.attrs.get("dt_s")), ("dt set by", lambda r, m: r.attrs.get("dt_reason")),
+    ("steps", lambda r, m: r.attrs.get("steps")), ("wall time (s)", lambda r, m: r.attrs.get("wall_seconds")),
+    ("throughput (steps/s)", lambda r, m: m.get("steps_per_s"))]
+RUN_PROVENANCE_END = [
+    ("started", lambda r, m: r.attrs.get("start_time")), ("completed", lambda r, m: r.completed),
+    ("numerics used", lambda r, m: ", ".join(f"{k}={v}" for k, v in sorted(r.numerics.items()))[:300])]
+
+
 def provenance_frame(cr: CaseReport) -> pd.DataFrame:
     keys = [("file", lambda r, m: Path(m["path"]).name), ("solver version", lambda r, m: r.attrs.get("solver_version")),
-            ("git commit", lambda r, m: r.attrs.get("git_commit")), ("case hash", lambda r, m: r.attrs.get("case_hash")),
-            ("target key", lambda r, m: r.attrs.get("target_key", "—")),
-            ("dt (s)", lambda r, m: r.attrs.get("dt_s")), ("dt set by", lambda r, m: r.attrs.get("dt_reason")),
-            ("steps", lambda r, m: r.attrs.get("steps")), ("wall time (s)", lambda r, m: r.attrs.get("wall_seconds")),
-            ("throughput (steps/s)", lambda r, m: m.get("steps_per_s")),
+            *RUN_PROVENANCE,
             ("points × steps / s", lambda r, m: m["points"] * m["steps_per_s"] if m.get("points") else math.nan),
             ("points (DEM particles / MPM points)", lambda r, m: m.get("points")),
             ("model channel width (m)", lambda r, m: r.channel_width_m),
-            ("started", lambda r, m: r.attrs.get("start_time")), ("completed", lambda r, m: r.completed),
-            ("numerics used", lambda r, m: ", ".join(f"{k}={v}" for k, v in sorted(r.numerics.items()))[:300]),
+            *RUN_PROVENANCE_END,
             ("force filter", lambda r, m: m.get("filter")),
             ("plateau detection", lambda r, m: f"band ±max({cr.settings.plateau_rel_tol:g}·static, "
              f"{cr.settings.plateau_abs_tol:g}·peak, 3σ), min {cr.settings.min_plateau_s:g} s"),

@@ -34,8 +34,9 @@ from . import bodies as B  # noqa: E402
 from cases.derived import G  # noqa: E402
 
 from . import signals  # noqa: E402
-from .report import (COLORS, NAMES, CaseReport, SolverEntry, _fmt, _png, folder_name,  # noqa: E402
-                     _status_lines, metrics_csv_frame, provenance_rows, render_figures, write_pages)
+from .report import (COLORS, NAMES, RUN_PROVENANCE, RUN_PROVENANCE_END, CaseReport, SolverEntry,  # noqa: E402
+                     _fmt, _png, _status_lines, folder_name, metrics_csv_frame, provenance_rows, render_figures,
+                     write_pages)
 
 PAIR_COLORS = ("tab:blue", "tab:green", "tab:purple", "tab:brown", "tab:olive", "tab:cyan")
 CONTACT_SCALE_LIMIT = 0.25
@@ -837,15 +838,10 @@ def provenance_frame(cr: BodiesCaseReport) -> pd.DataFrame:
     d50 = cr.case.material.d50_m if cr.case else math.nan
     keys = [("file", lambda r, m: Path(m["path"]).name), ("solver", lambda r, m: r.solver),
             ("solver version", lambda r, m: r.attrs.get("solver_version")),
-            ("git commit", lambda r, m: r.attrs.get("git_commit")), ("case hash", lambda r, m: r.attrs.get("case_hash")),
-            ("target key", lambda r, m: r.attrs.get("target_key", "—")),
-            ("dt (s)", lambda r, m: r.attrs.get("dt_s")), ("dt set by", lambda r, m: r.attrs.get("dt_reason")),
-            ("steps", lambda r, m: r.attrs.get("steps")), ("wall time (s)", lambda r, m: r.attrs.get("wall_seconds")),
-            ("throughput (steps/s)", lambda r, m: m.get("steps_per_s")),
+            *RUN_PROVENANCE,
             ("points (DEM grains / MPM points)", lambda r, m: m.get("points")),
             ("model channel width / thickness (m)", lambda r, m: r.channel_width_m),
-            ("started", lambda r, m: r.attrs.get("start_time")), ("completed", lambda r, m: r.completed),
-            ("numerics used", lambda r, m: ", ".join(f"{k}={v}" for k, v in sorted(r.numerics.items()))[:300]),
+            *RUN_PROVENANCE_END,
             ("torque filter", lambda r, m: m.get("filter")),
             ("steady window", lambda r, m: f"start + ramp + settle, settle = {st.settle_fraction:g} × (end − "
              f"(start + ramp)): {m['window_start_s']:.4g}–{m['window_end_s']:.4g} s"),
