@@ -106,12 +106,11 @@ import re
 from dataclasses import dataclass, field
 from pathlib import Path
 
-import h5py
 import numpy as np
 
 from .loader import NO_VALUE, CaseError, load_case
-from .results import (EXTERNAL_NAME, EXTERNAL_PREFIX, G_PROVENANCE, SNAPSHOT_FIELDS, WALL_FRAME, WALLS,
-                      ResultWriter, read_result, verify_result)
+from .results import (EXTERNAL_NAME, EXTERNAL_PREFIX, SNAPSHOT_FIELDS, WALL_FRAME, WALLS,
+                      ResultWriter, read_result, read_root_attrs, verify_result)
 
 FORMAT_VERSION = "1"
 EXTERNAL_DIR = "external"              # <results>/external/<case slug>/<name>-<case hash>.h5
@@ -843,19 +842,6 @@ def _case_changes(old_json: str, case, limit: int = 4) -> str:
     return "; ".join(out)
 
 
-def _attrs(p: Path) -> dict | None:
-    try:
-        with h5py.File(p, "r") as f:
-            a = {k: (v.decode() if isinstance(v, bytes) else v) for k, v in f.attrs.items()}
-            prov = f[G_PROVENANCE].attrs
-            for k in ("case_json", "overrides_json"):
-                v = prov.get(k, "")
-                a["_" + k] = v.decode() if isinstance(v, bytes) else v
-            return a
-    except Exception:  # noqa: BLE001 — whatever a damaged file raises
-        return None
-
-
 def _stored_import_hash(case_json: str) -> str | None:
     """:func:`import_hash` of the case a result file stores (its canonical JSON), None if unreadable."""
     try:
@@ -890,7 +876,7 @@ def imported_results(results_dir, case) -> ImportedResults:
             continue
         files.append((p.stat().st_mtime_ns, p.name, p))
     for _, _, p in sorted(files, reverse=True):
-        a = _attrs(p)
+        a = read_root_attrs(p, ("case_json", "overrides_json"))
         if a is None or not str(a.get("solver", "")).startswith(EXTERNAL_PREFIX) or not a.get("completed"):
             continue
         solver = a["solver"]

@@ -222,6 +222,24 @@ def attrs_digest(f: h5py.File) -> str:
     return h.hexdigest()
 
 
+def read_root_attrs(path, provenance=("case_json",)) -> dict | None:
+    """A result file's root attributes, cheaply (no dataset is read), plus each ``/provenance``
+    attribute named in ``provenance`` as ``"_<name>"`` (None where absent); None if the file
+    cannot be read. For the runner's staleness checks and the import finder, not for analysis
+    (:func:`read_result` checks the integrity)."""
+    def text(v):
+        return v.decode() if isinstance(v, bytes) else v
+    try:
+        with h5py.File(path, "r") as f:
+            a = {k: text(v) for k, v in f.attrs.items()}
+            if G_PROVENANCE in f:
+                for k in provenance:
+                    a["_" + k] = text(f[G_PROVENANCE].attrs.get(k))
+            return a
+    except Exception:  # noqa: BLE001 — OSError, KeyError, RuntimeError…: whatever a damaged file raises
+        return None
+
+
 def verify_result(path) -> str | None:
     """None when the file at ``path`` reads back whole: every dataset read (its fletcher32
     checksum checked by HDF5) and the attribute digest matching; otherwise why not, one line:

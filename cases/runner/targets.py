@@ -33,7 +33,7 @@ import h5py
 from .. import derived
 from ..checkpoint import Checkpoints
 from ..loader import LIBRARY, NO_VALUE, CaseError, load_case, resolve_path
-from ..results import SCHEMA_VERSION, verify_result
+from ..results import SCHEMA_VERSION, read_root_attrs, verify_result
 from .locks import Lock
 from .sources import ROOT, SOLVERS, source_version
 
@@ -48,15 +48,7 @@ def default_results() -> Path:
 # ------------------------------------------------------------------ result attributes
 def read_attrs(path: Path) -> dict | None:
     """Root attributes (+ case_json) of a result file, cheaply; None if unreadable."""
-    try:
-        with h5py.File(path, "r") as f:
-            a = {k: (v.decode() if isinstance(v, bytes) else v) for k, v in f.attrs.items()}
-            if "provenance" in f:
-                cj = f["provenance"].attrs.get("case_json")
-                a["_case_json"] = cj.decode() if isinstance(cj, bytes) else cj
-            return a
-    except Exception:  # noqa: BLE001 — OSError, KeyError, RuntimeError…: whatever a damaged file raises
-        return None
+    return read_root_attrs(path)
 
 
 class _Verdicts:
