@@ -95,6 +95,7 @@ class CaseReport:
     settings: metrics.Settings
     figures: dict = field(default_factory=dict)   # name → (png bytes, caption)
     folder: Path | None = None
+    paper: object = None            # the paper's figures (compare.paper_figures), or the error drawing them
 
     @property
     def solvers(self) -> list:
@@ -535,14 +536,14 @@ def _paper(cr: CaseReport):
     an exception is kept and shown as the figure's caption. Only for a case with a retaining wall."""
     if not (cr.case and cr.case.geometry.retaining_wall and cr.available):
         return []
-    if "_paper" not in cr.__dict__:
+    if cr.paper is None:
         try:
             from . import paper_figures
-            cr.__dict__["_paper"] = paper_figures.paper_figures({e.solver: e.analysis for e in cr.available})
+            cr.paper = paper_figures.paper_figures({e.solver: e.analysis for e in cr.available})
         except Exception as e:  # noqa: BLE001 — a broken paper figure must not lose the report
             plt.close("all")
-            cr.__dict__["_paper"] = e
-    return cr.__dict__["_paper"]
+            cr.paper = e
+    return cr.paper
 
 
 def paper_figure_specs(cr: CaseReport) -> list:
