@@ -27,7 +27,7 @@ import time
 
 import numpy as np
 
-from ._args import nonneg_int, positive_float, positive_int
+from ._args import busy_count, grain_count, repeat_count, step_count, thread_count, window_seconds
 from .harness import add_common_arguments
 
 D_MIN, D_MAX, RHO = 0.0094, 0.0188, 2650.0
@@ -153,14 +153,14 @@ def run_bench(n, steps, threads=0, json_out=False, log=print, driver="compiled",
 
 def main(argv=None):
     ap = argparse.ArgumentParser(prog="granbench bench dem-bed", description=__doc__.splitlines()[0])
-    ap.add_argument("--n", type=positive_int, default=20000, help="grains (default 20000)")
-    ap.add_argument("--steps", type=positive_int, default=200,
+    ap.add_argument("--n", type=grain_count, default=20000, help="grains (default 20000)")
+    ap.add_argument("--steps", type=step_count, default=200,
                     help="steps of the first timed window, doubled until it lasts --seconds (default 200)")
-    ap.add_argument("--threads", type=nonneg_int, default=0, help="numba threads (0 = all cores)")
+    ap.add_argument("--threads", type=thread_count, default=0, help="numba threads (0 = all cores)")
     ap.add_argument("--json", action="store_true", help="print one JSON object")
     ap.add_argument("--driver", choices=("compiled", "python"), default="compiled",
                     help="step loop: compiled driver (default) or the kernel-by-kernel Python loop")
-    add_common_arguments(ap, positive_int, nonneg_int, positive_float)
+    add_common_arguments(ap, repeat_count, busy_count, window_seconds)
     a = ap.parse_args(argv)
     run_bench(a.n, a.steps, a.threads, a.json, driver=a.driver, seconds=a.seconds, repeat=a.repeat, busy=a.busy)
     return 0

@@ -20,7 +20,7 @@ import json
 import resource
 import time
 
-from ._args import nonneg_int, positive_float, positive_int
+from ._args import busy_count, repeat_count, step_count, step_count0, thread_count, window_seconds
 from .harness import add_common_arguments, busy, load_avg, summarize
 
 
@@ -124,13 +124,13 @@ def phase_profile(system, steps: int) -> dict:
 def main(argv=None):
     ap = argparse.ArgumentParser(prog="granbench bench dem-chute", description=__doc__.splitlines()[0])
     ap.add_argument("--case", default="chute_40", help="library chute case or .toml (default chute_40, full size)")
-    ap.add_argument("--steps", type=positive_int, default=40000, help="steps after release timed (default 40000)")
-    ap.add_argument("--threads", type=nonneg_int, default=0, help="numba threads (0 = all cores)")
+    ap.add_argument("--steps", type=step_count, default=40000, help="steps after release timed (default 40000)")
+    ap.add_argument("--threads", type=thread_count, default=0, help="numba threads (0 = all cores)")
     ap.add_argument("--json", action="store_true", help="print one JSON object")
-    ap.add_argument("--profile", type=nonneg_int, default=0, metavar="STEPS",
+    ap.add_argument("--profile", type=step_count0, default=0, metavar="STEPS",
                     help="instead of the timed windows: drive STEPS steps after release kernel by kernel and print "
                          "the time per step of each phase (kick+drift, rebuild, pair forces, walls+gather, kick)")
-    add_common_arguments(ap, positive_int, nonneg_int, positive_float, seconds=False)
+    add_common_arguments(ap, repeat_count, busy_count, window_seconds, seconds=False)
     a = ap.parse_args(argv)
     if a.profile:
         import numba

@@ -27,7 +27,7 @@ import time
 
 import numpy as np
 
-from ._args import nonneg_int, positive_float, positive_int
+from ._args import busy_count, point_count, repeat_count, step_count0, thread_count, window_seconds
 from .harness import add_common_arguments, busy, load_avg, summarize, window
 
 
@@ -71,22 +71,25 @@ def setup(n_particles: int, dim: int):
 def main(argv=None) -> int:
     ap = argparse.ArgumentParser(prog="granbench bench mpm-collapse", description=__doc__,
                                  formatter_class=argparse.RawDescriptionHelpFormatter)
-    ap.add_argument("--particles", type=positive_int, default=40000)
-    ap.add_argument("--threads", type=nonneg_int, default=0, help="Taichi CPU threads (0 = all cores)")
+    ap.add_argument("--particles", type=point_count, default=40000)
+    ap.add_argument("--threads", type=thread_count, default=0, help="Taichi CPU threads (0 = all cores)")
     ap.add_argument("--dim", type=int, choices=(2, 3), default=2)
-    ap.add_argument("--steps", type=nonneg_int, default=0,
+    ap.add_argument("--steps", type=step_count0, default=0,
                     help="steps of the first timed window, doubled until it lasts --seconds "
                          "(default: ~1e7 particle-steps, 50..400)")
-    ap.add_argument("--warmup", type=nonneg_int, default=20)
+    ap.add_argument("--warmup", type=step_count0, default=20)
     ap.add_argument("--precision", choices=("f64", "f32"), default="f64")
     ap.add_argument("--arch", choices=("cpu", "gpu"), default="cpu")
+    ap.add_argument("--fast-math", action=argparse.BooleanOptionalAction, default=True,
+                    help="Taichi's fast-math code generation (numerics.mpm.fast_math, default on); "
+                         "--no-fast-math: IEEE arithmetic, the same bits on every x86-64 machine")
     ap.add_argument("--json", action="store_true", help="print one JSON object")
-    add_common_arguments(ap, positive_int, nonneg_int, positive_float)
+    add_common_arguments(ap, repeat_count, busy_count, window_seconds)
     a = ap.parse_args(argv)
 
     from mpm import runtime
     t0 = time.perf_counter()
-    rt = runtime.init(a.arch, a.precision, a.threads or None)
+    rt = runtime.init(a.arch, a.precision, a.threads or None, a.fast_math)
     t_init = time.perf_counter() - t0
     sim, info = setup(a.particles, a.dim)
     n = sim.n_particles
@@ -120,7 +123,7 @@ def main(argv=None) -> int:
         "benchmark": "mpm-collapse", "particle_steps_per_s": stat["median"],
         "particle_steps_per_s_min": stat["min"], "particle_steps_per_s_max": stat["max"], "particles": n,
         "dim": a.dim, "steps": last["calls"], "threads": rt["threads"], "precision": a.precision,
-        "arch": a.arch, "seconds": last["wall_s"], "steps_per_s": last["calls"] / last["wall_s"],
+        "fast_math": a.fast_math, "arch": a.arch, "seconds": last["wall_s"], "steps_per_s": last["calls"] / last["wall_s"],
         "cpu_s": last["cpu_s"], "particle_steps_per_cpu_s": summarize([w["rate_cpu"] for w in wins])["median"],
         "busy": a.busy, "windows": wins,
         "load_avg_1min": max(load0, load_avg()), "compile_s": t_compile, "init_s": t_init, "peak_rss_MB": peak_mb,
@@ -130,7 +133,7 @@ def main(argv=None) -> int:
     if a.json:
         print(json.dumps(out))
     else:
-        print(f"mpm-collapse dim={a.dim} particles={n} threads={rt['threads']} {a.precision} busy={a.busy}: "
+        print(f"mpm-collapse dim={a.dim} particles={n} threads={rt['threads']} {a.precision}{' fast-math' if a.fast_math else ''} busy={a.busy}: "
               f"{rate:.3e} particle-steps/s median of {stat['n']} window(s) (min {stat['min']:.3e}, max "
               f"{stat['max']:.3e}; last: {steps} steps in {elapsed:.2f} s, "
               f"{steps / elapsed:.1f} steps/s); compile+first step {t_compile:.2f} s; "

@@ -27,21 +27,25 @@ from dataclasses import dataclass
 
 import numpy as np
 
+from . import detmath
+from .grading import diameters_from_uniform
+
 MOTION_CODES = {"fixed": 0, "rotation": 1, "translation": 2}
 """The motion codes of the compiled loop (dem.bodies.update_poses, dem.system.Wall)."""
 
 
 def unit(v) -> np.ndarray:
+    """v / |v| for a 3-vector (|v| by cases.detmath.norm3: the same bits on every machine)."""
     v = np.asarray(v, float)
-    return v / np.linalg.norm(v)
+    return v / detmath.norm3(v)
 
 
 def reference_direction(axis) -> np.ndarray:
     """e1 of a blade set: the unit part of x̂ perpendicular to the axis (ŷ's if the axis is along x)."""
     a = unit(axis)
     ref = np.array([1.0, 0.0, 0.0]) if abs(a[0]) < 0.9 else np.array([0.0, 1.0, 0.0])
-    e1 = ref - (ref @ a) * a
-    return e1 / np.linalg.norm(e1)
+    e1 = ref - detmath.dot3(ref, a) * a
+    return e1 / detmath.norm3(e1)
 
 
 def plane_axes(normal) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
@@ -50,7 +54,7 @@ def plane_axes(normal) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
     n = unit(normal)
     a = np.array([1.0, 0.0, 0.0]) if abs(n[0]) < 0.9 else np.array([0.0, 1.0, 0.0])
     u = np.cross(n, a)
-    u /= np.linalg.norm(u)
+    u /= detmath.norm3(u)
     return n, u, np.cross(n, u)
 
 
@@ -97,7 +101,7 @@ def body_primitives(b, index: int) -> list[Primitive]:
         out = []
         for k in range(int(b.count)):
             phi = math.radians(b.phase_deg) + 2.0 * math.pi * k / b.count
-            r = math.cos(phi) * e1 + math.sin(phi) * e2
+            r = detmath.cos(phi) * e1 + detmath.sin(phi) * e2
             n = np.cross(r, a)
             out.append(Primitive(index, "panel", p0, n, r, a, (float(b.hub_radius_m), float(b.radius_m), 0.0,
                                                                float(b.length_m)), two_sided=True))
@@ -138,8 +142,9 @@ def rotate(x, centre, axis, angle):
     """Rodrigues rotation of points ``x`` (..., 3) by ``angle`` (rad) about the axis through ``centre``."""
     a = unit(axis)
     r = np.asarray(x, float) - centre
-    c, s = math.cos(angle), math.sin(angle)
-    return centre + r * c + np.cross(a, r) * s + np.outer(r @ a, a).reshape(r.shape) * (1.0 - c)
+    s, c = detmath.sin_cos(float(angle))     # the kernel's own (dem.bodies.update_poses)
+    ra = (r[..., 0] * a[0] + r[..., 1] * a[1]) + r[..., 2] * a[2]
+    return centre + r * c + np.cross(a, r) * s + np.outer(ra, a).reshape(r.shape) * (1.0 - c)
 
 
 def body_velocity(b, x, t: float) -> np.ndarray:
@@ -178,13 +183,58 @@ def clearance(prim: Primitive, pos) -> np.ndarray:
 
 
 # ------------------------------------------------------------------ the sample
+def _lattice_spacing(d: float, gap: float) -> tuple[float, float, float, float]:
+    """(r, a, dy, dz) of the lattice of :func:`lattice_sites`, m: radius, centre spacing a = d + gap,
+    row spacing a √3/2 and layer spacing a √(2/3)."""
+    a = d + gap
+    return 0.5 * d, a, a * math.sqrt(3.0) / 2.0, a * math.sqrt(2.0 / 3.0)
+
+
+def _count_steps(start: float, step: float, limit: float) -> int:
+    """How many k ≥ 0 have ``start + k * step <= limit`` (the loop test of :func:`lattice_sites`,
+    evaluated the same way), without looping: floor, then corrected by the exact test."""
+    if not start <= limit:
+        return 0
+    q = (limit - start) / step
+    if not math.isfinite(q):
+        return 2 ** 62          # more than any bound (a case's lengths are bounded: cases.limits)
+    k = int(math.floor(q))
+    while k >= 0 and not start + k * step <= limit:
+        k -= 1
+    while start + (k + 1) * step <= limit:
+        k += 1
+    return k + 1
+
+
+def lattice_count(lo, hi, d: float, gap: float) -> int:
+    """The number of sites :func:`lattice_sites` returns for the box [lo, hi] (m), sphere diameter
+    ``d`` and surface gap ``gap`` (m), counted in O(1) without building them: the loader bounds a
+    lattice by this count before anything is allocated (cases.limits.MAX_LATTICE_GRAINS)."""
+    lo, hi = [float(v) for v in lo], [float(v) for v in hi]
+    r, a, dy, dz = _lattice_spacing(d, gap)
+    layers = _count_steps(lo[2] + r, dz, hi[2] - r + 1e-12)
+    total = 0
+    for parity, nlayers in ((0, (layers + 1) // 2), (1, layers // 2)):
+        if not nlayers:
+            continue
+        ox, oy = (0.5 * a, a * math.sqrt(3.0) / 6.0) if parity else (0.0, 0.0)
+        rows = _count_steps(lo[1] + r + oy, dy, hi[1] - r + 1e-12)
+        per_layer = 0
+        for j, nrows in ((0, (rows + 1) // 2), (1, rows // 2)):
+            x0 = lo[0] + r + ox + (0.5 * a if j % 2 else 0.0)
+            q = (hi[0] - r - x0) / a + 1e-9
+            nx = max(0, int(math.floor(q)) + 1) if math.isfinite(q) else 2 ** 62
+            per_layer += nrows * nx
+        total += nlayers * per_layer
+    return total
+
+
 def lattice_sites(lo, hi, d: float, gap: float) -> np.ndarray:
     """Centres of a regular hexagonal close-packed lattice (ABAB layers) of spheres of diameter
     ``d`` with surface gap ``gap`` (centre spacing a = d + gap) filling the box [lo, hi]: every
     sphere lies wholly inside the box. Shape (N, 3), m, layer by layer from the bottom."""
     lo, hi = np.asarray(lo, float), np.asarray(hi, float)
-    r, a = 0.5 * d, d + gap
-    dy, dz = a * math.sqrt(3.0) / 2.0, a * math.sqrt(2.0 / 3.0)
+    r, a, dy, dz = _lattice_spacing(d, gap)
     out = []
     k = 0
     while lo[2] + r + k * dz <= hi[2] - r + 1e-12:
@@ -213,6 +263,17 @@ class Sample:
     colour: np.ndarray
 
 
+def sample_count(case) -> int:
+    """The number of grains :func:`sample` makes, counted without making them (O(1))."""
+    p, m = case.preparation, case.material
+    if p.dem == "sphere_pairs":
+        return 2 * p.pairs
+    if p.dem == "lattice":
+        d = m.d_max_m if p.lattice_sizes == "distribution" else m.d50_m
+        return lattice_count(p.lattice_lo_m, p.lattice_hi_m, d, p.lattice_gap_m)
+    raise ValueError(f"preparation.dem = {p.dem!r} has no bodies-case sample")
+
+
 def sample(case) -> Sample:
     """The t = 0 grains of ``preparation.dem`` = lattice | sphere_pairs (bodies geometry)."""
     p, m = case.preparation, case.material
@@ -238,11 +299,7 @@ def sample(case) -> Sample:
         n = len(pos)
         if poly:
             u = np.random.default_rng(case.run.seed).random(n)
-            if m.size_distribution == "uniform_volume":
-                a, b = m.d_min_m ** -2, m.d_max_m ** -2
-                radius = 0.5 * (a - u * (a - b)) ** -0.5
-            else:
-                radius = 0.5 * (m.d_min_m + (m.d_max_m - m.d_min_m) * u)
+            radius = 0.5 * diameters_from_uniform(u, m.d_min_m, m.d_max_m, m.size_distribution)
         else:
             radius = np.full(n, r)
         # lattice_fixed_below_m: the grains whose centre is below it are glued (fixed) — a rough base;

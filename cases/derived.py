@@ -12,7 +12,7 @@ import math
 
 import numpy as np
 
-from . import bodies
+from . import bodies, detmath
 
 G = 9.81
 """Gravitational acceleration, m/s² (the value used by both solvers)."""
@@ -26,7 +26,7 @@ def bulk_density(grain_density: float, porosity: float) -> float:
 
 def sphere_mass(diameter: float, grain_density: float) -> float:
     """Mass of a solid sphere m = ρs π d³ / 6, kg."""
-    return grain_density * math.pi * diameter ** 3 / 6.0
+    return grain_density * math.pi * (diameter * diameter * diameter) / 6.0
 
 
 def mean_cubed_diameter(d_min: float, d_max: float, distribution: str) -> float:
@@ -38,11 +38,11 @@ def mean_cubed_diameter(d_min: float, d_max: float, distribution: str) -> float:
     """
     a, b = d_min, d_max
     if b == a:
-        return a ** 3
+        return a * a * a
     if distribution == "uniform_number":
-        return (b ** 4 - a ** 4) / (4.0 * (b - a))
+        return ((b * b) * (b * b) - (a * a) * (a * a)) / (4.0 * (b - a))
     if distribution == "uniform_volume":
-        return (b - a) / ((a ** -2 - b ** -2) / 2.0)
+        return (b - a) / ((1.0 / (a * a) - 1.0 / (b * b)) / 2.0)
     raise ValueError(f"unknown size distribution {distribution!r}")
 
 
@@ -90,7 +90,7 @@ def _clamped_phase(beta: float) -> float:
     returns to zero where (a² − ω_d²) sin(ω_d t) = 2 a ω_d cos(ω_d t), a = βω0;
     in units of ω0: φ = atan2(2β√(1−β²), 2β² − 1) ∈ (π/2, π].
     """
-    return math.atan2(2.0 * beta * math.sqrt(1.0 - beta * beta), 2.0 * beta * beta - 1.0)
+    return detmath.atan2(2.0 * beta * math.sqrt(1.0 - beta * beta), 2.0 * beta * beta - 1.0)
 
 
 def contact_duration_clamped(k: float, m_eff: float, beta: float) -> float:
@@ -103,7 +103,7 @@ def restitution_overlap(beta: float) -> float:
 
     e = exp(−π β / √(1 − β²)) (β = 0.3 → 0.372).
     """
-    return math.exp(-math.pi * beta / math.sqrt(1.0 - beta * beta))
+    return detmath.exp(-math.pi * beta / math.sqrt(1.0 - beta * beta))
 
 
 def restitution_clamped(beta: float) -> float:
@@ -118,7 +118,7 @@ def restitution_clamped(beta: float) -> float:
     s = math.sqrt(1.0 - beta * beta)
     phi = _clamped_phase(beta)
     r = beta / s
-    return math.exp(-r * phi) * abs(math.cos(phi) - r * math.sin(phi))
+    return detmath.exp(-r * phi) * abs(detmath.cos(phi) - r * detmath.sin(phi))
 
 
 MIN_RESTITUTION_CLAMPED = 0.1353352832366127
@@ -140,7 +140,7 @@ def damping_ratio_from_restitution(e: float, clamped: bool = False) -> float:
         raise ValueError(f"restitution {e:g} is below {MIN_RESTITUTION_CLAMPED:.4f}, the least a linear "
                          "spring-dashpot with the force clamped at zero can give (β → 1)")
     if not clamped:
-        le = math.log(e)
+        le = detmath.log(e)
         return -le / math.sqrt(math.pi ** 2 + le * le)
     lo, hi = 0.0, 1.0 - 1e-12
     for _ in range(200):
@@ -198,7 +198,7 @@ def hertz_effective_moduli(E: float, nu: float) -> tuple[float, float]:
 def tsuji_beta(e: float) -> float:
     """β = ln e / √(ln² e + π²) (≤ 0) of the Tsuji-type Hertz dashpot (LIGGGHTS hertz/mindlin):
     c_n = −2 √(5/6) β √(S_n m*), S_n = 2 E* √(R* δ); c_t likewise with S_t = 8 G* √(R* δ)."""
-    le = math.log(e)
+    le = detmath.log(e)
     return le / math.sqrt(le * le + math.pi * math.pi)
 
 
@@ -216,7 +216,7 @@ def hertz_clamped_restitution(g: float, n: int = 4000) -> float:
     def acc(x, v):
         if x <= 0.0:
             return 0.0
-        return -max(x ** 1.5 + g * x ** 0.25 * v, 0.0)
+        return -max(x * math.sqrt(x) + g * math.sqrt(math.sqrt(x)) * v, 0.0)
 
     h = 4.0 / n
     x, v = 0.0, 1.0
@@ -227,7 +227,7 @@ def hertz_clamped_restitution(g: float, n: int = 4000) -> float:
         k4x, k4v = v + h * k3v, acc(x + h * k3x, v + h * k3v)
         x += h * (k1x + 2.0 * k2x + 2.0 * k3x + k4x) / 6.0
         v += h * (k1v + 2.0 * k2v + 2.0 * k3v + k4v) / 6.0
-        if v < 0.0 and (x <= 0.0 or x ** 1.5 + g * x ** 0.25 * v <= 0.0):
+        if v < 0.0 and (x <= 0.0 or x * math.sqrt(x) + g * math.sqrt(math.sqrt(x)) * v <= 0.0):
             return -v
     raise RuntimeError(f"hertz_clamped_restitution: no rebound within {20 * 4.0:g} time units (g = {g})")
 
@@ -247,7 +247,7 @@ def hertz_normal_damping(e: float) -> float:
     return float(brentq(lambda g: hertz_clamped_restitution(g) - e, 0.0, 200.0, xtol=1e-12))
 
 
-HERTZ_TC_FACTOR = 2.0 * (15.0 / 16.0) ** 0.4 * 0.4 * math.gamma(0.4) * math.gamma(0.5) / math.gamma(0.9)
+HERTZ_TC_FACTOR = 2.0 * detmath.pow(15.0 / 16.0, 0.4) * 0.4 * detmath.gamma(0.4) * detmath.gamma(0.5) / detmath.gamma(0.9)
 """2.8683…: t_c = 2 (δ_max/v) ∫₀¹ dx/√(1 − x^{5/2}) with δ_max = (15 m* v²/(16 E* √R*))^{2/5}, the
 integral (2/5) B(2/5, 1/2) = 1.4716 (Johnson 1985 §11.4, there rounded to 2.87)."""
 
@@ -255,7 +255,7 @@ integral (2/5) B(2/5, 1/2) = 1.4716 (Johnson 1985 §11.4, there rounded to 2.87)
 def hertz_contact_duration(m_eff: float, r_eff: float, e_eff: float, v: float) -> float:
     """Duration of an elastic Hertz impact at approach speed v (m/s), s:
     t_c = 2.87 (m*² / (R* E*² v))^{1/5} (:data:`HERTZ_TC_FACTOR`; m* kg, R* m, E* Pa)."""
-    return HERTZ_TC_FACTOR * (m_eff * m_eff / (r_eff * e_eff * e_eff * v)) ** 0.2
+    return HERTZ_TC_FACTOR * detmath.pow(m_eff * m_eff / (r_eff * e_eff * e_eff * v), 0.2)
 
 
 def rayleigh_time_step(r_min: float, rho: float, E: float, nu: float) -> float:
@@ -404,7 +404,7 @@ def mpm_cfl_dt(dx: float, c_p: float, v_max: float, cfl: float) -> float:
 
 def k0_jaky(phi_rad: float) -> float:
     """At-rest earth-pressure coefficient K0 = 1 − sin φ (Jáky 1944)."""
-    return 1.0 - math.sin(phi_rad)
+    return 1.0 - detmath.sin(phi_rad)
 
 
 def k0_elastic(nu: float) -> float:
@@ -414,7 +414,7 @@ def k0_elastic(nu: float) -> float:
 
 def rankine_ka(phi_rad: float) -> float:
     """Active Rankine coefficient Ka = (1 − sin φ) / (1 + sin φ)."""
-    s = math.sin(phi_rad)
+    s = detmath.sin(phi_rad)
     return (1.0 - s) / (1.0 + s)
 
 
@@ -425,7 +425,7 @@ def rankine_kp(phi_rad: float) -> float:
 
 def mc_triaxial_stress_ratio(phi_rad: float) -> float:
     """Mohr-Coulomb q/p at failure in triaxial compression: 6 sin φ / (3 − sin φ)."""
-    s = math.sin(phi_rad)
+    s = detmath.sin(phi_rad)
     return 6.0 * s / (3.0 - s)
 
 
@@ -500,7 +500,7 @@ def dem_grain_count(case) -> int:
     if case.preparation.dem == "single_sphere":
         return 2
     if not case.geometry.is_chute:
-        return len(bodies.sample(case).pos)
+        return bodies.sample_count(case)   # counted, not built
     m = case.material
     return estimated_particle_count(case.geometry.sample_volume_m3, m.porosity, m.d_min_m, m.d_max_m,
                                     m.size_distribution)
@@ -709,3 +709,4 @@ def summary(case) -> dict:
     if set(case.run.solvers) != {"dem", "mpm"}:
         out["solvers"] = (f"{', '.join(case.run.solvers)} only: {case.run.solver_notes}", "")
     return out
+

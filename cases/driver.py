@@ -53,20 +53,39 @@ The model protocol (duck-typed; ``tests/fakes/fake_solver.py`` is a minimal one)
     a time-series row (columns of :data:`cases.results.TIMESERIES`) and the point
     fields of a snapshot (:data:`cases.results.SNAPSHOT_FIELDS`).
 ``save_state(path)``, ``load_state(path)``
-    the model's full state as a ``.npz`` (read with ``allow_pickle=False``).
+    the model's full state as a ``.npz`` (read with ``allow_pickle=False``, through
+    :func:`cases.integrity.read_npz`). ``load_state`` checks every array's dtype, shape and
+    index range and every scalar against the model as built for the case, and raises
+    :class:`cases.checkpoint.CheckpointError` *before changing anything* when the file does not
+    fit; the driver then discards the checkpoint and runs from t = 0 (it also compares the
+    loaded ``time`` with the manifest's, and returns the model to its fresh state with a
+    ``save_state``/``load_state`` round trip made before the attempt).
+``check_state(path)`` → float (optional)
+    the same checks without loading, callable before ``prepare``; returns the state's simulated
+    time (s). A model whose ``prepare`` does less when ``resuming`` (MPM skips its settling)
+    must have it: its checkpoint is checked before ``prepare`` and no fresh state is kept.
+``cache_folder`` (optional attribute)
+    set by the driver before ``prepare`` to ``<the result's folder>/.packings``
+    (:data:`CACHE_FOLDER`), where a model may keep what it prepares and can reuse (DEM: settled
+    packings, each with its own checksum and key); ``granbench clean`` removes it
+    (:func:`remove_cache`).
 ``final_attrs(loop_wall_s)`` → dict, ``summary()`` → str
     root attributes added at completion, and one closing log line.
 """
 
 from __future__ import annotations
 
+import math
+import os
 import time
 from dataclasses import dataclass, field
 from pathlib import Path
 
-from .checkpoint import Checkpoints
+from .checkpoint import CheckpointError, Checkpoints, ResumePlan
 from .cores import RunSlot
 from .results import ResultWriter
+
+CACHE_FOLDER = ".packings"   # beside the results of one case: a model's reusable preparation
 
 
 class BlowUp(RuntimeError):
@@ -132,6 +151,68 @@ class OutputSchedule:
     def restore(self, state: dict):
         self.k_ts, self.k_snap = int(state["k_ts"]), int(state["k_snap"])
 
+    def at(self, t: float) -> dict:
+        """The counters :meth:`due` leaves after output at every time up to ``t`` (s): the state a
+        run that has reached ``t`` must have saved."""
+        return {"k_ts": _next_k(t, self.dt_ts), "k_snap": _next_k(t, self.dt_snap)}
+
+    def check(self, state, t: float, rows: int, snapshots: int) -> str | None:
+        """Why the saved schedule ``state`` cannot continue a run at ``t`` (s) whose result holds
+        ``rows`` rows and ``snapshots`` snapshots (None: it can): it must be {k_ts, k_snap} with
+        integer values equal to :meth:`at` (t), the result must hold k_ts rows (k_ts + 1 at the end
+        time: the last row is written off the interval) and k_snap snapshots."""
+        if not isinstance(state, dict) or set(state) != {"k_ts", "k_snap"}:
+            return "the driver state has no output schedule {k_ts, k_snap}"
+        if not all(isinstance(v, int) and not isinstance(v, bool) for v in state.values()):
+            return f"the output schedule {state} does not hold integers"
+        want = self.at(t)
+        if state != want:
+            return f"the output schedule {state} does not match t = {t!r} s (the case's schedule gives {want})"
+        final = t >= self.end - 1e-9 * self.dt_ts
+        if not (rows == want["k_ts"] or (final and rows == want["k_ts"] + 1)):
+            return f"the result copy holds {rows} rows, the schedule at t = {t!r} s {want['k_ts']}"
+        if snapshots != want["k_snap"]:
+            return f"the result copy holds {snapshots} snapshots, the schedule at t = {t!r} s {want['k_snap']}"
+        return None
+
+
+def _next_k(t: float, dt: float) -> int:
+    """The smallest k ≥ 0 with k·dt − 1e-9·dt > t (the same float test as :meth:`OutputSchedule.due`,
+    which is monotone in k)."""
+    k = max(0, int(math.floor(t / dt)) - 2)
+    while k > 0 and (k - 1) * dt - 1e-9 * dt > t:
+        k -= 1
+    while k * dt - 1e-9 * dt <= t:
+        k += 1
+    return k
+
+
+def cache_folder(result_folder) -> Path:
+    """The preparation cache of the results in ``result_folder``: ``<result_folder>/.packings``."""
+    return Path(result_folder) / CACHE_FOLDER
+
+
+def remove_cache(result_folder) -> list[str]:
+    """Remove the preparation cache of ``result_folder`` (what ``granbench clean`` calls): its regular
+    files and then the folder; a symlink there is removed itself, never followed. Returns the names
+    removed (``.packings/<file>``)."""
+    d = cache_folder(result_folder)
+    if d.is_symlink():
+        d.unlink()
+        return [d.name]
+    if not d.is_dir():
+        return []
+    removed = []
+    for q in sorted(d.iterdir()):
+        if q.is_symlink() or q.is_file():
+            q.unlink(missing_ok=True)
+            removed.append(f"{d.name}/{q.name}")
+    try:
+        d.rmdir()
+    except OSError:
+        pass
+    return removed
+
 
 def _quiet(*_a, **_k):
     return None
@@ -170,7 +251,12 @@ def _run(model, case, out_path, *, progress, log, checkpoints, resume, slot) -> 
     o = case.output
     ts = model.time_step
     log(f"dt = {ts.dt:.4g} s ({ts.reason}; stability bound {ts.bound:.4g} s)")
-    got_ck = checkpoints is not None and resume and checkpoints.exists()
+    sched = OutputSchedule(o.timeseries_interval_s, o.snapshot_interval_s, end)
+    plan = None
+    if checkpoints is not None and resume and checkpoints.exists():
+        plan = _checked_plan(model, case, sched, checkpoints, log)
+    if hasattr(model, "cache_folder"):
+        model.cache_folder = cache_folder(Path(out_path).parent)
     share_cores = getattr(model, "share_cores", None)
 
     def retune():
@@ -184,14 +270,14 @@ def _run(model, case, out_path, *, progress, log, checkpoints, resume, slot) -> 
         if progress is not None:
             progress(sim_t, end_t, steps, steps_per_s, "preparation")
 
-    model.prepare(prep_progress, got_ck)
+    model.prepare(prep_progress, plan is not None)
     model.release()
-    sched = OutputSchedule(o.timeseries_interval_s, o.snapshot_interval_s, end)
-    got = checkpoints.resume(out_path) if got_ck else None
-    if got is not None:
-        state_file, driver_state, writer = got
-        model.load_state(state_file)
-        sched.restore(driver_state["schedule"])
+    if plan is not None:
+        plan = _load_checked(model, plan, checkpoints, log)
+    got = plan
+    if plan is not None:
+        writer = checkpoints.reopen(out_path, plan)
+        sched.restore(plan.driver["schedule"])
         log(f"resumed at t = {model.time:.6g} s (step {model.steps})")
     else:
         s = model.setup()
@@ -228,3 +314,56 @@ def _run(model, case, out_path, *, progress, log, checkpoints, resume, slot) -> 
         path = w.close(completed=True, steps=model.steps, attrs=model.final_attrs(loop_wall))
     log(model.summary())
     return Path(path)
+
+
+def _checked_plan(model, case, sched: OutputSchedule, checkpoints: Checkpoints, log) -> ResumePlan | None:
+    """The checkpoint to resume, checked before the model prepares anything (manifest, state file,
+    result copy, schedule, and the model's own ``check_state`` where it has one); None, with the
+    checkpoint discarded and a log line, when a check fails."""
+    try:
+        plan = checkpoints.check(case, model.solver)
+        why = sched.check(plan.driver.get("schedule"), plan.sim_t, plan.rows, plan.snapshots)
+        if why:
+            raise CheckpointError(why)
+        if plan.last_row_time > plan.sim_t:
+            raise CheckpointError(f"the result copy has a row at t = {plan.last_row_time!r} s, after the "
+                                  f"checkpoint's t = {plan.sim_t!r} s")
+        check_state = getattr(model, "check_state", None)
+        if check_state is not None:
+            t = check_state(plan.state_file)
+            if t != plan.sim_t:
+                raise CheckpointError(f"the model state is at t = {t!r} s, the manifest at {plan.sim_t!r} s")
+        return plan
+    except CheckpointError as e:
+        checkpoints.discard(str(e), log)
+        return None
+
+
+def _load_checked(model, plan: ResumePlan, checkpoints: Checkpoints, log) -> ResumePlan | None:
+    """Load the checkpoint's state into the prepared and released model; None when it does not
+    fit (the checkpoint discarded, the model back in its fresh state through a save/load round
+    trip made first). A model with ``check_state`` was checked before its preparation (which it may
+    have shortened for the resume), so a failure here is an error, not a restart."""
+    fresh = None if hasattr(model, "check_state") else checkpoints.rollback_file()
+    try:
+        if fresh is not None:
+            if os.path.lexists(fresh):
+                fresh.unlink()
+            model.save_state(str(fresh))
+        try:
+            model.load_state(plan.state_file)
+            if model.time != plan.sim_t:
+                raise CheckpointError(f"the model state is at t = {model.time!r} s, the manifest at {plan.sim_t!r} s")
+            return plan
+        except Exception as e:  # noqa: BLE001 — CheckpointError, or what a damaged state made load_state raise
+            why = str(e) if isinstance(e, CheckpointError) else f"{type(e).__name__}: {e}"
+            if fresh is None:
+                checkpoints.discard(why, log)
+                raise RuntimeError(f"the checkpoint passed its checks but did not load ({why}); it was "
+                                   "discarded: the next run starts from t = 0") from None
+            model.load_state(str(fresh))
+            checkpoints.discard(why, log)
+            return None
+    finally:
+        if fresh is not None:
+            fresh.unlink(missing_ok=True)

@@ -60,6 +60,8 @@ The force file (CSV, UTF-8, comma-separated, one record per line)
   lateral_right n = +y, retaining n = +x; tangents: t = +x (base, lateral walls), t = +z (retaining:
   drag up the wall). A grain mass at rest on the base gives ``base Fz`` < 0, ``base normal`` > 0.
 - Every cell a finite number (no NaN, no inf, no empty cell: leave a column out instead).
+- The ``case`` line, the files read and the bounds on every line, cell, value and time (at least 3
+  rows; times ≥ 0; |value| ≤ 1e15 in SI after conversion; …) are :mod:`cases.external_checks`'.
 
 Snapshots (optional)
 --------------------
@@ -95,7 +97,6 @@ with the case keys that changed.
 
 from __future__ import annotations
 
-import csv
 import datetime as _dt
 import difflib
 import hashlib
@@ -109,8 +110,10 @@ from pathlib import Path
 import numpy as np
 
 from .loader import NO_VALUE, CaseError, load_case
+from .schema import MAX_SNAPSHOTS
 from .results import (EXTERNAL_NAME, EXTERNAL_PREFIX, SNAPSHOT_FIELDS, WALL_FRAME, WALLS,
                       ResultWriter, read_result, read_root_attrs, verify_result)
+from . import external_checks as X     # the bounds and file rules of an import (issue 24)
 
 FORMAT_VERSION = "1"
 EXTERNAL_DIR = "external"              # <results>/external/<case slug>/<name>-<case hash>.h5
@@ -294,12 +297,7 @@ class ExternalData:
 
 
 def _read_text(path: Path) -> tuple[str, str]:
-    if not path.is_file():
-        raise ExternalFormatError(path, "no such file")
-    size = path.stat().st_size
-    if size > MAX_FILE_BYTES:
-        raise ExternalFormatError(path, f"{size} bytes: larger than the {MAX_FILE_BYTES} bytes an import reads")
-    raw = path.read_bytes()
+    raw = X.read_regular(path, MAX_FILE_BYTES)   # a directory, device or FIFO is refused by what it is
     try:
         text = raw.decode("utf-8-sig")
     except UnicodeDecodeError as e:
@@ -312,7 +310,9 @@ def _split(path: Path, text: str, with_keys: bool = True):
     keys: dict[str, tuple[str, int]] = {}
     header = None
     data: list[tuple[int, list[str]]] = []
-    for i, line in enumerate(text.splitlines(), start=1):
+    max_rows = X.MAX_TIMESERIES_ROWS if with_keys else X.MAX_SNAPSHOT_CSV_ROWS
+    for i, line in X.lines(text):   # one at a time: a file of blank lines costs no list of them
+        X.check_line_length(path, i, line)
         if not line.strip():
             continue
         if header is None:
@@ -328,12 +328,14 @@ def _split(path: Path, text: str, with_keys: bool = True):
                                                   value=v)
                     keys[k] = (v, i)
                 continue
-            header = (i, next(csv.reader([line])))
+            header = (i, X.cells(path, i, line))
             continue
         if line.lstrip().startswith("#"):
             raise ExternalFormatError(path, "a '#' line after the header: provenance and comments go above it",
                                       line=i, value=line.strip())
-        data.append((i, next(csv.reader([line]))))
+        data.append((i, X.cells(path, i, line)))
+        if len(data) > max_rows:
+            raise ExternalFormatError(path, f"more than {max_rows:,} data rows", line=i)
     if header is None:
         raise ExternalFormatError(path, "no header row (e.g. 'time [s],retaining normal [kN/m]') and no data")
     return keys, header, data
@@ -391,6 +393,7 @@ def _numbers(path: Path, header_cells, data, integer_cols=()) -> np.ndarray:
             raise ExternalFormatError(path, f"{len(cells)} cells, the header has {ncol}", line=line)
         for c, cell in enumerate(cells):
             s = cell.strip()
+            X.check_cell(path, line, c + 1, header_cells[c].strip(), s)
             try:
                 v = float(s)
             except ValueError:
@@ -428,10 +431,7 @@ def _json_list(path, keys, k) -> list[str]:
     if k not in keys:
         return []
     text, line = keys[k]
-    try:
-        v = json.loads(text)
-    except ValueError:
-        v = None
+    v = X.json_value(path, text, line, k)
     if not isinstance(v, list) or not all(isinstance(x, str) and "=" in x for x in v):
         raise ExternalFormatError(path, 'a JSON list of "block.key=value" strings, e.g. '
                                   '["geometry.inclination_deg=35"]',
@@ -443,8 +443,10 @@ def _load_the_case(path, keys, case_spec, overrides):
     spec = case_spec if case_spec else keys.get("case", ("", 0))[0]
     line = None if case_spec else keys.get("case", ("", None))[1]
     ovs = [*_json_list(path, keys, "overrides"), *overrides]
+    # the file's case line may name the library or a case file beside it, nothing else (--case: any)
+    load_spec = spec if case_spec else X.case_line_spec(path, spec, line)
     try:
-        case = load_case(spec, ovs)
+        case = load_case(load_spec, ovs)
     except CaseError as e:
         raise ExternalFormatError(path, f"the case does not load: {e}", line=line,
                                   key="case" if not case_spec else "--case", value=spec) from None
@@ -500,8 +502,7 @@ def read_external(csv_path, case_spec: str | None = None, overrides=(), snapshot
         raise ExternalFormatError(path, f"missing required column: the retaining wall's normal force "
                                   f"('retaining normal [UNIT]' or 'retaining {VECTOR[k_ret]} [UNIT]', "
                                   f"UNIT one of {', '.join(FORCE_UNITS)})", line=hline, key="retaining normal")
-    if len(data) < 2:
-        raise ExternalFormatError(path, f"{len(data)} data row(s): a force history needs at least 2", line=hline)
+    X.check_row_count(path, len(data), hline, lower=not data)
     values = _numbers(path, hcells, data)
     tc = time_cols[0]
     t = values[:, tc.index - 1] * tc.factor if tc.factor != 1.0 else values[:, tc.index - 1].copy()
@@ -511,7 +512,11 @@ def read_external(csv_path, case_spec: str | None = None, overrides=(), snapshot
         raise ExternalFormatError(path, f"time must increase strictly (the row before, line {data[r - 1][0]}, has "
                                   f"{data[r - 1][1][tc.index - 1].strip()})", line=data[r][0], column=tc.index,
                                   key=tc.text, value=data[r][1][tc.index - 1].strip())
+    X.check_values(path, t, data, tc.index, tc.text, f"× {tc.factor:g}")
+    X.check_times(path, t, data, tc.index, tc.text)
+    X.check_row_count(path, len(data), hline)
     width = _number_key(path, keys, "channel_width_m", positive=True)
+    X.check_width(path, keys, width)
     width_from = "the file's channel_width_m"
     if width is None:
         width = float(case.geometry.chute_width_m)
@@ -524,9 +529,12 @@ def read_external(csv_path, case_spec: str | None = None, overrides=(), snapshot
         n, tan = (np.asarray(v, float) for v in WALL_FRAME[w])
         for comp, c in comps.items():
             v = values[:, c.index - 1]
-            v = v * c.factor if c.factor != 1.0 else v.copy()
-            if c.per_width:
-                v = v * width
+            with np.errstate(over="ignore", invalid="ignore"):   # an overflow is refused just below, naming the cell
+                v = v * c.factor if c.factor != 1.0 else v.copy()
+                if c.per_width:
+                    v = v * width
+            X.check_values(path, v, data, c.index, c.text, f"[{c.unit}] × {c.factor:g}"
+                           + (f" × channel width {width:g} m" if c.per_width else "") + " → N")
             if comp in VECTOR:
                 F[:, VECTOR.index(comp)] = v
             else:  # F = Fn n + Ft t: the registry's n and t are axis-aligned unit vectors
@@ -547,25 +555,27 @@ def read_external(csv_path, case_spec: str | None = None, overrides=(), snapshot
         if c.kind == "scalar":
             v = values[:, c.index - 1]
             scalars[c.target] = v * c.factor if c.factor != 1.0 else v.copy()
+            X.check_values(path, scalars[c.target], data, c.index, c.text, f"[{c.unit}] × {c.factor:g}")
     not_given += [k for k in NAN_IF_ABSENT if k not in scalars]
     dt = _number_key(path, keys, "dt_s", positive=True)
     steps = _number_key(path, keys, "steps", integer=True, nonneg=True)
     wall_s = _number_key(path, keys, "wall_seconds", nonneg=True)
+    X.check_bounded_key(path, keys, "dt_s", dt, float(t[-1] - t[0]), " s (the span of the force history)")
+    X.check_bounded_key(path, keys, "steps", steps, X.MAX_STEPS)
+    X.check_bounded_key(path, keys, "wall_seconds", wall_s, X.MAX_WALL_SECONDS, " s")
     warnings = []
     given_hash = keys.get("case_hash", (None, None))[0]
     if given_hash and given_hash != import_hash(case):
         warnings.append(f"{path}: the file was made for case hash {given_hash}; {case.label} now has "
                         f"{import_hash(case)} (the case was edited since): the import is filed under the current "
                         "case")
-    params_text = keys.get("parameters", ("", 0))[0]
-    try:
-        params = json.loads(params_text) if params_text else None
-    except ValueError:
-        params = params_text
+    params_text, params_line = keys.get("parameters", ("", 0))
+    params = X.json_value(path, params_text, params_line, "parameters", text_ok=True) if params_text else None
     snaps, spath, ssha = [], None, ""
     if snapshots is not None:
         spath = Path(snapshots)
         snaps, ssha = read_snapshots(spath)
+        X.check_snapshot_times(spath, snaps, t, path)
         if any(np.isnan(s["volume_m3"]).all() for _, s in snaps):
             not_given.append("snapshots.volume_m3")
     else:
@@ -617,26 +627,22 @@ def _check_field(path, key, name, arr, n=None):
     if name in INT_FIELDS:
         if arr.dtype.kind == "f" and not (np.isfinite(arr).all() and (arr == np.round(arr)).all()):
             raise ExternalFormatError(path, "not integers", key=key)
+        X.check_snapshot_values(path, key, name, arr.astype(float))
         return arr.astype(np.int64)
     arr = arr.astype(float)
     if not np.isfinite(arr).all():
         if name == "volume_m3" and np.isnan(arr).all():
             return arr   # not given
-        i = int(np.flatnonzero(~np.isfinite(arr.reshape(len(arr), -1)).any(axis=1))[0])
+        i = int(np.flatnonzero((~np.isfinite(arr.reshape(len(arr), -1))).any(axis=1))[0])
         raise ExternalFormatError(path, f"point {i} is not finite ({arr[i]!r}): NaN and inf are not allowed", key=key)
+    X.check_snapshot_values(path, key, name, arr)
     return arr
 
 
 def _read_npz(path: Path) -> tuple[list, str]:
-    if not path.is_file():
-        raise ExternalFormatError(path, "no such file")
-    if path.stat().st_size > MAX_FILE_BYTES:
-        raise ExternalFormatError(path, f"larger than the {MAX_FILE_BYTES} bytes an import reads")
-    sha = hashlib.sha256(path.read_bytes()).hexdigest()
-    try:
-        z = np.load(path, allow_pickle=False)
-    except (OSError, ValueError) as e:
-        raise ExternalFormatError(path, f"not a readable NPZ file ({e})") from None
+    raw = X.read_regular(path, MAX_FILE_BYTES)   # read once: what is hashed is what is parsed
+    sha = hashlib.sha256(raw).hexdigest()
+    z = X.open_npz(path, raw)                    # a zip of .npy members, bounded once expanded
     if not hasattr(z, "files"):
         raise ExternalFormatError(path, "an .npy array, not an NPZ archive of named arrays")
     with z:
@@ -644,9 +650,14 @@ def _read_npz(path: Path) -> tuple[list, str]:
         if "time_s" not in names:
             raise ExternalFormatError(path, "missing array 'time_s' (K,): the snapshot times, s", key="time_s")
         try:
-            times = np.asarray(z["time_s"], float)
-        except ValueError as e:
+            times = np.asarray(X.npz_array(path, z, "time_s"), float)
+        except ExternalError:
+            raise
+        except (ValueError, TypeError) as e:
             raise ExternalFormatError(path, f"unreadable ({e})", key="time_s") from None
+        if times.ndim != 1 or len(times) > MAX_SNAPSHOTS:
+            raise ExternalFormatError(path, f"must be a (K,) array of at most {MAX_SNAPSHOTS:,} times",
+                                      key="time_s", value=list(times.shape))
         if times.ndim != 1 or not len(times) or not np.isfinite(times).all() or (np.diff(times) <= 0).any():
             raise ExternalFormatError(path, "must be a (K,) array of finite times increasing strictly", key="time_s",
                                       value=times.tolist()[:6])
@@ -663,11 +674,12 @@ def _read_npz(path: Path) -> tuple[list, str]:
                 if f"{f}_{k}" not in names:
                     raise ExternalFormatError(path, f"missing array of snapshot {k} (t = {times[k]!r} s); required "
                                               f"per snapshot: {', '.join(REQUIRED_SNAPSHOT_FIELDS)}", key=f"{f}_{k}")
-            n = int(np.asarray(z[f"mass_kg_{k}"]).shape[0]) if np.asarray(z[f"mass_kg_{k}"]).ndim else -1
+            mass = X.npz_array(path, z, f"mass_kg_{k}")
+            n = int(mass.shape[0]) if mass.ndim else -1
             for f in SNAPSHOT_FIELDS:
                 key = f"{f}_{k}"
                 if key in names:
-                    fields[f] = _check_field(path, key, f, np.asarray(z[key]), n)
+                    fields[f] = _check_field(path, key, f, X.npz_array(path, z, key), n)
             fields.setdefault("volume_m3", np.full(n, np.nan))
             snaps.append((float(times[k]), fields))
     return snaps, sha
@@ -702,6 +714,9 @@ def _read_snapshot_csv(path: Path) -> tuple[list, str]:
     if not data:
         raise ExternalFormatError(path, "no data rows", line=hline)
     values = _numbers(path, hcells, data, integer_cols=(cols["id"],) if "id" in cols else ())
+    for name, i in cols.items():   # magnitudes; masses, volumes and radii > 0: naming the cell
+        X.check_values(path, values[:, i], data, i + 1, hcells[i].strip(), "as written",
+                       positive=SNAP_CSV[name][0] in X.POSITIVE_FIELDS)
     t = values[:, cols["snapshot_time"]]
     starts = np.flatnonzero(np.r_[True, t[1:] != t[:-1]])
     bad = np.flatnonzero(np.diff(t[starts]) <= 0)
@@ -710,6 +725,9 @@ def _read_snapshot_csv(path: Path) -> tuple[list, str]:
         raise ExternalFormatError(path, "snapshot times must increase strictly, the rows of one snapshot together",
                                   line=data[r][0], column=cols["snapshot_time"] + 1, key=hcells[cols["snapshot_time"]],
                                   value=data[r][1][cols["snapshot_time"]].strip())
+    if len(starts) > MAX_SNAPSHOTS:
+        raise ExternalFormatError(path, f"{len(starts):,} snapshots; at most {MAX_SNAPSHOTS:,} are allowed",
+                                  line=data[int(starts[MAX_SNAPSHOTS])][0])
     snaps = []
     for a, b in zip(starts, [*starts[1:], len(t)]):
         blk = values[a:b]
@@ -889,7 +907,7 @@ def imported_results(results_dir, case) -> ImportedResults:
             if solver in out:
                 continue
             bad = verify_result(p)
-            if bad and not bad.startswith("written without"):
+            if bad:   # damaged, or written without checksums: never read as data (docs/DECISIONS.md)
                 stale.setdefault(solver, (p, f"{p.name}: {bad}; re-import it"))
                 continue
             out[solver] = p

@@ -19,12 +19,14 @@ import dataclasses
 import difflib
 import json
 import math
+import os
 import re
+import stat
 import tomllib
 from pathlib import Path
 from typing import Any, Iterable
 
-from . import bodies, derived
+from . import bodies, derived, limits
 from .schema import (BLOCKS, LIST_BLOCKS, MAX_DESCRIPTION_CHARS, MAX_LIST_ITEMS, MAX_NAME_CHARS, MAX_SNAPSHOTS,
                      MAX_TEXT_CHARS, MAX_TIMESERIES_ROWS, NAME_PATTERN, NUMERICS_BLOCKS, Case, Numerics)
 
@@ -89,9 +91,32 @@ def library_names() -> list[str]:
 MAX_CASE_FILE_BYTES = 64 * 2 ** 20   # far above any case (its text keys are bounded: cases.schema)
 
 
+_NOT_REGULAR = ((stat.S_ISDIR, "a directory"), (stat.S_ISFIFO, "a FIFO (named pipe)"),
+                (stat.S_ISCHR, "a character device"), (stat.S_ISBLK, "a block device"), (stat.S_ISSOCK, "a socket"))
+
+
+def _open_regular(path):
+    """The case file ``path`` opened for reading, if it is a regular file; a FIFO, a device, a
+    socket or a directory is refused by what it is before a byte is read (opened non-blocking, so a
+    FIFO without a writer never blocks; checked with fstat, so what is read is what was checked)."""
+    def refuse(mode):
+        what = next((w for test, w in _NOT_REGULAR if test(mode)), "not a regular file")
+        raise CaseError(path, None, _NOVALUE, f"is {what}, not a case file (a TOML file or a library name)")
+
+    mode = os.stat(path).st_mode      # a socket cannot even be opened: say what it is first
+    if not stat.S_ISREG(mode):
+        refuse(mode)
+    fd = os.open(path, os.O_RDONLY | getattr(os, "O_NONBLOCK", 0) | getattr(os, "O_CLOEXEC", 0))
+    mode = os.fstat(fd).st_mode
+    if not stat.S_ISREG(mode):
+        os.close(fd)
+        refuse(mode)
+    return os.fdopen(fd, "rb")
+
+
 def read_toml(path: Path) -> dict:
     try:
-        with open(path, "rb") as f:
+        with _open_regular(path) as f:
             data = f.read(MAX_CASE_FILE_BYTES + 1)
             if len(data) > MAX_CASE_FILE_BYTES:
                 raise CaseError(path, None, _NOVALUE, f"larger than {MAX_CASE_FILE_BYTES // 2 ** 20} MiB: "
@@ -149,12 +174,40 @@ def _deep_merge(base: dict, over: dict) -> dict:
     return out
 
 
+_OVERRIDE_PART = re.compile(r"^[A-Za-z_][A-Za-z0-9_]*$")
+MAX_OVERRIDE_PARTS = 3   # block.key, or numerics.<solver>.key: the deepest key of a case
+
+
+def _override_origin(file, text) -> str:
+    return f"{file} (override --set {text})"
+
+
 def parse_override(text: str, file) -> tuple[list[str], Any]:
-    """``"geometry.inclination_deg=35"`` → (["geometry", "inclination_deg"], 35)."""
+    """``"geometry.inclination_deg=35"`` → (["geometry", "inclination_deg"], 35). A text that is not
+    ``KEY=VALUE`` with KEY of 1-3 names (letters, digits, ``_``) joined by ``.`` is a CaseError
+    naming the override (issue 24 item 14)."""
+    if not isinstance(text, str):
+        raise CaseError(file, None, text, "an override is a string 'block.key=value'")
+    origin = _override_origin(file, text)
     if "=" not in text:
-        raise CaseError(file, text, _NOVALUE, "an override must read block.key=value")
+        raise CaseError(origin, text, _NOVALUE, "an override must read block.key=value")
     key, raw = text.split("=", 1)
     key, raw = key.strip(), raw.strip()
+    parts = key.split(".")
+    if not key:
+        raise CaseError(origin, None, _NOVALUE, "no key before '=': an override reads block.key=value, e.g. "
+                                                "geometry.inclination_deg=35")
+    if "[" in key or "]" in key:
+        block = key.split("[", 1)[0]
+        raise CaseError(origin, key, _NOVALUE, f"an entry of a list cannot be set one key at a time: set the whole "
+                                               f"list, e.g. --set '{block}=[{{ name = \"…\", … }}, …]' (its other "
+                                               "entries as the file has them)")
+    if not all(_OVERRIDE_PART.match(p) for p in parts):
+        raise CaseError(origin, key, _NOVALUE, "a key is names of letters, digits and '_' joined by '.', "
+                                               "e.g. geometry.inclination_deg or numerics.dem.dt_safety")
+    if len(parts) > MAX_OVERRIDE_PARTS:
+        raise CaseError(origin, key, _NOVALUE, f"a key has at most {MAX_OVERRIDE_PARTS} parts (block.key, or "
+                                               "numerics.SOLVER.key)")
     try:
         value = tomllib.loads(f"v = {raw}")["v"]
     except tomllib.TOMLDecodeError:
@@ -172,7 +225,7 @@ def apply_overrides(raw: dict, overrides: Iterable[str], file) -> dict:
         for p in path[:-1]:
             node = node.setdefault(p, {})
             if not isinstance(node, dict):
-                raise CaseError(file, ".".join(path), value, f"'{p}' is not a table")
+                raise CaseError(_override_origin(file, text), ".".join(path), value, f"'{p}' is not a table")
         node[path[-1]] = value
     return out
 
@@ -241,6 +294,11 @@ def _check_length(file, key, value: str, limit: int, what: str = "string"):
 def _check_range(file, key, value, md):
     if value is None:
         return
+    if md.get("unit") == "m" and isinstance(value, (float, tuple)) and not isinstance(value, bool):
+        vals = value if isinstance(value, tuple) else (value,)
+        if any(isinstance(v, float) and not abs(v) <= limits.MAX_LENGTH_M for v in vals):
+            raise CaseError(file, key, list(value) if isinstance(value, tuple) else value,
+                            f"a length may be at most {limits.MAX_LENGTH_M:g} m in size (cases.limits.MAX_LENGTH_M)")
     if isinstance(value, tuple) and value and isinstance(value[0], float):
         return  # a Vec3: its rules are the cross-checks'
     if isinstance(value, str):
@@ -311,8 +369,9 @@ def _cross_checks(file, c: Case):
     _contact_checks(file, c)
     if g.is_chute:
         _chute_checks(file, c)
+        _limit_checks(file, c)
     else:
-        _bodies_checks(file, c)
+        _bodies_checks(file, c)    # with _limit_checks before it builds the t = 0 sample
     _lattice_prep_checks(file, c)
     k = c.continuum
     if k is not None and k.model == "mohr_coulomb" and k.dilatancy_angle_deg > k.friction_angle_deg:
@@ -614,10 +673,20 @@ def _bodies_checks(file, c: Case):
             raise CaseError(file, f"{key}.velocity_m_s", list(b.velocity_m_s), f"given, but {key}.motion = {b.motion!r}")
         if b.motion == "fixed" and (b.start_time_s or b.ramp_time_s):
             raise CaseError(file, f"{key}.start_time_s", b.start_time_s, f"given, but {key}.motion = 'fixed'")
+    _limit_checks(file, c)
     hit = bodies.overlap_at_start(c)
     if hit is not None:
         i, what = hit
         raise CaseError(file, f"bodies[{i}]", c.bodies[i].name, f"overlaps the sample at t = 0: {what}")
+
+
+def _limit_checks(file, c: Case):
+    """The bounds of :mod:`cases.limits` that a case must meet on any machine: the grains of a
+    lattice counted before it is built, and motions (bodies, the release) the solvers can run."""
+    for check in (limits.sample_error, limits.motion_error):
+        bad = check(c)
+        if bad is not None:
+            raise CaseError(file, *bad)
 
 
 def _output_checks(file, c: Case):
@@ -641,6 +710,9 @@ def _output_checks(file, c: Case):
         steps.append((dt, "the DEM time step"))
     except ValueError:  # a configured dt above the stability bound: the DEM solver refuses it, naming it
         pass
+    except ArithmeticError as e:  # an overflow or a zero stiffness from values far outside any physical range
+        raise CaseError(file, "contact", NO_VALUE, f"the DEM time step cannot be computed from these contact and "
+                        f"material values ({type(e).__name__}: {e}): a value is far outside any physical range") from None
     if c.numerics.mpm.dt_s is not None:
         steps.append((c.numerics.mpm.dt_s, "numerics.mpm.dt_s"))
     for k in ("timeseries_interval_s", "snapshot_interval_s"):
@@ -705,7 +777,9 @@ def _override_sets(override: str, key: str | None) -> bool:
     """Whether ``override`` (``k=v``) sets ``key``, or a table or list holding it (``bodies=[…]`` sets
     ``bodies[0].axis``)."""
     k = override.split("=", 1)[0].strip()
-    return bool(key) and (key == k or key.startswith(k + ".") or key.startswith(k + "["))
+    # the key itself, a key inside the table or list it sets, or the table that holds the key it sets
+    # (--set a.b.c=1 is refused as "unknown top-level key 'a'": the override's fault, not the variant's)
+    return bool(key) and (key == k or key.startswith(k + ".") or key.startswith(k + "[") or k.startswith(key + "."))
 
 
 MODEL_BLOCKS = ("continuum", "contact")

@@ -58,6 +58,8 @@ from typing import Any
 import h5py
 import numpy as np
 
+from . import environment
+from . import integrity
 from .loader import CaseError, case_from_json
 from .schema import Case
 from .walls import REPORTED, wall
@@ -145,6 +147,43 @@ SNAPSHOT_FIELDS: dict[str, tuple[str, str, tuple, bool]] = {
 _CHUNK_ROWS = 256
 CHECKSUM = {"fletcher32": True}          # on every dataset the writer creates
 DIGEST_ATTR = "integrity_sha256"          # root attribute: digest of attributes + layout (see attrs_digest)
+
+RECORDED_ATTRS = frozenset({"start_time", "end_time", "wall_seconds", "git_commit", DIGEST_ATTR})
+"""Root attributes that say when, where and how fast a run was made — recorded, never part of what
+two runs must agree on (with the ``env_*``, ``target_*``, thread-count and timing attributes:
+:func:`is_physics_attr`)."""
+
+
+def is_physics_attr(name: str) -> bool:
+    """Whether a root attribute (or a key inside a JSON attribute) is part of a run's answer. Not:
+    clock times and wall seconds, rates (``*_per_s``), thread counts, the environment (``env_*``,
+    cases.environment), the runner's stamps (``target_*``), the git commit, the digest, and a packing's
+    cache bookkeeping (``cached``, ``cache_key``). Two runs of one target in one environment agree
+    bitwise on every physics attribute and dataset, whatever the thread count (tests/regression/
+    test_determinism.py)."""
+    return not (name in RECORDED_ATTRS or name.startswith(("env_", "target_")) or "wall_s" in name
+                or name.endswith("per_s") or "threads" in name or name in ("cached", "cache_key"))
+
+
+def physics_attrs(attrs) -> dict:
+    """The physics attributes of a result's root ``attrs`` (:func:`is_physics_attr`); a JSON object
+    attribute (e.g. ``dem_packing``) keeps only its physics keys."""
+    out = {}
+    for k in attrs:
+        if not is_physics_attr(k):
+            continue
+        v = attrs[k]
+        if isinstance(v, (str, bytes)):
+            text = v.decode() if isinstance(v, bytes) else v
+            if text.startswith("{"):
+                try:
+                    obj = json.loads(text)
+                except ValueError:
+                    obj = None
+                if isinstance(obj, dict):
+                    v = {kk: vv for kk, vv in obj.items() if is_physics_attr(kk)}
+        out[k] = v.tolist() if isinstance(v, np.ndarray) else v
+    return out
 UNSEALED_PREFIX = "target_"               # root attributes stamped after close, outside the digest
 
 
@@ -241,31 +280,58 @@ def read_root_attrs(path, provenance=("case_json",)) -> dict | None:
 
 
 def verify_result(path) -> str | None:
-    """None when the file at ``path`` reads back whole: every dataset read (its fletcher32
-    checksum checked by HDF5) and the attribute digest matching; otherwise why not, one line:
-    "damaged: …", "written without checksums (…)" for a file of an older writer, "not sealed
-    (…)" for one its writer never closed."""
+    """None when the file at ``path`` reads back whole: its structure passes
+    :func:`cases.integrity.hdf5_refusal` (checked first, before any value is read: no soft or
+    external links, no HDF5 external storage or virtual datasets, numeric dtypes, sizes in
+    proportion to the file), every dataset carries a fletcher32 checksum and reads back (HDF5
+    checks it) and the attribute digest matches; otherwise why not, one line: "refused: …",
+    "damaged: …", "written without checksums (…)" for a file of an older writer (never read as
+    data: rerun it), "not sealed (…)" for one its writer never closed."""
     path = Path(path)
-    unchecked: list[str] = []
+    if not path.is_file():   # a FIFO would block the open, a device is no result
+        return "damaged: no such file" if not path.exists() else "refused: not a regular file"
     try:
         with h5py.File(path, "r") as f:
-            def read(name, obj):
-                if isinstance(obj, h5py.Dataset):
-                    if not obj.fletcher32:
-                        unchecked.append(name)
-                    obj[()]  # OSError on a checksum mismatch (or a broken chunk index)
-            f.visititems(read)
-            stored = f.attrs.get(DIGEST_ATTR)
+            bad = integrity.hdf5_refusal(f)
+            if bad:
+                return f"refused: {bad}"
+            unchecked = integrity.unchecked_datasets(f)
             if unchecked:
-                return f"written without checksums (dataset /{unchecked[0]} has no fletcher32: an older writer)"
+                return f"{UNCHECKED} (dataset /{unchecked[0]} has no fletcher32 checksum){RERUN}"
+            data = {name: f[name][()] for name in integrity.dataset_names(f)}  # OSError on a checksum mismatch
+            stored = f.attrs.get(DIGEST_ATTR)
             if stored is None:
-                return "not sealed (no integrity digest: the writer never closed it)"
+                return f"not sealed (no integrity digest: the writer never closed it){RERUN}"
             stored = stored.decode() if isinstance(stored, bytes) else str(stored)
             if attrs_digest(f) != stored:
                 return "damaged: the attribute digest does not match (an attribute or the layout changed)"
+            try:
+                cj = json.loads(f[G_PROVENANCE].attrs["case_json"])
+                bodies = tuple(b["name"] for b in cj.get("bodies", ()))
+            except (KeyError, TypeError, ValueError):
+                return "damaged: no readable /provenance case_json"
+            ts = {k: data[f"{G_TIMESERIES}/{k}"] for k in f[G_TIMESERIES]}
+            snaps = [(float(f[G_SNAPSHOTS][k].attrs["time_s"]), {n: data[f"{G_SNAPSHOTS}/{k}/{n}"]
+                                                                 for n in f[G_SNAPSHOTS][k]})
+                     for k in sorted(f[G_SNAPSHOTS])]
+            bad = _layout_problem(ts, snaps, f[G_TIMESERIES].attrs.get("wall_pressure_edges_m"), bodies)
+            if bad:
+                return f"damaged: {bad}"
     except Exception as e:  # noqa: BLE001 — whatever HDF5 raises on a damaged file
         return f"damaged: {type(e).__name__}: {e}"
     return None
+
+
+UNCHECKED = "written without checksums"
+RERUN = ": never read as data; rerun it"
+
+
+def _layout_problem(ts: dict, snaps: list, edges, bodies: tuple) -> str | None:
+    """:func:`cases.integrity.layout_problem` with this module's columns and snapshot fields."""
+    return integrity.layout_problem(
+        ts, snaps, snapshot_fields=SNAPSHOT_FIELDS, edges=edges,
+        column_spec=lambda k: column_spec(k, bodies) or ((*DERIVED_TIMESERIES[k], None, False)
+                                                          if k in DERIVED_TIMESERIES else None))
 
 
 def package_source_hash(folder: Path | str, digits: int = 16) -> str:
@@ -346,6 +412,8 @@ class ResultWriter:
                       solver_version=str(solver_version), git_commit=git_commit(), start_time=_now(),
                       end_time="", wall_seconds=0.0, dt_s=float(dt), dt_reason=str(dt_reason), steps=0,
                       completed=False, failure="", channel_width_m=float(channel_width_m)))
+        if not is_external(solver):   # what made it (cases.environment); an import names its own code
+            a.update(environment.describe())
         prov = self._f.create_group(G_PROVENANCE)
         prov.attrs["case_json"] = case.to_json()
         prov.attrs["overrides_json"] = json.dumps(list(case.overrides))
@@ -388,6 +456,10 @@ class ResultWriter:
         w._nsnap = len(w._f[G_SNAPSHOTS])
         w._buf = []
         w._closed = False
+        if "env_numpy" in w._f.attrs:
+            moved = environment.differences(w._f.attrs)
+            if moved:   # the run goes on elsewhere: say so beside the first environment's record
+                w._f.attrs["env_resumed_in_other"] = "; ".join(moved)
         return w
 
     # ------------------------------------------------------------ rows
@@ -570,8 +642,15 @@ def read_result(path, allow_incomplete: bool = False) -> Result:
     raises :class:`IncompleteResultError` unless ``allow_incomplete``; a damaged
     one (a dataset checksum or the attribute digest not matching, a broken
     structure) raises :class:`ResultFormatError` naming the file: ``FILE: damaged (…)``.
-    A file of an older writer (no checksums) is read without those checks."""
+    Nothing is read as data before it is checked (DESIGN §4, :mod:`cases.integrity`): a file
+    with a soft or external link, HDF5 external storage, a virtual dataset or a non-numeric
+    dataset is refused before any value is read (``FILE: refused (…)``); a file without
+    checksums (an older writer's, or a crafted one) or without its integrity digest is never read
+    (``FILE: written without checksums …: rerun it``); the values read must fit the declared
+    layout (dtypes, shapes, one row per time, finite ordered times)."""
     path = Path(path)
+    if path.exists() and not path.is_file():
+        raise ResultFormatError(f"{path}: refused (not a regular file)")
     try:
         f = h5py.File(path, "r")
     except OSError as e:
@@ -591,6 +670,13 @@ def _read(path: Path, f: h5py.File, allow_incomplete: bool) -> Result:
     if ver not in SUPPORTED_VERSIONS:
         raise ResultFormatError(f"{path}: schema version {ver!r} is not supported "
                                 f"(this reader knows {', '.join(SUPPORTED_VERSIONS)})")
+    bad = integrity.hdf5_refusal(f)   # before any value is read
+    if bad:
+        raise ResultFormatError(f"{path}: refused ({bad}); nothing of it was read")
+    unchecked = integrity.unchecked_datasets(f)
+    if unchecked:
+        raise ResultFormatError(f"{path}: {UNCHECKED} (dataset /{unchecked[0]} has no fletcher32 checksum: an "
+                                f"older writer's file, or not one of ours){RERUN}")
     if not bool(a.get("completed", False)) and not allow_incomplete:
         raise IncompleteResultError(f"{path}: the run did not complete ({a.get('failure') or 'no close'}); "
                                     "pass allow_incomplete=True to read what it wrote")
@@ -599,17 +685,22 @@ def _read(path: Path, f: h5py.File, allow_incomplete: bool) -> Result:
     prov = f[G_PROVENANCE].attrs
     case = _read_case(path, prov)
     stored = a.pop(DIGEST_ATTR, None)
-    if stored is not None and attrs_digest(f) != str(stored):
+    if stored is None:
+        raise ResultFormatError(f"{path}: not sealed (no integrity digest: its writer never closed it){RERUN}")
+    if attrs_digest(f) != str(stored):
         raise ResultFormatError(f"{path}: damaged (the attribute digest does not match: an attribute "
                                 "or the layout changed after the file was closed)")
     ts_g = f[G_TIMESERIES]
     ts = {k: ts_g[k][()] for k in ts_g}  # an OSError here is a fletcher32 checksum mismatch
-    units = {k: ts_g[k].attrs["unit"] for k in ts_g}
     edges = ts_g.attrs.get("wall_pressure_edges_m")
     snaps = []
     for k in sorted(f[G_SNAPSHOTS]):
         g = f[G_SNAPSHOTS][k]
         snaps.append(Snapshot(float(g.attrs["time_s"]), {n: g[n][()] for n in g}))
+    bad = _layout_problem(ts, [(s.time_s, s.fields) for s in snaps], edges, tuple(b.name for b in case.bodies))
+    if bad:
+        raise ResultFormatError(f"{path}: damaged ({bad})")
+    units = {k: ts_g[k].attrs["unit"] for k in ts_g}
     return Result(path=path, attrs=a, case=case,
                   numerics=json.loads(prov["numerics_json"]), extra=json.loads(prov["extra_json"]),
                   timeseries=ts, snapshots=tuple(snaps), wall_pressure_edges_m=edges, units=units)

@@ -23,6 +23,7 @@ from typing import Any, Optional
 
 import numpy as np
 
+from . import detmath
 from .derived import G
 
 
@@ -41,7 +42,7 @@ MAX_SNAPSHOTS = 10_000           # run.end_time_s / output.snapshot_interval_s +
 # same for any value (DEM: bitwise across thread counts, tests/unit/test_dem_kernels.py; MPM: P2G
 # by slab colouring and serial wall sums, tests/unit/test_case_limits.py), so Case.solver_hash
 # leaves them out and changing them never makes a new target
-EXECUTION_KEYS = ("threads", "max_memory_GB")
+EXECUTION_KEYS = ("threads", "max_memory_GB", "max_steps", "max_hours")
 
 Vec3 = tuple
 """A vector of three numbers in the case frame (``[x, y, z]`` in TOML); the loader checks it."""
@@ -78,6 +79,11 @@ HASH_NEUTRAL = {
     ("run", "solver_notes"): "",
     ("bodies",): (),
     ("grain_materials",): (),
+    ("numerics", "dem", "max_steps"): None,      # run limits (issue 24): execution resources, in no hash
+    ("numerics", "dem", "max_hours"): None,
+    ("numerics", "mpm", "max_steps"): None,
+    ("numerics", "mpm", "max_hours"): None,
+    ("numerics", "mpm", "fast_math"): True,     # issue 23: Taichi's default, as every MPM result so far
 }
 
 
@@ -149,7 +155,7 @@ class Geometry:
         (0, 0, −g) in the lab frame of a bodies geometry (tilted the same way by inclination_deg
         in a periodic bodies case)."""
         t = self.inclination_rad
-        return np.array([G * math.sin(t), 0.0, -G * math.cos(t)])
+        return np.array([G * detmath.sin(t), 0.0, -G * detmath.cos(t)])
 
     @property
     def sample_volume_m3(self) -> float:
@@ -228,9 +234,9 @@ class Material:
 
     grain_density_kg_m3: float = spec("kg/m³", "density of the grain solid ρs", gt=0)
     porosity: float = spec("1", "porosity n of the sample (bulk density ρs(1−n))", gt=0, lt=1)
-    d50_m: float = spec("m", "median grain diameter", gt=0)
-    d_min_m: float = spec("m", "smallest grain diameter", gt=0)
-    d_max_m: float = spec("m", "largest grain diameter", gt=0)
+    d50_m: float = spec("m", "median grain diameter", gt=0, ge=1e-7)   # ≥ cases.limits.MIN_SIZE_M
+    d_min_m: float = spec("m", "smallest grain diameter", gt=0, ge=1e-7)
+    d_max_m: float = spec("m", "largest grain diameter", gt=0, ge=1e-7)
     size_distribution: str = spec("1", "how diameters are drawn in [d_min, d_max]",
                                   choices=("uniform_number", "uniform_volume"))
     friction_base: Optional[float] = spec("1", "chute: Coulomb friction coefficient grain–base μ_b", default=None,
@@ -295,7 +301,7 @@ class Contact:
 
     @property
     def friction(self) -> float:
-        return math.tan(math.radians(self.friction_angle_deg))
+        return detmath.tan(math.radians(self.friction_angle_deg))
 
     @property
     def form(self) -> str:
@@ -320,7 +326,7 @@ class GrainMaterial:
 
     @property
     def friction(self) -> float:
-        return math.tan(math.radians(self.friction_angle_deg))
+        return detmath.tan(math.radians(self.friction_angle_deg))
 
 
 @dataclass(frozen=True, kw_only=True)
@@ -367,7 +373,7 @@ class Continuum:
         """Mohr-Coulomb φ (rad); for mu_i the angle atan μs of its I → 0 friction, which the
         geostatic K0 = 1 − sin φ and the Rankine coefficients then use."""
         if self.model == "mu_i":
-            return math.atan(self.mu_s)
+            return detmath.atan(self.mu_s)
         return math.radians(self.friction_angle_deg)
 
     @property
@@ -441,8 +447,9 @@ class Output:
     snapshot_interval_s: float = spec(
         "s", "interval between point snapshots; at least the DEM time step (and numerics.mpm.dt_s if set), "
         "at most run.end_time_s, and at most 10 000 snapshots", gt=0)
-    wall_pressure_bins: int = spec("1", "chute: bins over the retaining-wall height for the pressure profile",
-                                   default=1, ge=1)
+    wall_pressure_bins: int = spec("1", "chute: bins over the retaining-wall height for the pressure profile "
+                                   "(at most 1 000: a bin narrower than a grain measures nothing)", default=1, ge=1,
+                                   le=1000)
 
 
 @dataclass(frozen=True, kw_only=True)
@@ -450,7 +457,8 @@ class RunControl:
     """Run length and randomness."""
 
     end_time_s: float = spec("s", "simulated time after release", gt=0)
-    seed: int = spec("1", "seed of every random draw (DEM packing)", ge=0)
+    seed: int = spec("1", "seed of every random draw (DEM packing); at most 2^63 − 1 (a 64-bit integer)", ge=0,
+                     le=2 ** 63 - 1)
     solvers: tuple = spec("1", "the solvers that can run this case (a solver left out is refused, with "
                           "run.solver_notes as the reason)", default=("dem", "mpm"))
     solver_notes: str = spec("1", "why a solver is left out of run.solvers", default="")
@@ -465,13 +473,19 @@ class DemNumerics:
     dt_s: Optional[float] = spec("s", "explicit time step (refused above the stability bound)", default=None, gt=0)
     skin_fraction: float = spec("1", "Verlet skin as a fraction of d_max", default=0.2, gt=0, le=2)
     threads: int = spec("1", "numba threads (0 = all cores); not part of the result key (results are bitwise "
-                        "the same for any thread count)", default=0, ge=0)
+                        "the same for any thread count)", default=0, ge=0, le=1024)
     max_overlap_fraction: float = spec("1", "run stops if an overlap exceeds this fraction of the smaller diameter",
                                        default=0.2, gt=0, lt=1)
     max_speed_m_s: float = spec("m/s", "run stops if a grain moves faster than this", default=100.0, gt=0)
     max_memory_GB: Optional[float] = spec(
         "GB", "memory a DEM run may need (estimate: granbench show); none = half the machine's memory; "
         "granbench run --max-memory overrides it; not part of the result key", default=None, gt=0)
+    max_steps: Optional[float] = spec(
+        "1", "time steps a DEM run may take, settling included (estimate: granbench show); none = 1e8 "
+        "(cases.limits); not part of the result key", default=None, ge=1)
+    max_hours: Optional[float] = spec(
+        "h", "estimated wall hours a DEM run may take (granbench show); none = 24; not part of the result key",
+        default=None, gt=0)
 
 
 @dataclass(frozen=True, kw_only=True)
@@ -479,7 +493,7 @@ class MpmNumerics:
     """MPM numerics: grid, points, transfers, time step, backend."""
 
     dim: int = spec("1", "2 = plane strain in x–z, 3 = three-dimensional", default=2, choices=(2, 3))
-    cell_size_m: float = spec("m", "background grid spacing", default=0.01, gt=0)
+    cell_size_m: float = spec("m", "background grid spacing", default=0.01, gt=0, ge=1e-7)
     particles_per_cell: int = spec("1", "material points per cell per direction", default=2, ge=1, le=6)
     shape: str = spec("1", "shape functions", default="quadratic_bspline", choices=("quadratic_bspline",))
     transfer: str = spec("1", "velocity transfer", default="apic", choices=("apic", "pic", "flip"))
@@ -488,16 +502,26 @@ class MpmNumerics:
     dt_s: Optional[float] = spec("s", "explicit time step (refused above the CFL bound)", default=None, gt=0)
     arch: str = spec("1", "Taichi backend", default="cpu", choices=("cpu", "gpu"))
     precision: str = spec("1", "floating-point precision", default="f64", choices=("f64", "f32"))
+    fast_math: bool = spec("1", "Taichi's fast-math code generation (FMA contraction, reassociation; Taichi's own "
+                           "default): the bits of a result then depend on the CPU's instruction set (FMA, AVX-512); "
+                           "false = IEEE arithmetic, the same bits on every x86-64 machine, about 5-10 % slower "
+                           "(docs/DECISIONS.md)", default=True)
     slice_width_m: Optional[float] = spec("m", "model width: plane-strain thickness (2-D) or slice width (3-D); "
                                           "none = the chute width", default=None, gt=0)
     lateral_boundary: str = spec("1", "lateral walls of the slice", default="smooth",
                                  choices=("smooth", "frictional"))
     max_speed_m_s: float = spec("m/s", "run stops if a point moves faster than this", default=50.0, gt=0)
     threads: int = spec("1", "Taichi CPU threads (0 = all cores); not part of the result key (results are "
-                        "bitwise the same for any thread count)", default=0, ge=0)
+                        "bitwise the same for any thread count)", default=0, ge=0, le=1024)
     max_memory_GB: Optional[float] = spec(
         "GB", "memory an MPM run may need (estimate: granbench show); none = half the machine's memory; "
         "granbench run --max-memory overrides it; not part of the result key", default=None, gt=0)
+    max_steps: Optional[float] = spec(
+        "1", "time steps an MPM run may take, settling included (estimate: granbench show); none = 1e8 "
+        "(cases.limits); not part of the result key", default=None, ge=1)
+    max_hours: Optional[float] = spec(
+        "h", "estimated wall hours an MPM run may take (granbench show); none = 24; not part of the result key",
+        default=None, gt=0)
 
 
 @dataclass(frozen=True, kw_only=True)
@@ -580,8 +604,11 @@ class Case:
         d["numerics"].pop(other)
         own = d["numerics"][solver]
         # max_memory_GB is dropped (it came after the keys already stored); threads is pinned to its
-        # default rather than dropped, so that the keys of existing results and baselines stay valid
-        own.pop("max_memory_GB", None)
+        # default rather than dropped, so that the keys of existing results and baselines stay valid;
+        # the run limits (max_steps, max_hours: issue 24) are dropped like max_memory_GB
+        for k in EXECUTION_KEYS:
+            if k != "threads":
+                own.pop(k, None)
         own["threads"] = 0
         d.pop("contact" if solver == "mpm" else "continuum")
         d.pop("description"), d.pop("reference")

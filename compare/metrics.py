@@ -27,7 +27,7 @@ from . import deadzone as DZ
 from . import formulas, kinematics, references, signals
 
 UNITS = {
-    "peak_kN_m": "kN/m", "t_peak_s": "s", "peak_raw_kN_m": "kN/m", "t_peak_raw_s": "s", "arrival_s": "s",
+    "peak_kN_m": "kN/m", "t_peak_s": "s", "t_rise90_s": "s", "peak_raw_kN_m": "kN/m", "t_peak_raw_s": "s", "arrival_s": "s",
     "static_kN_m": "kN/m", "static_std_kN_m": "kN/m", "plateau_start_s": "s", "plateau_end_s": "s",
     "plateau_found": "1", "impulse_kNs_m": "kN·s/m", "impulse_impact_kNs_m": "kN·s/m",
     "dynamic_static_ratio": "1", "impact_snapshot_s": "s", "impact_depth_m": "m", "impact_depth_max_m": "m", "impact_speed_m_s": "m/s",
@@ -107,12 +107,17 @@ def analyse_run(result, settings: Settings = Settings(), with_deadzone: bool = T
          "wall_seconds": wall, "steps": steps, "dt_s": float(a.get("dt_s", math.nan)),
          "steps_per_s": steps / wall if wall and wall > 0 else math.nan,
          "channel_width_m": result.channel_width_m, "points": npts,
-         "mass_lost_kg": float(result.timeseries["mass_lost_kg"][-1]) if "mass_lost_kg" in result.timeseries
+         "mass_lost_kg": float(result.timeseries["mass_lost_kg"][-1]) if len(result.timeseries.get("mass_lost_kg", ()))
          else math.nan,
          "cutoff_hz": fa.settings["cutoff_hz"], "filter": fa.settings["filter"],
          "deadzone_settings": dzs.describe() if dzs.cell_m else ""}
-    t_end = float(fa.t[-1])
-    m.update(force_balance(result, t_end - 0.2 * (t_end - float(fa.t[0])), t_end))  # final 20 % of the record
+    if "note" in fa.settings:   # a force history that cannot be measured (signals.unmeasurable): say why
+        m["force_note"] = fa.settings["note"]
+    if len(fa.t):
+        t_end = float(fa.t[-1])
+        m.update(force_balance(result, t_end - 0.2 * (t_end - float(fa.t[0])), t_end))  # final 20 % of the record
+    else:
+        m.update(force_balance(result, math.inf, -math.inf))   # no rows: NaN
     m["peak_over_measured"] = m["peak_kN_m"] / meas.peak_kN_m if meas else math.nan
     m["peak_over_combined"] = m["peak_kN_m"] / design.combined_kN_m if design and design.combined_kN_m > 0 \
         else math.nan

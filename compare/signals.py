@@ -60,6 +60,14 @@ DEFAULT_PLATEAU_SMOOTH_S = 0.05
 NOISE_BAND_CAP = 0.25
 """The noise term 3σ of the plateau band is capped at this fraction of the peak, so a
 record that never settles (σ then measures the trend, not noise) is not called a plateau."""
+MIN_SAMPLES = 3
+"""The fewest samples a force history needs for its measures (the plateau test fits a line
+through the last three or more); a shorter one, or one holding a non-finite value, gives NaN
+measures with the reason in ``settings["note"]`` instead of an exception (issue 24 item 10)."""
+MAX_UNIFORM_SAMPLES = 4_000_000
+"""The most samples the uniform time base may have (4 × the schema's bound on stored rows):
+a record whose median interval is far below its span (times 0, 1e-12, 2e-12, 1e6 s) would
+otherwise allocate without bound; its measures are NaN with the reason instead."""
 
 
 # ------------------------------------------------------------------ extraction
@@ -232,13 +240,17 @@ def detect_plateau(t, y, rel_tol: float = DEFAULT_PLATEAU_REL_TOL, abs_tol: floa
     t = np.asarray(t, float)
     y = np.asarray(y, float)
     n = len(y)
+    if n < MIN_SAMPLES or not np.isfinite(y).all():
+        # too short to tell a plateau (or not a finite signal): no plateau, NaN values
+        return Plateau(value=math.nan, std=math.nan, t_start=math.nan, t_end=float(t[-1]) if n else math.nan,
+                       band=math.nan, found=False)
     scale = float(np.nanmax(np.abs(y))) if scale is None else float(scale)
     dt = uniform_dt(t)
     ys = running_mean(y, int(round(smooth_s / dt)) if smooth_s else 1)
-    tail = max(3, n // 5)
+    tail = min(n, max(3, n // 5))
     tt = t[-tail:] - t[-tail]
     sigma = float(np.std(ys[-tail:] - np.polyval(np.polyfit(tt, ys[-tail:], 1), tt)))
-    k_end = max(3, int(round(smooth_s / dt)) if smooth_s else 3)
+    k_end = min(n, max(3, int(round(smooth_s / dt)) if smooth_s else 3))
     m = float(np.mean(y[-k_end:]))
     start = n - k_end
 
@@ -277,6 +289,10 @@ def impulse(t, y, t0: float | None = None, t1: float | None = None) -> float:
 
 
 # ------------------------------------------------------------------ all at once
+RISE_FRACTION = 0.9
+"""The static-force fraction of :attr:`ForceAnalysis.t_rise90`."""
+
+
 @dataclass
 class ForceAnalysis:
     """Everything derived from one force history (kN/m, s), with its settings."""
@@ -303,9 +319,22 @@ class ForceAnalysis:
         s = self.plateau.value
         return self.peak / s if s > 0 else math.nan
 
+    @property
+    def t_rise90(self) -> float:
+        """The first time (s) the filtered force reaches 90 % of the static force, at or after the
+        arrival: the loading time of the wall. Unlike the time of the maximum, it is well
+        conditioned when the history rises to a plateau without an overshoot (a 30° chute: its
+        maximum can sit anywhere on the plateau); NaN without a static force or an arrival."""
+        s = self.plateau.value
+        if not (math.isfinite(s) and s > 0 and math.isfinite(self.arrival)) or not len(self.t):
+            return math.nan
+        hit = np.nonzero((self.t >= self.arrival) & (self.filtered >= RISE_FRACTION * s))[0]
+        return float(self.t[hit[0]]) if len(hit) else math.nan
+
     def summary(self) -> dict:
         p = self.plateau
-        return {"peak_kN_m": self.peak, "t_peak_s": self.t_peak, "peak_raw_kN_m": self.peak_raw,
+        return {"peak_kN_m": self.peak, "t_peak_s": self.t_peak, "t_rise90_s": self.t_rise90,
+                "peak_raw_kN_m": self.peak_raw,
                 "t_peak_raw_s": self.t_peak_raw, "arrival_s": self.arrival, "static_kN_m": p.value,
                 "static_std_kN_m": p.std, "plateau_start_s": p.t_start, "plateau_end_s": p.t_end,
                 "plateau_found": p.found, "impulse_kNs_m": self.impulse_total,
@@ -315,7 +344,12 @@ class ForceAnalysis:
 def analyse_force(t, f, spec: FilterSpec = FilterSpec(), arrival_fraction: float = DEFAULT_ARRIVAL_FRACTION,
                   rel_tol: float = DEFAULT_PLATEAU_REL_TOL, abs_tol: float = DEFAULT_PLATEAU_ABS_TOL,
                   min_plateau_s: float = DEFAULT_MIN_PLATEAU_S, dt: float | None = None) -> ForceAnalysis:
-    """Resample, filter and measure one force history (kN/m over s)."""
+    """Resample, filter and measure one force history (kN/m over s). A history that cannot be
+    measured (fewer than :data:`MIN_SAMPLES` rows, a non-finite time or force, a time base beyond
+    :data:`MAX_UNIFORM_SAMPLES`) gives NaN measures and says why in ``settings["note"]``."""
+    why = unmeasurable(t, f, dt)
+    if why:
+        return _unmeasured(t, f, spec, arrival_fraction, rel_tol, abs_tol, min_plateau_s, why)
     tu, raw = resample(t, f, dt=dt)
     fs = 1.0 / uniform_dt(tu)
     filt = lowpass(tu, raw, spec)
@@ -334,6 +368,42 @@ def analyse_force(t, f, spec: FilterSpec = FilterSpec(), arrival_fraction: float
                 "plateau_abs_tol_of_peak": abs_tol, "min_plateau_s": min_plateau_s}
     return ForceAnalysis(t=tu, raw=raw, filtered=filt, peak=pk, t_peak=tpk, peak_raw=pkr, t_peak_raw=tpkr,
                          arrival=arr, plateau=pl, impulse_total=imp, impulse_impact=imp_i, settings=settings)
+
+
+def unmeasurable(t, f, dt: float | None = None) -> str | None:
+    """Why the force history f(t) (s, kN/m) cannot be measured, or None: fewer than
+    :data:`MIN_SAMPLES` rows, a non-finite time or force, times that do not increase, or a
+    uniform time base (span / median interval) beyond :data:`MAX_UNIFORM_SAMPLES` samples."""
+    t = np.asarray(t, float)
+    f = np.asarray(f, float)
+    n = len(t)
+    if n < MIN_SAMPLES:
+        return f"not enough rows: {n} < {MIN_SAMPLES} (a force history needs at least {MIN_SAMPLES} to be measured)"
+    bad = int(np.count_nonzero(~np.isfinite(f))) + int(np.count_nonzero(~np.isfinite(t)))
+    if bad:
+        return f"the force history holds {bad} non-finite value(s) (NaN or inf): no measure is taken"
+    steps = np.diff(t)
+    if not (steps > 0).all():
+        return "its times do not increase strictly"
+    step = float(np.median(steps)) if dt is None else float(dt)
+    if not step > 0 or (t[-1] - t[0]) / step + 1 > MAX_UNIFORM_SAMPLES:
+        return (f"its uniform time base would have {(t[-1] - t[0]) / step + 1:.3g} samples (span "
+                f"{t[-1] - t[0]:.6g} s / interval {step:.3g} s), more than {MAX_UNIFORM_SAMPLES:,}")
+    return None
+
+
+def _unmeasured(t, f, spec, arrival_fraction, rel_tol, abs_tol, min_plateau_s, why) -> ForceAnalysis:
+    """A ForceAnalysis of NaN measures (the record as given, unfiltered) that says ``why``."""
+    t = np.asarray(t, float)
+    f = np.asarray(f, float)
+    nan = math.nan
+    pl = Plateau(value=nan, std=nan, t_start=nan, t_end=float(t[-1]) if len(t) else nan, band=nan, found=False)
+    settings = {"filter": f"none: {why}", "cutoff_hz": None, "filter_order": None, "sample_rate_hz": nan,
+                "arrival_fraction": arrival_fraction, "plateau_rel_tol": rel_tol, "plateau_abs_tol_of_peak": abs_tol,
+                "min_plateau_s": min_plateau_s, "note": why}
+    return ForceAnalysis(t=t.copy(), raw=f.copy(), filtered=f.copy(), peak=nan, t_peak=nan, peak_raw=nan,
+                         t_peak_raw=nan, arrival=nan, plateau=pl, impulse_total=nan, impulse_impact=nan,
+                         settings=settings)
 
 
 def normalised_error(t_a, y_a, t_b, y_b, t0: float | None = None, t1: float | None = None,

@@ -40,12 +40,15 @@ the grains.
 
 from __future__ import annotations
 
+import io
+import os
 import xml.etree.ElementTree as ET
 from pathlib import Path
 
 import h5py
 import numpy as np
 
+from cases.outputs import check_output, replacing, write_output
 from cases.results import G_SNAPSHOTS, SNAPSHOT_FIELDS
 
 POSITION = "position_m"
@@ -137,22 +140,38 @@ def xdmf_path(h5_path) -> Path:
     return p.with_suffix(".xdmf")
 
 
+def tmp_name(path) -> Path:
+    """The fixed temporary name an output of the pair is written under before its rename
+    (``NAME.xdmf.tmp``, ``NAME.xdmf.h5.tmp``: files a target owns, so ``clean`` knows them)."""
+    p = Path(path)
+    return p.with_name(p.name + ".tmp")
+
+
 def write_xdmf(h5_path, out: Path | None = None) -> Path:
     """Write the XDMF file (and its connectivity sidecar) beside ``h5_path``
-    (or at ``out``, which must be in the same folder)."""
+    (or at ``out``, which must be in the same folder). Both are written by the output rule of
+    :mod:`cases.outputs` (regular files, no symlink, never the input itself; a temporary name
+    and a rename, removed on any error): a path that breaks it raises
+    :class:`cases.outputs.OutputError` (an OSError) naming it."""
     h5_path = Path(h5_path)
     out = Path(out) if out else xdmf_path(h5_path)
-    if out.resolve().parent != h5_path.resolve().parent:
+    side = sidecar_path(h5_path)
+    for q in (out, side):   # both checked before either is written (a symlink there is never followed)
+        check_output(q, inputs=(h5_path,))
+    if Path(os.path.abspath(out)).parent != Path(os.path.abspath(h5_path)).parent:
         raise ValueError(f"the XDMF file must sit beside {h5_path.name} (its DataItems use a relative path)")
     if ":" in h5_path.name:
         raise ValueError(f"{h5_path.name}: an XDMF HDF reference is FILE:/path, so the file name may not hold ':'")
     tree, counts = build_xdmf(h5_path)
-    with h5py.File(sidecar_path(h5_path), "w") as f:
-        f.attrs["doc"] = f"Polyvertex connectivity for {out.name} (vertex k = point k of {h5_path.name})"
-        for n in sorted(counts):
-            data = np.arange(n, dtype=_connectivity_dtype(n)).reshape(n, 1)
-            f.create_dataset(f"polyvertex_{n}", data=data, **(dict(compression="gzip", shuffle=True) if n else {}))
-    with open(out, "wb") as fh:
-        fh.write(b'<?xml version="1.0" encoding="utf-8"?>\n<!DOCTYPE Xdmf SYSTEM "Xdmf.dtd" []>\n')
-        tree.write(fh, encoding="utf-8", xml_declaration=False)
+    with replacing(side, inputs=(h5_path,), tmp=tmp_name(side)) as tmp:
+        with h5py.File(tmp, "w") as f:
+            f.attrs["doc"] = f"Polyvertex connectivity for {out.name} (vertex k = point k of {h5_path.name})"
+            for n in sorted(counts):
+                data = np.arange(n, dtype=_connectivity_dtype(n)).reshape(n, 1)
+                f.create_dataset(f"polyvertex_{n}", data=data,
+                                 **(dict(compression="gzip", shuffle=True) if n else {}))
+    buf = io.BytesIO()
+    buf.write(b'<?xml version="1.0" encoding="utf-8"?>\n<!DOCTYPE Xdmf SYSTEM "Xdmf.dtd" []>\n')
+    tree.write(buf, encoding="utf-8", xml_declaration=False)
+    write_output(out, buf.getvalue(), inputs=(h5_path,), tmp=tmp_name(out))
     return out

@@ -20,7 +20,17 @@ from cases.results import package_source_hash as _package_source_hash
 __version__ = "0.1.0"
 
 
-SOURCE_HASH = _package_source_hash(_Path(__file__).resolve().parent, 16)  # every dem/*.py
+def _source_hash() -> str:
+    """Every dem/*.py, and cases/detmath.py, whose ``sin_cos`` the kernels compile inline (numba's
+    cache would keep an edited callee's old machine code: the module docstring)."""
+    import hashlib
+    here = _Path(__file__).resolve().parent
+    h = hashlib.sha256(_package_source_hash(here, 64).encode())
+    h.update((here.parent / "cases" / "detmath.py").read_bytes())
+    return h.hexdigest()[:16]
+
+
+SOURCE_HASH = _source_hash()
 
 
 def _configure_numba_cache() -> str:

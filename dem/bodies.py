@@ -12,9 +12,13 @@ for numba; tests/unit/test_bodies.py checks them against those. Arrays, per prim
 
 from __future__ import annotations
 
-import math
-
 from numba import njit
+
+from cases import detmath
+
+# sin and cos of a body's angle every step: cases.detmath.sin_cos compiled (binary64 operations only,
+# the same bits as the Python twin cases.bodies.rotate on every machine — libm's cos and sin are not)
+sin_cos = njit(cache=True, inline="always")(detmath.sin_cos)
 
 
 @njit(cache=True, inline="always")
@@ -60,7 +64,7 @@ def update_poses(t, m_ref, m_par, w_point, w_normal, w_u, w_v, w_kin):
         if code == 1:
             ax, ay, az, om = m_par[w, 1], m_par[w, 2], m_par[w, 3], m_par[w, 4]
             th = om * tr
-            c, s = math.cos(th), math.sin(th)
+            s, c = sin_cos(th)
             cx, cy, cz = m_ref[w, 4, 0], m_ref[w, 4, 1], m_ref[w, 4, 2]
             x, y, z = _rot(m_ref[w, 0, 0] - cx, m_ref[w, 0, 1] - cy, m_ref[w, 0, 2] - cz, ax, ay, az, c, s)
             w_point[w, 0], w_point[w, 1], w_point[w, 2] = cx + x, cy + y, cz + z

@@ -1,5 +1,5 @@
 """Sample preparation: grain sizes, random placement without overlap, gravity
-settling, and the cache of settled packings (``.cache/dem_packings/``).
+settling, and the cache of settled packings (``<results>/<case>/.packings/``, checked before use).
 
 The chute sample (issue 7): the number of grains is chosen so that their mass
 matches the target ρs(1−n)·V of the sample box; they are placed at random
@@ -15,11 +15,14 @@ from __future__ import annotations
 import hashlib
 import json
 import math
+import os
 import time
 from pathlib import Path
 
 import numpy as np
 from numba import njit
+
+from cases.grading import diameters_from_uniform
 
 PACKING_VERSION = "1"      # bump when the placement or settling algorithm changes
 
@@ -34,16 +37,10 @@ def draw_diameters(rng, target_mass, d_min, d_max, distribution, density):
     out = []
     total = 0.0
     while True:
-        u = rng.random(256)
-        if distribution == "uniform_number":
-            d = d_min + (d_max - d_min) * u
-        elif distribution == "uniform_volume":
-            a, b = d_min ** -2, d_max ** -2
-            d = (a - u * (a - b)) ** -0.5
-        else:
-            raise ValueError(f"unknown size distribution {distribution!r}")
+        d = diameters_from_uniform(rng.random(256), d_min, d_max, distribution)
         for di in d:
-            mi = density * math.pi * di ** 3 / 6.0
+            di = float(di)
+            mi = density * math.pi * (di * di * di) / 6.0
             if total + mi > target_mass:
                 # keep it if that brings the mass closer to the target
                 if total + mi - target_mass < target_mass - total:
@@ -185,35 +182,122 @@ def surface_height(pos, radius, lo_xy, hi_xy, cell):
 
 
 # ------------------------------------------------------------------ cache
-def cache_dir() -> Path:
-    """``<repo root>/.cache/dem_packings`` (git-ignored)."""
-    root = Path(__file__).resolve().parent.parent
-    d = root / ".cache" / "dem_packings"
-    d.mkdir(parents=True, exist_ok=True)
-    return d
+# A run's settled packings live beside its results, in <results>/<case>/.packings/ (the folder the
+# driver hands the model: cases.driver.cache_folder), shared by that case's runs (sweep points, seeds,
+# both keys) and removed by `granbench clean`. Every entry carries its own checksum and key and is
+# checked before use (issue 24); one that fails is reported, removed and settled again. Only the
+# benchmarks, which write no result, use the repository's .cache/dem_packings/.
+CACHE_FORMAT = 1
+
+
+def bench_cache_dir() -> Path:
+    """``<repo root>/.cache/dem_packings`` (git-ignored): the benchmarks' packings (no result uses it)."""
+    return Path(__file__).resolve().parent.parent / ".cache" / "dem_packings"
+
+
+def cache_dir(folder=None) -> Path | None:
+    """The cache folder, created: ``folder`` (a run's ``<results>/<case>/.packings``) or, without one,
+    :func:`bench_cache_dir`; None (nothing is cached) when it is a symlink or not a folder."""
+    d = Path(folder) if folder is not None else bench_cache_dir()
+    try:
+        if d.is_symlink():
+            return None
+        d.mkdir(parents=True, exist_ok=True)
+    except OSError:
+        return None
+    return d if d.is_dir() and not d.is_symlink() else None
+
+
+def cache_blob(inputs: dict) -> str:
+    """The canonical JSON of the packing inputs and of the DEM source (an edited contact law settles
+    differently) that :func:`cache_key` hashes and every entry stores."""
+    from . import SOURCE_HASH
+    return json.dumps({"packing_version": PACKING_VERSION, "dem_source": SOURCE_HASH, **inputs},
+                      sort_keys=True, default=float)
 
 
 def cache_key(inputs: dict) -> str:
-    """Hash of the packing inputs and of the DEM source (an edited contact law settles differently)."""
-    from . import SOURCE_HASH
-    blob = json.dumps({"packing_version": PACKING_VERSION, "dem_source": SOURCE_HASH, **inputs},
-                      sort_keys=True, default=float)
-    return hashlib.sha256(blob.encode()).hexdigest()[:20]
+    """Hash (20 hex) of :func:`cache_blob`."""
+    return hashlib.sha256(cache_blob(inputs).encode()).hexdigest()[:20]
 
 
-def load_cached(key):
-    p = cache_dir() / f"{key}.npz"
-    if not p.exists():
+def load_cached(key, folder=None, inputs=None, check=None, log=None):
+    """The cached packing of ``key`` ({array name: array, "meta": dict}) or None. Nothing is used
+    before it is checked: the file is read by :func:`cases.integrity.read_npz` (no object arrays,
+    sizes bounded); its ``integrity`` record names this format and key, and the inputs whose hash the
+    key is (exactly ``inputs``, when given); the SHA-256 of its arrays matches; ``check(data)`` (the
+    caller's shapes, dtypes and index ranges: why not, or None) passes. An entry that fails is
+    reported through ``log``, removed and None returned, so the caller settles it again."""
+    from cases.integrity import IntegrityError, read_npz
+    d = cache_dir(folder)
+    p = d / f"{key}.npz" if d is not None else None
+    if p is None or not os.path.lexists(p):
         return None
-    with np.load(p, allow_pickle=False) as z:
-        data = {k: z[k] for k in z.files}
-    data["meta"] = json.loads(str(data["meta"]))
+    data = None
+    try:
+        z = read_npz(p)
+        why = _entry_problem(z, key, inputs)
+        if why is None:
+            data = {k: v for k, v in z.items() if k not in ("meta", "integrity")}
+            data["meta"] = json.loads(str(z["meta"]))
+            why = check(data) if check is not None else None
+    except (IntegrityError, ValueError) as e:
+        why = str(e)
+    if why:
+        (log or print)(f"packing: cache entry {p} is damaged ({why}): discarded, settling again")
+        try:
+            p.unlink()
+        except OSError:
+            pass
+        return None
     return data
 
 
-def save_cached(key, meta, **arrays):
-    p = cache_dir() / f"{key}.npz"
-    tmp = p.with_suffix(".tmp.npz")
-    np.savez(tmp, meta=json.dumps(meta), **arrays)
-    tmp.replace(p)
+def _entry_problem(z: dict, key: str, inputs) -> str | None:
+    from cases.integrity import arrays_digest
+    rec = z.get("integrity")
+    if rec is None or rec.dtype.kind != "U" or rec.shape != () or "meta" not in z:
+        return "no integrity record (an entry without checksums is never used)"
+    try:
+        rec = json.loads(str(rec))
+    except ValueError:
+        return "its integrity record is not JSON"
+    if not isinstance(rec, dict) or rec.get("format") != CACHE_FORMAT or rec.get("key") != key:
+        return f"its integrity record is for another key or format ({str(rec)[:80]})"
+    blob = rec.get("inputs")
+    if not isinstance(blob, str) or (blob and hashlib.sha256(blob.encode()).hexdigest()[:20] != key):
+        return "its recorded inputs do not hash to its key"
+    if inputs is not None and blob != cache_blob(inputs):
+        return "it was made for other inputs"
+    if rec.get("sha256") != arrays_digest({k: v for k, v in z.items() if k != "integrity"}):
+        return "checksum mismatch (the arrays changed after it was written)"
+    return None
+
+
+def save_cached(key, meta, folder=None, inputs=None, **arrays):
+    """Write the packing ``arrays`` and ``meta`` (JSON) under ``key`` with their integrity record
+    (format, key, the inputs' :func:`cache_blob`, SHA-256 of the arrays): a new file beside the entry
+    (O_EXCL, never through a symlink), renamed over it. Returns its path, or None when there is no
+    cache folder or the write failed (the run goes on uncached)."""
+    from cases.integrity import arrays_digest
+    d = cache_dir(folder)
+    if d is None:
+        return None
+    members = {k: np.asanyarray(v) for k, v in arrays.items()}
+    members["meta"] = np.asanyarray(json.dumps(meta))
+    rec = {"format": CACHE_FORMAT, "key": key, "inputs": cache_blob(inputs) if inputs is not None else "",
+           "sha256": arrays_digest(members)}
+    p = d / f"{key}.npz"
+    tmp = d / f".{key}.{os.getpid()}.{time.monotonic_ns()}.tmp"
+    try:
+        fd = os.open(tmp, os.O_WRONLY | os.O_CREAT | os.O_EXCL | getattr(os, "O_NOFOLLOW", 0), 0o644)
+        with os.fdopen(fd, "wb") as fh:
+            np.savez(fh, integrity=json.dumps(rec), **members)
+        os.replace(tmp, p)
+    except OSError:
+        try:
+            tmp.unlink()
+        except OSError:
+            pass
+        return None
     return p

@@ -35,6 +35,7 @@ from cases.driver import Setup, TimeStep
 from cases.walls import wall as _wall
 
 from . import packing
+from .state import SAME_AS_BUILT, check_model_extra, check_packing, load_state, save_state  # noqa: F401
 from .system import DemBlowUp, Health, System, Wall  # noqa: F401  (DemBlowUp is part of the API)
 
 CONTACT_CONVENTION = ("linear spring-dashpot, normal force clamped at zero (contact ends when it returns to "
@@ -169,16 +170,22 @@ def _cpar(case):
 
 
 # ------------------------------------------------------------------ preparation
-def prepare_random_settle(case, dt, log=print, progress=None):
-    """Settled packing behind the gate (cached). Returns (pos, radius, vel, omega, history, info);
-    ``history`` carries the settled contact springs over to the released system."""
+def prepare_random_settle(case, dt, log=print, progress=None, cache=None):
+    """Settled packing behind the gate, cached in the folder ``cache`` (a run's
+    ``<results>/<case>/.packings``; None: the benchmarks' cache, dem.packing.bench_cache_dir); an entry
+    is checked before use (dem.packing.load_cached, dem.state.check_packing) and settled again when
+    it fails. Returns (pos, radius, vel, omega, history, info); ``history`` carries the settled
+    contact springs over to the released system."""
     g, m, c, p = case.geometry, case.material, case.contact, case.preparation
     nd = case.numerics.dem
     inputs = dict(gate_x=g.gate_x_m, W=g.chute_width_m, H=g.sample_height_m, material=dataclasses.asdict(m),
                   contact=dataclasses.asdict(c), ke=p.settle_ke_per_mass_J_kg, tmax=p.settle_max_time_s,
                   seed=case.run.seed, dt=dt, skin=nd.skin_fraction, G=G)
     key = packing.cache_key(inputs)
-    hit = packing.load_cached(key)
+    n_walls = len(chute_walls(case, gate=True))
+    spring = c.rolling_model == "elastic_plastic"
+    hit = packing.load_cached(key, cache, inputs, log=log, check=lambda d: check_packing(
+        d, n_walls, spring, (m.d_min_m / 2, m.d_max_m / 2)))
     if hit is not None:
         info = dict(hit["meta"], cached=True, cache_key=key)
         log(f"packing: cached {key} ({info['n']} grains, height {info['height_m']:.4f} m, "
@@ -192,7 +199,7 @@ def prepare_random_settle(case, dt, log=print, progress=None):
     W, L, H = g.chute_width_m, g.gate_x_m, g.sample_height_m
     target = bulk_density(m.grain_density_kg_m3, m.porosity) * L * W * H
     d = packing.draw_diameters(rng, target, m.d_min_m, m.d_max_m, m.size_distribution, m.grain_density_kg_m3)
-    v_solid = float(np.sum(math.pi * d ** 3 / 6))
+    v_solid = float(np.sum(math.pi * (d * d * d) / 6))
     # loose random placement: a box extended upwards to a solid fraction of 0.25
     h_place = max(H, v_solid / (0.25 * L * W))
     pos, rad = packing.place_random(rng, d / 2, (0.0, -W / 2, 0.0), (L, W / 2, h_place))
@@ -211,8 +218,8 @@ def prepare_random_settle(case, dt, log=print, progress=None):
                 settle_wall_s=time.perf_counter() - t0, packing_version=packing.PACKING_VERSION)
     hist = sysm.history()
     roll = dict(rhist=hist[4], whist_roll=hist[5]) if len(hist) == 6 else {}
-    packing.save_cached(key, info, pos=st["pos"], radius=st["radius"], vel=st["vel"], omega=st["omega"],
-                        pstart=hist[0], pair_j=hist[1], hist=hist[2], whist=hist[3], **roll)
+    packing.save_cached(key, info, cache, inputs, pos=st["pos"], radius=st["radius"], vel=st["vel"],
+                        omega=st["omega"], pstart=hist[0], pair_j=hist[1], hist=hist[2], whist=hist[3], **roll)
     log(f"packing: {info['n']} grains settled in {t_settle:.3f} s ({info['settle_wall_s']:.1f} s wall), "
         f"height {h:.4f} m (box {H} m), porosity {porosity:.3f} (target {m.porosity})")
     return (st["pos"].copy(), st["radius"].copy(), st["vel"].copy(), st["omega"].copy(), hist,
@@ -255,7 +262,15 @@ class DemModel:
         self.case = case
         self.log = log or (lambda *a: None)
         nd = case.numerics.dem
-        numba.set_num_threads(nd.threads or numba.config.NUMBA_NUM_THREADS)
+        # numba starts at most NUMBA_NUM_THREADS (the runner's cores // N under -j N): a case asking for
+        # more gets what this process can start, said in the log (the result does not depend on it)
+        want = nd.threads or numba.config.NUMBA_NUM_THREADS
+        if want > numba.config.NUMBA_NUM_THREADS:
+            self_log = log or (lambda *a: None)
+            self_log(f"threads: numerics.dem.threads = {want}, but this process can start "
+                     f"{numba.config.NUMBA_NUM_THREADS} (NUMBA_NUM_THREADS): using {numba.config.NUMBA_NUM_THREADS}")
+            want = numba.config.NUMBA_NUM_THREADS
+        numba.set_num_threads(want)
         self.threads = numba.get_num_threads()
         # threads fixed by the case or by NUMBA_NUM_THREADS (the user's, or the runner's C // N for
         # -j N) stay; otherwise the run follows its share of the cores (share_cores)
@@ -265,6 +280,7 @@ class DemModel:
         self.wall_t0 = time.perf_counter()
         self.sysm = None
         self.peak = (0.0, 0.0)
+        self.cache_folder = None    # the driver's <results>/<case>/.packings (cases.driver.cache_folder)
 
     # -- driver protocol: state
     @property
@@ -294,7 +310,7 @@ class DemModel:
                              materials=int(smp.material.max()) + 1 if len(smp.material) else 0)
         elif p.dem == "random_settle":
             self.pos, self.rad, self.vel, self.om, self.hist, self.pack = prepare_random_settle(
-                case, self.dt, log=self.log, progress=progress)
+                case, self.dt, log=self.log, progress=progress, cache=self.cache_folder)
         else:
             self.pos, self.rad, self.fixed = prepare_single_sphere(case)
             self.vel, self.om = np.zeros_like(self.pos), np.zeros_like(self.pos)
@@ -316,8 +332,8 @@ class DemModel:
         # rows per body: (name, indices of its primitives)
         self.body_prims = [(b.name, [k for k, w in enumerate(walls) if w.body == i])
                            for i, b in enumerate(case.bodies)]
-        self.true_mass = m.grain_density_kg_m3 * 4.0 / 3.0 * math.pi * rad ** 3
-        self.volume = 4.0 / 3.0 * math.pi * rad ** 3
+        self.true_mass = m.grain_density_kg_m3 * 4.0 / 3.0 * math.pi * (rad * rad * rad)
+        self.volume = 4.0 / 3.0 * math.pi * (rad * rad * rad)
         self.ids = np.arange(len(rad))
         self.nb = o.wall_pressure_bins if g.retaining_wall else 0
         self.bin_area = g.chute_width_m * g.wall_height_m / self.nb if self.nb else 1.0
@@ -407,7 +423,9 @@ class DemModel:
         save_state(self.sysm, path, extra={"peak": list(self.peak)})
 
     def load_state(self, path):
-        extra = load_state(self.sysm, path)
+        """Restore a checkpoint; CheckpointError, with nothing changed, when it does not fit this
+        case's system and packing (dem.state)."""
+        extra = load_state(self.sysm, path, same=SAME_AS_BUILT, check_extra=check_model_extra)
         self.peak = tuple(extra["peak"])
 
     def share_cores(self, slot):
@@ -427,7 +445,9 @@ class DemModel:
     def final_attrs(self, loop_wall_s):
         sysm, n = self.sysm, len(self.rad)
         seen = self.threads_seen or {self.threads}
-        return dict(dem_particles=int(n), dem_threads=self.threads, dem_threads_min=min(seen),
+        return dict(env_threads=str(self.threads if min(seen) == max(seen) else f"{min(seen)}-{max(seen)}"),
+                    env_threading_layer=f"numba {_threading_layer()}",
+                    dem_particles=int(n), dem_threads=self.threads, dem_threads_min=min(seen),
                     dem_threads_max=max(seen), dem_contact_convention=self.convention,
                     dem_packing=json.dumps(self.pack, default=float), dem_loop_wall_s=loop_wall_s,
                     dem_total_wall_s=time.perf_counter() - self.wall_t0,
@@ -440,6 +460,16 @@ class DemModel:
         if not self.case.geometry.retaining_wall:
             return head
         return f"{head}; peak retaining-wall normal force {self.peak[0]:.3f} N at t = {self.peak[1]:.3f} s"
+
+
+def _threading_layer() -> str:
+    """The threading layer numba runs this process's parallel loops on (pinned in dem/__init__.py)."""
+    import numba
+    try:
+        return numba.threading_layer()
+    except ValueError:   # no parallel region has run yet
+        from . import THREADING_LAYER
+        return f"{THREADING_LAYER} (asked)"
 
 
 def _bodies_width(case) -> float:
@@ -462,24 +492,3 @@ def run(case, out_path, progress=None, log=None, checkpoint_path=None, checkpoin
     the result path. A convenience for tests and scripts."""
     return driver.run_case(make_model, case, out_path, progress=progress, log=log, checkpoint_path=checkpoint_path,
                            checkpoint_interval_s=checkpoint_interval_s, resume=resume)
-
-
-# ------------------------------------------------------------------ checkpoints
-def save_state(system, path, extra=None):
-    """Dump the loop state (arrays + scalars + walls' active flags) to ``path`` (.npz)."""
-    st = system.state
-    np.savez(path, scalars=json.dumps(dict(system.scalars, **(extra or {}))), **st)
-
-
-def load_state(system, path):
-    """Restore a state written by :func:`save_state` into a System built with the same
-    case (same particles and walls); returns the extra scalars."""
-    with np.load(path, allow_pickle=False) as z:
-        for k in z.files:
-            if k != "scalars":
-                system.state[k] = z[k].copy()
-        sc = json.loads(str(z["scalars"]))
-    for k in list(system.scalars):
-        system.scalars[k] = sc.pop(k)
-    system.rebuild_gather()
-    return sc

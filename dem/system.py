@@ -14,6 +14,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
+from cases import detmath
 from cases.bodies import MOTION_CODES, plane_axes
 from cases.driver import BlowUp
 
@@ -61,7 +62,7 @@ class Wall:
         """(unit normal, u, v): the given in-plane axes, else those of :func:`cases.bodies.plane_axes`."""
         if self.u is not None and self.v is not None:
             n = np.asarray(self.normal, float)
-            return n / np.linalg.norm(n), np.asarray(self.u, float), np.asarray(self.v, float)
+            return n / detmath.norm3(n), np.asarray(self.u, float), np.asarray(self.v, float)
         return plane_axes(self.normal)
 
 
@@ -136,8 +137,10 @@ class System:
         pos = np.ascontiguousarray(pos, dtype=np.float64)
         n = pos.shape[0]
         radius = np.ascontiguousarray(radius, dtype=np.float64)
-        mass = density * 4.0 / 3.0 * math.pi * radius ** 3
-        inertia = 0.4 * mass * radius ** 2
+        # r·r·r, not r ** 3: NumPy's array power runs SVML on AVX-512 CPUs and libm elsewhere, which
+        # differ in the last bit for some radii (cases.detmath); products are the same everywhere
+        mass = density * 4.0 / 3.0 * math.pi * (radius * radius * radius)
+        inertia = 0.4 * mass * (radius * radius)
         inv_mass = 1.0 / mass
         inv_inertia = np.zeros(n) if lock_rotation else 1.0 / inertia
         if fixed is not None:
@@ -271,7 +274,7 @@ class System:
             self.w_kin[k, 2] = centre
             self.m_ref[k] = (self.w_point[k], n, u, v, centre)
             ax = np.asarray(w.axis, float)
-            ax = ax / np.linalg.norm(ax)
+            ax = ax / detmath.norm3(ax)
             self.m_par[k] = (code, *ax, w.omega, *np.asarray(w.velocity, float), w.start, w.ramp)
         self.any_moving = bool(self.w_flags[:, 2].any()) if nw else False
 

@@ -35,7 +35,7 @@ from ._isolation import ShadowError, ShadowWarning, ensure_project_packages
 
 ensure_project_packages()
 
-from .api import Run, RunError, Snapshot, load, load_case, run  # noqa: E402
+from .api import ArgumentError, Run, RunError, Snapshot, load, load_case, run  # noqa: E402
 
 
 def _version() -> str:
@@ -49,5 +49,5 @@ def _version() -> str:
 
 __version__ = _version()
 
-__all__ = ["Run", "RunError", "ShadowError", "ShadowWarning", "Snapshot", "__version__", "load", "load_case",
+__all__ = ["ArgumentError", "Run", "RunError", "ShadowError", "ShadowWarning", "Snapshot", "__version__", "load", "load_case",
            "run"]

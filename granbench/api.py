@@ -46,7 +46,7 @@ from cases.loader import load_case as _load_case
 from cases.results import WALLS, read_result
 from cases.schema import Case
 
-__all__ = ["Run", "RunError", "Snapshot", "load", "load_case", "run", "split_columns"]
+__all__ = ["ArgumentError", "Run", "RunError", "Snapshot", "load", "load_case", "run", "split_columns"]
 
 _XYZ = ("x", "y", "z")
 
@@ -66,10 +66,56 @@ class RunError(RuntimeError):
         self.record = record
 
 
+class ArgumentError(TypeError, ValueError):
+    """An argument of an API call that cannot mean anything (a timeout of -1 or NaN, a snapshot
+    time of NaN, settings of the wrong type, an override that is not a string); the message names
+    the function, the argument and the value. Both a TypeError and a ValueError, so either catches it."""
+
+
+def _refuse(where: str, name: str, value, rule: str):
+    r = repr(value)
+    raise ArgumentError(f"{where}: argument {name} = {r if len(r) <= 80 else r[:77] + '...'}: {rule}")
+
+
+def _real(where: str, name: str, value, rule: str) -> float:
+    """``value`` as a finite float (a bool, a string or a non-finite number is refused)."""
+    if isinstance(value, (bool, np.bool_)) or not isinstance(value, numbers.Real):
+        _refuse(where, name, value, rule)
+    v = float(value)
+    if not math.isfinite(v):
+        _refuse(where, name, value, rule)
+    return v
+
+
+def _spec(where: str, spec) -> str:
+    if not isinstance(spec, (str, os.PathLike)):
+        _refuse(where, "spec", spec, "a case is a library name or a TOML path (str or os.PathLike), optionally "
+                                     "':variant'")
+    return os.fspath(spec)
+
+
+def _overrides(where: str, overrides) -> tuple:
+    """The overrides as a tuple of strings: a single string is ONE override ("run.end_time_s=0.5",
+    not its characters); None is none; anything else must be an iterable of strings."""
+    if overrides is None:
+        return ()
+    if isinstance(overrides, str):
+        return (overrides,)
+    if isinstance(overrides, (bytes, bytearray)) or not isinstance(overrides, Iterable):
+        _refuse(where, "overrides", overrides, 'a string "block.key=value" or a list of them')
+    out = tuple(overrides)
+    for i, o in enumerate(out):
+        if not isinstance(o, str):
+            _refuse(where, f"overrides[{i}]", o, 'an override is a string "block.key=value"')
+    return out
+
+
 def load_case(spec, overrides: Iterable[str] = ()) -> Case:
     """The validated case ``spec`` (a library name or a TOML path, optionally ``:variant``) with
-    ``overrides`` (``"block.key=value"``) applied — :func:`cases.loader.load_case`."""
-    return _load_case(os.fspath(spec), tuple(overrides))
+    ``overrides`` (``"block.key=value"``; a single string is one override) applied —
+    :func:`cases.loader.load_case`."""
+    where = "granbench.load_case"
+    return _load_case(_spec(where, spec), _overrides(where, overrides))
 
 
 # ------------------------------------------------------------------ column names
@@ -220,16 +266,19 @@ class Run:
         return [Snapshot(float(s.time_s), dict(s.fields)) for s in self.result.snapshots]
 
     def snapshot(self, t: float) -> Snapshot:
-        """The snapshot nearest to time ``t`` (s); the earlier one on a tie."""
+        """The snapshot nearest to time ``t`` (s, a finite number: NaN or inf is an
+        :class:`ArgumentError`); the earlier one on a tie."""
+        t = _real("Run.snapshot", "t", t, "a time in s: a finite number")
         snaps = self.result.snapshots
         if not snaps:
             raise LookupError(f"{self.path}: the file holds no snapshot")
         times = np.array([s.time_s for s in snaps], float)
-        s = snaps[int(np.argmin(np.abs(times - float(t))))]
+        s = snaps[int(np.argmin(np.abs(times - t)))]
         return Snapshot(float(s.time_s), dict(s.fields))
 
     def _computed(self, settings=None):
         if settings is not None:
+            _check_settings(self.result, settings)
             return _metrics_frame(*_analyse(self.result, settings))
         if self._metrics is None:
             self._metrics = _metrics_frame(*_analyse(self.result, None))
@@ -249,6 +298,18 @@ class Run:
         """The metrics' text entries (case, solver, overrides, solver_version, path, filter, …),
         with the default settings."""
         return dict(self._computed()[1])
+
+
+def _check_settings(result, settings):
+    """``settings`` must be the analysis settings of the result's case family, else ArgumentError."""
+    if result.case.geometry.kind == "bodies":
+        with _keep_matplotlib_backend():
+            from compare.report_bodies import BodiesSettings as want
+    else:
+        from compare.metrics import Settings as want
+    if not isinstance(settings, want):
+        _refuse("Run.metrics", "settings", settings, f"None (the report's settings) or a {want.__module__}."
+                f"{want.__name__} (this is a {result.case.geometry.kind} case)")
 
 
 def _metrics_frame(m: dict, units: dict) -> tuple[pd.DataFrame, dict]:
@@ -271,6 +332,8 @@ def load(path, allow_incomplete: bool = False) -> Run:
     """Read a result file (``.h5``) as a :class:`Run`. An incomplete run's file
     (``*.incomplete.h5``) is refused unless ``allow_incomplete``; a damaged or foreign file
     raises :class:`cases.results.ResultFormatError` naming it."""
+    if not isinstance(path, (str, os.PathLike)):
+        _refuse("granbench.load", "path", path, "a result file's path (str or os.PathLike)")
     return Run(read_result(os.fspath(path), allow_incomplete=allow_incomplete))
 
 
@@ -281,16 +344,34 @@ def run(spec, solver: str = "dem", overrides: Iterable[str] = (), results=None, 
     + :func:`cases.runner.run_targets`), so it caches exactly as ``granbench run``: same key, same
     file ``<results>/<case>/<solver>-<key>.h5``, same lock, log and failure record. ``results``:
     the results folder (default ``$GRANBENCH_RESULTS``, else the repository's ``results/``; a
-    relative one is taken from the current working folder); ``force``: rerun even if up to date;
-    ``timeout``: seconds before the worker is killed; ``quiet``: only the runner's one-line
-    summary, no progress lines. A solver the case leaves out raises ValueError with the case's
-    reason; a failed or locked run raises :class:`RunError` (its ``record`` holds the runner's
+    relative one is taken from the current working folder); ``overrides``: strings
+    ``"block.key=value"`` (a single string is one override); ``force``: rerun even if up to date;
+    ``timeout``: seconds before the worker is killed (None: no limit; a finite number > 0, else
+    :class:`ArgumentError`); ``quiet``: only the runner's one-line
+    summary, no progress lines. A solver the case leaves out, or whose model cannot run it (its
+    capability check, :mod:`cases.cli.capability`), raises ValueError with the reason; a failed or locked run raises :class:`RunError` (its ``record`` holds the runner's
     record, with the log tail)."""
     from cases.runner import Target, default_results, run_targets
-    # absolute: the worker process runs in the project root, where a relative folder means another place
-    folder = Path(os.path.abspath(os.fspath(results) if results is not None else default_results()))
-    t = Target(os.fspath(spec), solver, tuple(overrides), folder)
+    from cases.runner.targets import results_folder
+    where = "granbench.run"
+    spec, overrides = _spec(where, spec), _overrides(where, overrides)
+    from cases.runner.solvers import solver_names
+    if not isinstance(solver, str) or solver not in solver_names():
+        _refuse(where, "solver", solver, f"a registered solver's name: {', '.join(solver_names())}")
+    if timeout is not None:
+        rule = "None (no limit) or the seconds before the worker is killed: a finite number > 0"
+        if not _real(where, "timeout", timeout, rule) > 0:
+            _refuse(where, "timeout", timeout, rule)
+        timeout = float(timeout)
+    # absolute: the worker process runs in the project root, where a relative folder means another place;
+    # an empty results="" is refused like --results '' and GRANBENCH_RESULTS='' (CaseError, a ValueError)
+    folder = Path(os.path.abspath(results_folder(results, "results") if results is not None else default_results()))
+    t = Target(spec, solver, overrides, folder)
     why = t.refusal()
+    if why:
+        raise ValueError(why)
+    from cases.cli.capability import solver_refusal   # what the solver's model can run, before a worker starts
+    why = solver_refusal(solver, t.case)
     if why:
         raise ValueError(why)
     [rec] = run_targets([t], force=force, timeout=timeout, quiet=quiet)

@@ -34,6 +34,7 @@ from dataclasses import dataclass
 import numpy as np
 
 from cases import bodies as case_bodies
+from cases import detmath
 from cases import derived
 
 MAX_PLANES = 4          # fixed planes at most (mpm.kernels sizes its parameter and accumulator blocks by it)
@@ -139,13 +140,13 @@ def dem_sample_mass(case) -> tuple[float, int]:
     smp = case_bodies.sample(case)
     free = ~np.asarray(smp.fixed, bool)
     r = np.asarray(smp.radius, float)[free]
-    return float(np.sum(case.material.grain_density_kg_m3 * 4.0 / 3.0 * math.pi * r ** 3)), int(free.sum())
+    return float(np.sum(case.material.grain_density_kg_m3 * 4.0 / 3.0 * math.pi * (r * r * r))), int(free.sum())
 
 
 def segment_area(h: float, R: float) -> float:
     """Area (m²) of the circular segment of depth h (0 ≤ h ≤ 2R) of a circle of radius R."""
     h = min(max(h, 0.0), 2.0 * R)
-    return R * R * math.acos(1.0 - h / R) - (R - h) * math.sqrt(max(2.0 * R * h - h * h, 0.0))
+    return R * R * detmath.acos(1.0 - h / R) - (R - h) * math.sqrt(max(2.0 * R * h - h * h, 0.0))
 
 
 def segment_depth(area: float, R: float) -> float:

@@ -14,13 +14,19 @@ import numpy as np
 _STATE: dict | None = None
 
 
-def init(arch: str = "cpu", precision: str = "f64", threads: int | None = None) -> dict:
+def init(arch: str = "cpu", precision: str = "f64", threads: int | None = None, fast_math: bool = True) -> dict:
     """Initialise Taichi once. Returns the settings in force.
 
     arch: "cpu" or "gpu" (CUDA; falls back to an error if CUDA is absent).
     precision: "f64" or "f32" (default float type of all kernels and state arrays).
     threads: CPU worker threads (None: $GRANBENCH_MPM_THREADS, else the process's share of the cores
     among the granbench runs alive on this machine, cases/cores.py: all of them when it runs alone).
+    fast_math: Taichi's fast-math code generation (``numerics.mpm.fast_math``; on by default, as in
+    Taichi). With it LLVM contracts a·b + c into one FMA and reorders sums wherever the CPU allows,
+    so the same run gives different last bits on a CPU with or without FMA or AVX-512 (a probe
+    kernel: 57 % of 400 000 values differ from the IEEE build in the last bits); off, every
+    operation is the IEEE one and a run gives the same bits on every x86-64 machine, at 5–10 % of
+    the MPM's speed (docs/DECISIONS.md "Bitwise the same on every x86-64 machine").
     """
     global _STATE
     import taichi as ti
@@ -33,9 +39,10 @@ def init(arch: str = "cpu", precision: str = "f64", threads: int | None = None) 
         from cases.cores import share, usable_cores
         n = share()
         threads = n if n < usable_cores() else None
-    want = {"arch": arch, "precision": precision, "threads": threads}
+    want = {"arch": arch, "precision": precision, "threads": threads, "fast_math": bool(fast_math)}
     if _STATE is not None:
         same = (_STATE["arch"] == arch and _STATE["precision"] == precision
+                and _STATE["fast_math"] == bool(fast_math)
                 and (threads is None or _STATE["threads"] == threads))
         if not same:
             raise RuntimeError(
@@ -47,7 +54,7 @@ def init(arch: str = "cpu", precision: str = "f64", threads: int | None = None) 
     if precision not in ("f64", "f32"):
         raise ValueError(f"numerics.mpm.precision must be 'f64' or 'f32', got {precision!r}")
     fp = ti.f64 if precision == "f64" else ti.f32
-    kw = dict(default_fp=fp, default_ip=ti.i32, offline_cache=True, log_level=ti.WARN)
+    kw = dict(default_fp=fp, default_ip=ti.i32, offline_cache=True, log_level=ti.WARN, fast_math=bool(fast_math))
     if arch == "cpu":
         if threads:
             kw["cpu_max_num_threads"] = int(threads)
@@ -58,6 +65,7 @@ def init(arch: str = "cpu", precision: str = "f64", threads: int | None = None) 
     _STATE = {
         "arch": arch,
         "precision": precision,
+        "fast_math": bool(fast_math),
         "threads": int(getattr(cfg, "cpu_max_num_threads", 0) or 0),
         "threads_req": threads,
     }

@@ -14,6 +14,7 @@ from dataclasses import dataclass, field
 import numpy as np
 import taichi as ti
 
+from cases import detmath
 from cases.bodies import speed_factor
 from cases.derived import bulk_modulus, shear_modulus
 from mpm import kernels as K
@@ -193,10 +194,10 @@ class MpmSim:
         self.K_mod, self.G_mod = Km, Gm
         p[K.P_K] = Km
         p[K.P_G] = Gm
-        p[K.P_SPHI] = math.sin(c.phi)
-        p[K.P_SPSI] = math.sin(c.psi)
-        p[K.P_KC] = 2.0 * c.cohesion * math.cos(c.phi)
-        p[K.P_PAPEX] = c.cohesion / math.tan(c.phi) if c.phi > 0 else 0.0
+        p[K.P_SPHI] = detmath.sin(c.phi)
+        p[K.P_SPSI] = detmath.sin(c.psi)
+        p[K.P_KC] = 2.0 * c.cohesion * detmath.cos(c.phi)
+        p[K.P_PAPEX] = c.cohesion / detmath.tan(c.phi) if c.phi > 0 else 0.0
         if c.model == "mu_i":
             need = dict(mu_s=c.mu_s, mu_2=c.mu_2, I0=c.I0, grain_diameter=c.grain_diameter,
                         grain_density=c.grain_density)
@@ -267,7 +268,7 @@ class MpmSim:
         for q, pl in enumerate(c.planes):
             b = K.P_PLANE + q * K.PLANE_W
             nrm = np.asarray(pl.normal, float)
-            nrm = nrm / np.linalg.norm(nrm)
+            nrm = nrm / math.sqrt(nrm[0] * nrm[0] + nrm[1] * nrm[1])
             tc = pl.point if pl.torque_centre is None else pl.torque_centre
             p[b + K.PL_PX], p[b + K.PL_PZ] = pl.point
             p[b + K.PL_NX], p[b + K.PL_NZ] = nrm

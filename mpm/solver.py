@@ -57,8 +57,10 @@ from cases import derived, driver
 from cases.driver import BlowUp, Setup, TimeStep
 from cases.results import body_column, solver_version
 
+from cases.checkpoint import CheckpointError
 from mpm import bodies as mb
 from mpm import runtime
+from mpm.state import check_model_extra, load_state, read_state, save_state  # noqa: F401  (the solver's API)
 from mpm.boundary import BASE, LAT_LEFT, LAT_RIGHT, RETAINING
 
 __all__ = ["make_model", "MpmModel", "run", "MpmBlowUp", "build", "time_step", "SOLVER_VERSION"]
@@ -343,7 +345,7 @@ class MpmModel:
         self.bodies = not case.geometry.is_chute
         if self.bodies:
             mb.plan(case)   # refuse what the model cannot run (ValueError naming the body) before ti.init
-        runtime.init(n.arch, n.precision, n.threads or None)
+        runtime.init(n.arch, n.precision, n.threads or None, n.fast_math)
         self.sim, self.info = build(case)
         self.dx, self.cp, self.width = n.cell_size_m, self.info["c_p"], self.info["width"]
         rel = case.preparation
@@ -539,8 +541,18 @@ class MpmModel:
         save_state(self.sim, path, extra={"vmax_prev": self.vmax_prev, "vmax_row": self._vmax_row,
                                           "dts": self.dts})
 
+    def check_state(self, path) -> float:
+        """The simulated time (s) of a checkpoint's state, every check passed (mpm.state; before
+        ``prepare``, which skips the settling for a resume); CheckpointError otherwise."""
+        s, extra = read_state(self.sim, path)
+        try:
+            check_model_extra(extra)
+        except ValueError as e:
+            raise CheckpointError(f"{Path(path).name}: {e}") from None
+        return float(s["time"])
+
     def load_state(self, path):
-        extra = load_state(self.sim, path)
+        extra = load_state(self.sim, path, check_extra=check_model_extra)
         self.vmax_prev, self._vmax_row = float(extra["vmax_prev"]), float(extra["vmax_row"])
         self.dts = [float(x) for x in extra["dts"]]
         self._dt = self.sim.dt
@@ -552,7 +564,9 @@ class MpmModel:
         return {"dt_min_s": float(min(dts)) if dts else dt, "dt_max_s": float(max(dts)) if dts else dt,
                 "points": self.info["n_points"], "points_lost": self.sim.n_lost,
                 "mass_lost_kg": self.sim.mass_lost,   # wall time: the writer's wall_seconds
-                "taichi_threads": runtime.state()["threads"]}
+                "taichi_threads": runtime.state()["threads"],
+                "env_threads": str(runtime.state()["threads"]),
+                "env_threading_layer": "taichi" + (" fast-math" if runtime.state()["fast_math"] else "")}
 
     def summary(self):
         dts = self.dts or [self._dt]
@@ -595,26 +609,3 @@ def run(case, out_path, progress=None, log=None, checkpoint_path=None, checkpoin
 def _asdict(obj):
     import dataclasses
     return dataclasses.asdict(obj) if dataclasses.is_dataclass(obj) else dict(obj)
-
-
-def save_state(sim, path, extra: dict | None = None):
-    """Checkpoint the simulation state (NumPy .npz)."""
-    s = sim.export_state()
-    s = {k: (np.asarray(v) if v is not None else np.array([])) for k, v in s.items()}
-    s["extra_json"] = np.array(__import__("json").dumps(extra or {}))
-    np.savez(path, **s)
-
-
-def load_state(sim, path) -> dict:
-    """Restore a checkpoint written by save_state into a sim built for the same case."""
-    import json
-    d = dict(np.load(path, allow_pickle=False))
-    s = {k: d[k] for k in d if k != "extra_json"}
-    for k in ("time", "mass_lost", "dt", "imp_time"):
-        s[k] = float(s[k])
-    for k in ("steps", "n_lost"):
-        s[k] = int(s[k])
-    if s["x0"].size == 0:
-        s["x0"] = None
-    sim.import_state(s)
-    return json.loads(str(d["extra_json"]))

@@ -21,7 +21,7 @@ from pathlib import Path
 
 from ..loader import CaseError, load_case
 from ..runner import Target, default_results, run_targets, source_version
-from .options import RESULTS_HELP, folder_error, positive_int
+from .options import RESULTS_HELP, folder_arg, folder_error, job_count
 
 
 def _baseline():
@@ -137,8 +137,8 @@ def build_parser() -> argparse.ArgumentParser:
         p.add_argument("case", nargs="+")
         p.add_argument("--solver", choices=("dem", "mpm", "both"), default="both",
                        help="the solver(s) whose baselines to use: dem, mpm or both (default both)")
-        p.add_argument("--results", default=None, metavar="DIR", help=RESULTS_HELP)
-        p.add_argument("-j", "--jobs", type=positive_int, default=2, help="runs in parallel (default 2)")
+        p.add_argument("--results", default=None, type=folder_arg, metavar="DIR", help=RESULTS_HELP)
+        p.add_argument("-j", "--jobs", type=job_count, default=2, help="runs in parallel (default 2, at most 256)")
         if name == "check":
             p.add_argument("--run", action="store_true",
                            help="run the nominal target when its result is missing, stale or damaged "

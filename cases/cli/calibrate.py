@@ -33,7 +33,7 @@ from .calibration_cases import FlowGeometry, angle_override, write_flow_case, wr
 from ..loader import CaseError, load_case
 from ..runner import Interrupted, Target, default_results, run_targets
 from ..runner.sources import ROOT
-from .options import RESULTS_HELP, folder_error, positive_float, positive_int
+from .options import RESULTS_HELP, folder_arg, folder_error, job_count, positive_float
 
 # measured (12 s flows of chute_40's grains): 21° stops, 23–29° flow steadily at I ≈ 0.07–0.29
 DEFAULT_ANGLES = (21.0, 23.0, 25.0, 27.0, 29.0, 31.0)
@@ -58,25 +58,103 @@ def angle_list(text: str) -> tuple:
     return tuple(sorted(vals))
 
 
+MAX_CELL_D50 = 1000.0     # --depth-d50, --length-d50, --width-d50 (default 12, 16, 5 d50; 1 000³ d50 is 1e9 grains)
+MAX_END_TIME_S = 400.0    # --end-time (default 12 s; snapshots every 0.05 s, at most 10 000 of them)
+
+
+def cell_size(text: str) -> float:
+    """A cell size in d50 (argparse type): a finite number in (0, MAX_CELL_D50]."""
+    v = positive_float(text)
+    if v > MAX_CELL_D50:
+        raise argparse.ArgumentTypeError(f"{text!r} is not allowed: at most {MAX_CELL_D50:g} d50 (the cell's grains "
+                                         "grow with the product of the three sizes)")
+    return v
+
+
+def end_time(text: str) -> float:
+    """Simulated seconds per flow (argparse type): a finite number in (0, MAX_END_TIME_S]."""
+    v = positive_float(text)
+    if v > MAX_END_TIME_S:
+        raise argparse.ArgumentTypeError(f"{text!r} is not allowed: at most {MAX_END_TIME_S:g} s per flow")
+    return v
+
+
+def _options(a) -> str:
+    return (f"--depth-d50 {a.depth_d50:g} --length-d50 {a.length_d50:g} --width-d50 {a.width_d50:g} "
+            f"--end-time {a.end_time:g}")
+
+
+def flow_error(case, geo, a) -> str | None:
+    """Why the flows of ``geo`` (from the options ``a``) cannot run, before anything is built or
+    written (None: they can): a cell too short for the periodic neighbour cells or narrower than a
+    grain, more grains than cases.limits.MAX_LATTICE_GRAINS (counted, not built), an end time
+    shorter than 50 DEM steps (the time-series interval is end/50), then the flow case's memory,
+    time-step and wall-time limits (the runner's, cases.runner.Target.check_memory)."""
+    import tomllib
+
+    from .. import limits
+    from ..bodies import lattice_count
+    from ..derived import dem_time_step
+    from ..loader import build_case
+    from ..runner.targets import memory_error
+    from .calibration_cases import flow_case_text, flow_tables
+
+    m, nd = case.material, case.numerics.dem
+    where = f"{case.source}: granbench calibrate {case.label} {_options(a)}"
+    need_l = 3.0 * m.d_max_m * (1.0 + nd.skin_fraction) / m.d50_m
+    if a.length_d50 < need_l:
+        return (f"{where}: --length-d50 {a.length_d50:g} is too short: the periodic length must hold 3 neighbour "
+                f"cells of d_max + skin, at least {need_l:.3g} d50 ({3.0 * m.d_max_m * (1.0 + nd.skin_fraction):.4g} m)")
+    if a.width_d50 * m.d50_m < m.d_max_m:
+        return (f"{where}: --width-d50 {a.width_d50:g} is too narrow: the cell must hold a grain of d_max = "
+                f"{m.d_max_m:g} m, at least {m.d_max_m / m.d50_m:.3g} d50")
+    try:
+        dt, _, _ = dem_time_step(m, case.contact, nd.dt_safety, nd.dt_s, case.grain_materials)
+    except ValueError as e:
+        return f"{where}: {e}"
+    if a.end_time < 50.0 * dt:
+        return (f"{where}: --end-time {a.end_time:g} s is too short: the time series is written every end/50, which "
+                f"must not be shorter than the DEM step {dt:.4g} s (at least {50.0 * dt:.4g} s)")
+    tables = flow_tables(case, geo)
+    p = tables["preparation"]
+    n = lattice_count(p["lattice_lo_m"], p["lattice_hi_m"], m.d_max_m, p["lattice_gap_m"])
+    if n > limits.MAX_LATTICE_GRAINS:
+        return (f"{where}: the flow cell holds {n:,} grains; at most {limits.MAX_LATTICE_GRAINS:,} are allowed "
+                "(cases.limits.MAX_LATTICE_GRAINS): smaller --depth-d50, --length-d50 or --width-d50")
+    raw = tomllib.loads(flow_case_text(case, geo))
+    raw["geometry"]["inclination_deg"] = float(a.angles[0])
+    try:
+        flow = build_case(raw, f"{where} (its flow case)")
+    except CaseError as e:
+        return str(e)
+    why = memory_error(flow, "dem")
+    bad = None if why else limits.run_time_error(flow, "dem")
+    if why or bad:
+        return (f"{where}: each flow: {why or bad[2]} (calibrate's flows take numerics.dem.max_memory_GB, "
+                "max_steps and max_hours from the chute case's file)")
+    return None
+
+
 def build_parser() -> argparse.ArgumentParser:
     ap = argparse.ArgumentParser(prog="granbench calibrate", description=__doc__,
                                  formatter_class=argparse.RawDescriptionHelpFormatter)
     ap.add_argument("case", help="a chute case: library name or path to a .toml, optionally :variant")
     ap.add_argument("--angles", type=angle_list, default=DEFAULT_ANGLES, metavar="A,B,C,…",
                     help=f"inclinations in degrees (default {','.join(f'{a:g}' for a in DEFAULT_ANGLES)})")
-    ap.add_argument("-j", "--jobs", type=positive_int, default=1, help="flows run in parallel (default 1)")
+    ap.add_argument("-j", "--jobs", type=job_count, default=1, help="flows run in parallel (default 1, at most 256)")
     ap.add_argument("--write", action="store_true", help="write [variants.mu_i] and [variants.small_mu_i] "
                                                          "into the case's TOML file")
-    ap.add_argument("--out", default=None, metavar="DIR", help="report folder (default reports/calibration/<case>)")
-    ap.add_argument("--results", default=None, metavar="DIR", help=RESULTS_HELP)
+    ap.add_argument("--out", default=None, type=folder_arg, metavar="DIR",
+                    help="report folder (default reports/calibration/<case>)")
+    ap.add_argument("--results", default=None, type=folder_arg, metavar="DIR", help=RESULTS_HELP)
     g = FlowGeometry()
-    ap.add_argument("--end-time", type=positive_float, default=g.end_time_s, metavar="S",
+    ap.add_argument("--end-time", type=end_time, default=g.end_time_s, metavar="S",
                     help=f"simulated seconds per flow (default {g.end_time_s:g})")
-    ap.add_argument("--depth-d50", type=positive_float, default=g.depth_d50, metavar="H",
+    ap.add_argument("--depth-d50", type=cell_size, default=g.depth_d50, metavar="H",
                     help=f"flowing depth in d50 (default {g.depth_d50:g})")
-    ap.add_argument("--length-d50", type=positive_float, default=g.length_d50, metavar="L",
+    ap.add_argument("--length-d50", type=cell_size, default=g.length_d50, metavar="L",
                     help=f"periodic length in d50 (default {g.length_d50:g})")
-    ap.add_argument("--width-d50", type=positive_float, default=g.width_d50, metavar="W",
+    ap.add_argument("--width-d50", type=cell_size, default=g.width_d50, metavar="W",
                     help=f"width between the frictionless side walls in d50 (default {g.width_d50:g})")
     ap.add_argument("--timeout", type=positive_float, default=None, metavar="S", help="seconds before a worker is killed")
     ap.add_argument("--force", action="store_true", help="rerun flows that are up to date")
@@ -118,6 +196,10 @@ def main(argv=None) -> int:
     geo = replace(FlowGeometry(), end_time_s=a.end_time, depth_d50=a.depth_d50, length_d50=a.length_d50,
                   width_d50=a.width_d50, snapshot_interval_s=min(FlowGeometry().snapshot_interval_s, a.end_time / 10),
                   timeseries_interval_s=min(FlowGeometry().timeseries_interval_s, a.end_time / 50))
+    bad = flow_error(case, geo, a)    # the cell's grains, memory and time, before anything is built or written
+    if bad:
+        print(f"error: {bad}", file=sys.stderr)
+        return 2
     flow_file = write_flow_case(case, results / "calibration_cases", geo)
     targets = [Target(str(flow_file), "dem", (angle_override(th),), results_dir=results) for th in a.angles]
     try:

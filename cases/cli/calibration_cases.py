@@ -50,7 +50,7 @@ import tomllib
 from dataclasses import dataclass
 from pathlib import Path
 
-from ..bodies import lattice_sites
+from ..bodies import lattice_count
 from ..loader import CaseError, NO_VALUE, read_toml
 
 FLOW_SUFFIX = "_muI_flow"
@@ -127,8 +127,11 @@ def flow_tables(case, geo: FlowGeometry = FlowGeometry()) -> dict:
         ed3 = (math.log(dmax / m.d_min_m) / (0.5 * (m.d_min_m ** -2 - dmax ** -2))) if dmax > m.d_min_m else dmax ** 3
     else:
         ed3 = (dmax ** 4 - m.d_min_m ** 4) / (4.0 * (dmax - m.d_min_m)) if dmax > m.d_min_m else dmax ** 3
-    two = lattice_sites([0.0, 0.0, 0.0], [L, W, dmax + dz + 1e-9], dmax, gap)   # two layers (A and B)
-    solid_per_layer = 0.5 * len(two) * (math.pi / 6.0) * ed3
+    two = lattice_count([0.0, 0.0, 0.0], [L, W, dmax + dz + 1e-9], dmax, gap)   # two layers (A and B), counted
+    if two == 0:    # a cell narrower than a grain (granbench calibrate refuses it first, naming the option)
+        raise CaseError(case.source, None, NO_VALUE, f"the flow cell {L:.4g} × {W:.4g} m holds no grain of d_max = "
+                        f"{dmax:g} m: make it longer and wider")
+    solid_per_layer = 0.5 * two * (math.pi / 6.0) * ed3
     layers = max(2, math.ceil(geo.depth_d50 * d50 * L * W * geo.packing_fraction / solid_per_layer))
     lat_hi_z = dmax + layers * dz + 1e-9                    # the glued layer + `layers` free ones
     dom_hi_z = max(4.0 * lat_hi_z, lat_hi_z + 20 * dmax)    # grains thrown above it would be lost: never
@@ -156,7 +159,9 @@ def flow_tables(case, geo: FlowGeometry = FlowGeometry()) -> dict:
                     solver_notes="a periodic inclined flow for the μ(I) calibration: the MPM model has no "
                                  "periodic boundaries"),
         "numerics.dem": dict(dt_safety=nd.dt_safety, dt_s=nd.dt_s, skin_fraction=nd.skin_fraction,
-                             max_overlap_fraction=nd.max_overlap_fraction, max_speed_m_s=nd.max_speed_m_s),
+                             max_overlap_fraction=nd.max_overlap_fraction, max_speed_m_s=nd.max_speed_m_s,
+                             # the chute case's run limits, if it sets them (none: left out of the text)
+                             max_memory_GB=nd.max_memory_GB, max_steps=nd.max_steps, max_hours=nd.max_hours),
         "reference": dict(citation="granbench calibrate: steady inclined flows of a chute case's grains (its material "
                                    "and contact block; every chute case with these grains shares these flows)",
                           measured="nothing: generated for the μ(I) calibration (compare.calibration)"),

@@ -5,22 +5,32 @@ own Time, Polyvertex topology, Geometry (that snapshot's position_m) and point
 attributes (position_m, velocity_m_s, mass_kg, volume_m3 and, where present,
 radius_m, angular_velocity_rad_s, stress_Pa, id, colour). No copy of the data: DataItems point into the .h5; only the
 Polyvertex connectivity 0…N−1 goes to a small sidecar RESULT.xdmf.h5 (see
-compare/xdmf.py). Exit status: 0 written, 2 a file missing or unreadable.
+compare/xdmf.py). Exit status: 0 written, 2 a file missing or unreadable, or an output refused.
 
 With ``--csv OUT.csv`` it writes instead the one result (RESULT.h5, or the current result of
 ``--case SPEC --solver dem|mpm``) in the import format of ``granbench import`` (cases/external.py,
 README "Importing another code's results"): provenance lines, time and every wall's force vector
 in N, kinetic energy, front, mass lost, each value as the shortest decimal that reads back as the
 same float64; ``--snapshots OUT.npz`` adds the snapshots (float64 as stored). Importing those
-files gives the same measures as the result itself."""
+files gives the same measures as the result itself.
+
+Every output follows the rule of cases/outputs.py: it is written as a regular file in a folder
+that exists (none is created), through no symbolic link, never onto a device node, a FIFO, a
+socket, a folder or the input itself; an existing file is replaced through a temporary file and a
+rename, and no temporary file is left on any error. The input must be a regular file too (a FIFO
+or a device is refused before it is opened)."""
 
 from __future__ import annotations
 
 import argparse
+import contextlib
+import os
+import stat
 import sys
 from pathlib import Path
 
-from .options import RESULTS_HELP
+from ..outputs import OutputError, check_output, kind, os_reason, replacing
+from .options import RESULTS_HELP, folder_arg, folder_error, one_line
 
 
 def build_parser() -> argparse.ArgumentParser:
@@ -44,19 +54,36 @@ def build_parser() -> argparse.ArgumentParser:
     ap.add_argument("--csv", default=None, metavar="OUT.csv",
                     help="write the result in the import format of granbench import instead of XDMF (one result)")
     ap.add_argument("--snapshots", default=None, metavar="OUT.npz", help="with --csv: also the snapshots, as NPZ")
-    ap.add_argument("--who", default=None, help="with --csv: the '# who:' line (default: granbench export)")
+    ap.add_argument("--who", default=None, type=one_line,
+                    help="with --csv: the '# who:' line (default: granbench export; one line, no control characters)")
     ap.add_argument("--case", default=None, metavar="SPEC",
                     help="with --csv: export the current result of this case's target instead of RESULT.h5")
     ap.add_argument("--solver", choices=("dem", "mpm"), default="dem", help="with --case: the target's solver "
                     "(default dem)")
     ap.add_argument("--set", action="append", default=[], dest="overrides", metavar="KEY=VALUE",
                     help="with --case: the target's overrides, e.g. --set geometry.inclination_deg=35")
-    ap.add_argument("--results", default=None, metavar="DIR", help="with --case: " + RESULTS_HELP)
+    ap.add_argument("--results", default=None, type=folder_arg, dest="results_dir", metavar="DIR",
+                    help="with --case: " + RESULTS_HELP)
     return ap
 
 
+def input_problem(path) -> str | None:
+    """Why ``path`` cannot be read as a result file (None: it can be tried): missing, or not a
+    regular file (a FIFO would block the reader, a device never ends). Opens nothing."""
+    try:
+        st = os.stat(path)
+    except FileNotFoundError:
+        return "no such file"
+    except OSError as e:
+        return f"cannot be examined ({os_reason(e)})"
+    if not stat.S_ISREG(st.st_mode):
+        return f"it is {kind(st.st_mode)}, not a result file"
+    return None
+
+
 def export_csv_main(a) -> int:
-    """``--csv``: one result in the import format (cases.external.export_csv)."""
+    """``--csv``: one result in the import format (cases.external.export_csv), written by the
+    output rule (cases.outputs): checked first, then through temporary files and renames."""
     from ..external import export_csv
     from ..loader import CaseError
     from ..results import ResultFormatError
@@ -66,7 +93,12 @@ def export_csv_main(a) -> int:
             return 2
         from ..runner import Target, default_results
         try:
-            t = Target(a.case, a.solver, tuple(a.overrides), Path(a.results) if a.results else default_results())
+            folder = a.results_dir if a.results_dir is not None else default_results()
+            bad = folder_error("--results", folder, write=False)
+            if bad:
+                print(bad, file=sys.stderr)
+                return 2
+            t = Target(a.case, a.solver, tuple(a.overrides), folder)
             state, why = t.state()
         except CaseError as e:
             print(f"error: {e}", file=sys.stderr)
@@ -76,18 +108,39 @@ def export_csv_main(a) -> int:
                   file=sys.stderr)
             return 2
         src = t.path
+    elif a.results_dir is not None or a.overrides:
+        print("error: --results and --set go with --case (a RESULT.h5 names its file)", file=sys.stderr)
+        return 2
     elif len(a.results) == 1:
         src = Path(a.results[0])
     else:
         print(f"error: --csv exports one result; got {len(a.results)}", file=sys.stderr)
         return 2
-    if not src.exists():
-        print(f"error: {src}: no such file", file=sys.stderr)
+    why = input_problem(src)
+    if why:
+        print(f"error: {src}: {why}", file=sys.stderr)
+        return 2
+    if a.snapshots is not None and Path(a.snapshots).suffix != ".npz":
+        print(f"error: --snapshots {a.snapshots}: the snapshot file of an export is .npz", file=sys.stderr)
         return 2
     try:
-        out, npz, left_out = export_csv(src, a.csv, a.snapshots, who=a.who)
-    except (ResultFormatError, CaseError, OSError) as e:
+        outs = [("--csv", a.csv)] + ([("--snapshots", a.snapshots)] if a.snapshots is not None else [])
+        for opt, path in outs:
+            check_output(path, inputs=(src,), option=opt)
+        if a.snapshots is not None and os.path.abspath(a.snapshots) == os.path.abspath(a.csv):
+            raise OutputError(a.snapshots, "the same file as --csv", "--snapshots")
+        with contextlib.ExitStack() as stack:   # written in private temporary files, renamed at the end
+            tmp = [stack.enter_context(replacing(path, inputs=(src,), option=opt)) for opt, path in outs]
+            _, _, left_out = export_csv(src, tmp[0], tmp[1] if len(tmp) > 1 else None, who=a.who)
+        out, npz = Path(a.csv), (Path(a.snapshots) if a.snapshots is not None else None)
+    except OutputError as e:
         print(f"error: {e}", file=sys.stderr)
+        return 2
+    except (ResultFormatError, CaseError) as e:
+        print(f"error: {e}", file=sys.stderr)
+        return 2
+    except OSError as e:   # disk full, read-only folder, …: said plainly, nothing left behind
+        print(f"error: --csv {a.csv}: could not write the export: {os_reason(e)}", file=sys.stderr)
         return 2
     print(f"wrote {out} ({out.stat().st_size} bytes) from {src}"
           + (f" and {npz} ({npz.stat().st_size} bytes)" if npz else ""))
@@ -100,19 +153,20 @@ def main(argv=None) -> int:
     ap = build_parser()
     a = ap.parse_args(argv)
     a.results_given = bool(a.results)
-    if a.csv:
+    if a.csv is not None:
         return export_csv_main(a)
-    if a.snapshots or a.case or a.who:
-        ap.error("--snapshots, --who and --case go with --csv")
+    if a.snapshots is not None or a.case or a.who is not None or a.results_dir is not None or a.overrides:
+        ap.error("--snapshots, --who, --case, --set and --results go with --csv")
     if not a.results:
         ap.error("the following arguments are required: RESULT.h5")
-    from compare.xdmf import sidecar_path, write_xdmf, xdmf_path
+    from compare.xdmf import write_xdmf
 
     from ..results import ResultFormatError, read_result, verify_result
     status = 0
     for p in map(Path, a.results):
-        if not p.exists():
-            print(f"error: {p}: no such file", file=sys.stderr)
+        why = input_problem(p)
+        if why:
+            print(f"error: {p}: {why}", file=sys.stderr)
             status = 2
             continue
         try:
@@ -126,16 +180,18 @@ def main(argv=None) -> int:
             print(f"error: {p}: {verdict}", file=sys.stderr)
             status = 2
             continue
-        links = [q for q in (xdmf_path(p), sidecar_path(p)) if q.is_symlink()]
-        if links:
-            print(f"error: {links[0]}: refusing symlinked output (symlinks in a results folder are never "
-                  "followed); remove it", file=sys.stderr)
+        try:
+            out = write_xdmf(p)   # both files by the output rule (cases.outputs): OutputError names the path
+        except OutputError as e:
+            print(f"error: {e}", file=sys.stderr)
             status = 2
             continue
-        try:
-            out = write_xdmf(p)
-        except (OSError, ValueError) as e:
-            print(f"error: {p}: could not write its XDMF ({type(e).__name__}: {e})", file=sys.stderr)
+        except OSError as e:
+            print(f"error: {p}: could not write its XDMF: {os_reason(e)}", file=sys.stderr)
+            status = 2
+            continue
+        except ValueError as e:
+            print(f"error: {p}: could not write its XDMF: {e}", file=sys.stderr)
             status = 2
             continue
         note = "" if r.completed else " (run did not complete: partial snapshots)"

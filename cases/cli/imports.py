@@ -17,7 +17,7 @@ import sys
 from pathlib import Path
 
 from ..loader import CaseError
-from .options import RESULTS_HELP, folder_error
+from .options import RESULTS_HELP, folder_arg, folder_error
 
 EPILOG = """examples:
   granbench import yade_chute40.csv --name yade
@@ -52,7 +52,7 @@ def build_parser() -> argparse.ArgumentParser:
     ap.add_argument("--snapshots", default=None, metavar="FILE.npz|FILE.csv",
                     help="particle / material-point snapshots in the chute frame (NPZ arrays time_s, "
                          "position_m_<k>, velocity_m_s_<k>, mass_kg_<k>, …; or CSV snapshot_time [s], x [m], …)")
-    ap.add_argument("--results", default=None, metavar="DIR", help=RESULTS_HELP)
+    ap.add_argument("--results", default=None, type=folder_arg, metavar="DIR", help=RESULTS_HELP)
     ap.add_argument("--force", action="store_true", help="replace an existing import of this name and case")
     return ap
 

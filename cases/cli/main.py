@@ -9,13 +9,15 @@
     granbench sweep CASE --grid K=a,b …  parameter sweep (granbench sweep --help)
     granbench bench dem-bed|dem-chute|mpm-collapse …
     granbench report CASE… [--out reports/]
+    granbench show-result RESULT.h5      what made a result: case, solver, dt, library versions, CPU
     granbench export RESULT.h5           XDMF beside the file for ParaView (--csv: the import format)
     granbench import FILE.csv --name N   another code's or an experiment's result, as solver external:N
     granbench baseline show|check|update CASE…   regression baselines
     granbench calibrate CASE [--write]   μ(I) fit from DEM inclined flows (granbench calibrate --help)
 
 CASE is a library name (``granbench cases``) or a path to a TOML file, with an
-optional ``:variant``. Exit status: 0 success, 1 a run failed, 2 bad input.
+optional ``:variant``. Exit status: 0 success, 1 a run failed, 2 bad input (nothing
+run), 130 interrupted (Ctrl-C or SIGTERM: finished results and checkpoints are kept).
 """
 
 # The composition root: this package imports the runner, compare and the
@@ -31,7 +33,12 @@ import sys
 import textwrap
 
 from ..loader import CaseError, library_names, list_variants, load_case
-from .options import RESULTS_HELP, SET_HELP, SOLVER_HELP, folder_error, positive_float, positive_int
+from .options import (RESULTS_HELP, SET_HELP, SOLVER_HELP, folder_arg, folder_error, folder_problem, positive_float,
+                      job_count)
+
+EXIT_HELP = ("exit status: 0 success, 1 a run failed (or a target was locked or could not be removed), "
+             "2 bad input (nothing run), 130 interrupted (Ctrl-C or SIGTERM: finished results and "
+             "checkpoints are kept)")
 
 
 def _fmt(v) -> str:
@@ -127,12 +134,19 @@ def cmd_show(a) -> int:
     for k, (v, unit) in summary(case).items():
         print(f"  {k:<52} {_fmt(v):<24} {'' if unit == '1' else unit}")
     _print_memory(case)
+    from .capability import solver_refusal
+    for s in case.run.solvers:   # valid, but beyond what a solver's model can run: said before any run
+        why = solver_refusal(s, case)
+        if why:
+            print(f"warning: {why}", file=sys.stderr)
+    from ..limits import print_run_estimate
+    print_run_estimate(case)     # time steps and wall time against numerics.<solver>.max_steps / max_hours
     return 0
 
 
 def _targets(a, solvers):
     from ..runner import Target
-    kw = {"results_dir": a.results} if a.results else {}
+    kw = {"results_dir": a.results} if a.results is not None else {}
     return [Target(spec, s, tuple(a.overrides), **kw) for spec in a.case for s in solvers]
 
 
@@ -143,6 +157,11 @@ def _solvers(name):
 # ---- run / status / clean (the runner: cases.runner) ----
 def cmd_run(a) -> int:
     from ..runner import Interrupted, run_targets
+    from .options import scheduler_error
+    bad = scheduler_error(a.scheduler)   # before anything: "nothing to do" then a traceback otherwise
+    if bad:
+        print(bad, file=sys.stderr)
+        return 2
     targets = _targets(a, _solvers(a.solver))
     for t in targets:  # validate every case, and its memory estimate, before anything runs
         t.case
@@ -154,8 +173,20 @@ def cmd_run(a) -> int:
     for why in refusals:
         print(f"not run: {why}", file=sys.stderr)
     targets = [t for t in targets if not t.refusal()]
+    from .capability import unrunnable   # what each solver's model can run (a panel in MPM: no)
+    unable = unrunnable(targets)
+    for why in unable:
+        print(f"error: {why}", file=sys.stderr)
+    if unable:
+        return 2
     for t in targets:
         t.check_memory(a.max_memory)
+    todo = [t for t in targets if a.force or t.state()[0] != "done"]
+    why = folder_problem(targets[0].results_dir) if todo else None   # done targets need no writing
+    if why:  # (a read-only results folder whose targets are all done is fine: they are reported up to date)
+        print(f"error: --results {targets[0].results_dir}: cannot be used as a folder: {why} "
+              f"({len(todo)} target(s) to run)", file=sys.stderr)
+        return 2
     try:
         recs = run_targets(targets, jobs=a.jobs, force=a.force, timeout=a.timeout, quiet=a.quiet,
                            max_memory_GB=a.max_memory,
@@ -196,9 +227,19 @@ def cmd_status(a) -> int:
 
 
 def cmd_clean(a) -> int:
+    """Remove exactly the files each target owns (Target.owned_files); a symlinked file is removed
+    itself, never followed; a target whose folder is reached through a symlink is refused (exit 2)
+    and nothing is removed there; a file that cannot be removed (read-only folder) is said (exit 1)."""
+    from ..outputs import os_reason, symlink_on_path
     from ..runner import Lock
-    busy = 0
+    busy = refused = failed = 0
     for t in _targets(a, _solvers(a.solver)):
+        link = symlink_on_path(t.folder)
+        if link is not None:
+            print(f"error: clean {t.name}: refusing {link}: a symbolic link (to {os.readlink(link)}); symlinks "
+                  "in a results folder are never followed: nothing removed through it", file=sys.stderr)
+            refused += 1
+            continue
         holder = Lock.holder(t.lock_path)
         if holder:
             print(f"clean {t.name}: skipped, being written by {holder}")
@@ -208,13 +249,25 @@ def cmd_clean(a) -> int:
         if a.all_keys:
             for other in t.other_results():
                 files += t.outputs(other.stem.split("-", 1)[1])
-        removed = []
+        removed, kept = [], []
         for p in sorted(set(files)):  # exactly the files the runner owns (Target.owned_files); a symlink
             if os.path.lexists(p):    # is removed itself, never followed; a .lock here is a dead runner's
-                p.unlink()
-                removed.append(p.name)
-        print(f"clean {t.name}: {', '.join(removed) if removed else 'nothing to remove'}")
-    return 1 if busy else 0
+                try:
+                    p.unlink()
+                    removed.append(p.name)
+                except OSError as e:
+                    kept.append(f"{p.name} ({os_reason(e)})")
+        try:  # the case folder's preparation cache (DEM packings, .packings/: cases.driver.remove_cache)
+            from ..driver import remove_cache
+            removed += remove_cache(t.folder)
+        except OSError as e:
+            kept.append(f".packings ({os_reason(e)})")
+        if removed or not kept:
+            print(f"clean {t.name}: {', '.join(removed) if removed else 'nothing to remove'}")
+        if kept:
+            print(f"error: clean {t.name}: could not remove {', '.join(kept)}", file=sys.stderr)
+            failed += 1
+    return 2 if refused else 1 if busy or failed else 0
 
 
 BENCHES = ("dem-bed", "dem-chute", "mpm-collapse")
@@ -265,8 +318,13 @@ def cmd_calibrate(rest) -> int:
     return calibrate.main(rest)
 
 
+def cmd_show_result(rest) -> int:
+    from . import show_result
+    return show_result.main(rest)
+
+
 OWN_PARSER = {"sweep": cmd_sweep, "report": cmd_report, "export": cmd_export, "baseline": cmd_baseline,
-              "import": cmd_import, "calibrate": cmd_calibrate}
+              "import": cmd_import, "calibrate": cmd_calibrate, "show-result": cmd_show_result}
 
 
 def _option_errors(a) -> str | None:
@@ -275,7 +333,13 @@ def _option_errors(a) -> str | None:
     the one status and clean read must not be a file (or lie under one)."""
     if a.cmd in ("run", "status", "clean"):
         from ..runner import default_results
-        return folder_error("--results", a.results or default_results(), write=a.cmd == "run")
+        try:
+            folder = a.results if a.results is not None else default_results()
+        except CaseError as e:    # $GRANBENCH_RESULTS set but empty
+            return f"error: {e}"
+        # run: only what makes the folder unusable even to read; whether it must be writable depends
+        # on whether a target needs running (cmd_run), so done targets on a read-only folder are fine
+        return folder_error("--results", folder, write=False)
     return None
 
 
@@ -312,11 +376,11 @@ def build_parser() -> argparse.ArgumentParser:
         p.add_argument("case", nargs="+", help="library name or path to a .toml, optionally :variant")
         p.add_argument("--solver", choices=("dem", "mpm", "both"), default=solver_default, help=SOLVER_HELP)
         p.add_argument("--set", action="append", default=[], dest="overrides", metavar="KEY=VALUE", help=SET_HELP)
-        p.add_argument("--results", default=None, metavar="DIR", help=RESULTS_HELP)
+        p.add_argument("--results", default=None, type=folder_arg, metavar="DIR", help=RESULTS_HELP)
 
-    p = sub.add_parser("run", help="run targets that are stale or missing")
+    p = sub.add_parser("run", help="run targets that are stale or missing", epilog=EXIT_HELP)
     runlike(p)
-    p.add_argument("-j", "--jobs", type=positive_int, default=1, help="targets run in parallel (default 1)")
+    p.add_argument("-j", "--jobs", type=job_count, default=1, help="targets run in parallel (default 1, at most 256)")
     p.add_argument("--force", action="store_true", help="rerun even if up to date")
     p.add_argument("--timeout", type=positive_float, default=None, help="seconds before a worker is killed")
     p.add_argument("-q", "--quiet", action="store_true", help="no progress lines")
@@ -332,11 +396,13 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("case", nargs="*", help="default: every library case and variant + what the results folder holds")
     p.add_argument("--solver", choices=("dem", "mpm", "both"), default="both", help=SOLVER_HELP)
     p.add_argument("--set", action="append", default=[], dest="overrides", metavar="KEY=VALUE", help=SET_HELP)
-    p.add_argument("--results", default=None, metavar="DIR", help=RESULTS_HELP)
+    p.add_argument("--results", default=None, type=folder_arg, metavar="DIR", help=RESULTS_HELP)
     p.add_argument("--state", action="append", choices=("done", "stale", "missing", "failed", "running", "excluded"),
                    help="only list targets in this state (repeatable)")
 
-    p = sub.add_parser("clean", help="remove a target's outputs (result, log, failure record, checkpoints)")
+    p = sub.add_parser("clean", help="remove a target's outputs (result, log, failure record, checkpoints)",
+                       epilog="exit status: 0 removed (or nothing to remove), 1 a target was busy or a file could "
+                              "not be removed, 2 bad input (a symlinked folder: nothing removed through it)")
     runlike(p)
     p.add_argument("--all-keys", action="store_true", help="also remove the target's stale results of other keys")
 
@@ -349,6 +415,8 @@ def build_parser() -> argparse.ArgumentParser:
     p = sub.add_parser("baseline", help="show or update regression baselines", add_help=False)
     p = sub.add_parser("import", help="import another code's or an experiment's wall forces (CSV) as "
                                       "solver external:NAME", add_help=False)
+    p = sub.add_parser("show-result", help="what a result file is and the environment that made it "
+                                           "(library versions, CPU, numba target, threads)", add_help=False)
     p = sub.add_parser("calibrate", help="fit μ(I) to steady DEM inclined flows of a chute case's grains "
                                          "(granbench calibrate --help)", add_help=False)
     return ap

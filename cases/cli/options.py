@@ -7,9 +7,13 @@ option and the value, e.g.::
     granbench run: error: argument --timeout: 'nan' is not allowed: must be a finite number > 0
 
 :func:`folder_problem` tells, before anything runs, why a folder given on the
-command line (``--results``, ``--out``) cannot be written: the path or one of its
-parents is a file, it lies in a read-only or virtual file system, permission is
-denied (for a command that only reads it: a file is in the way). It creates nothing.
+command line (``--results``, ``--out``) cannot be written: the name is empty, the path
+goes through a symbolic link (the output rule of :mod:`cases.outputs`), the path or one
+of its parents is a file, it lies in a read-only or virtual file system, permission is
+denied (for a command that only reads it: an empty name, a symlink or a file in the
+way). It creates nothing. :func:`folder_arg` is the argparse type of every folder option:
+an empty or blank name is refused at parse time (issue 24 item 12), whatever the command.
+:func:`one_line` refuses control characters in a text that goes into a file's line.
 
 (The benchmark workloads in ``benchmarks/`` have their own two types in
 ``benchmarks/_args.py``: by the layer rules nothing outside cases.cli imports it.)
@@ -21,7 +25,10 @@ import argparse
 import math
 import os
 import tempfile
+import unicodedata
 from pathlib import Path
+
+from ..outputs import folder_name_problem, os_reason, symlink_on_path
 
 
 def _refuse(text: str, rule: str):
@@ -64,13 +71,51 @@ positive_int = _checked(_integer, lambda v: v >= 1, "must be an integer ≥ 1",
                         "An integer ≥ 1 (job counts, particle and step counts).")
 nonneg_int = _checked(_integer, lambda v: v >= 0, "must be an integer ≥ 0",
                       "An integer ≥ 0 (where 0 has a meaning, e.g. --threads 0 = all cores).")
+# upper bounds of counts (cases.limits states why each is what it is)
+job_count = _checked(_integer, lambda v: 1 <= v <= 256, "must be an integer in [1, 256] (cases.limits.MAX_JOBS)",
+                     "-j/--jobs: runs at once, each a worker process with its own memory.")
+seed_count = _checked(_integer, lambda v: 1 <= v <= 100, "must be an integer in [1, 100] (cases.limits.MAX_SEEDS: "
+                      "each seed is a full run)", "report --seeds: ensemble members per solver.")
+
+
+def folder_arg(text: str) -> str:
+    """A folder option's value: refused when empty or blank (:func:`cases.outputs.folder_name_problem`)."""
+    why = folder_name_problem(text)
+    if why:
+        _refuse(text, why)
+    return text
+
+
+_BIDI = set("\u202a\u202b\u202c\u202d\u202e\u2066\u2067\u2068\u2069")   # text-direction overrides
+
+
+def one_line(text: str, limit: int = 2000) -> str:
+    """A text written into one line of a file (``export --who``): non-blank, at most ``limit``
+    characters, no control character (a newline would start a line of its own: '# case: …')."""
+    bad = next((c for c in text if unicodedata.category(c) in ("Cc", "Zl", "Zp") or c in _BIDI), None)
+    if bad is not None:
+        _refuse(text, f"it holds the control character {bad!r} (a text of one line, without control "
+                      "characters)")
+    if not text.strip():
+        _refuse(text, "it is blank")
+    if len(text) > limit:
+        _refuse(text[:40] + "…", f"{len(text)} characters, at most {limit}")
+    return text
 
 
 def folder_problem(path, write: bool = True) -> str | None:
     """Why the folder ``path`` cannot be created or written (None: it can). Creates nothing:
     it probes the folder itself if it exists, else its nearest existing parent. With
-    ``write=False`` (a command that only reads the folder) only a file in the way counts."""
+    ``write=False`` (a command that only reads the folder) only an empty name, a symlink on
+    the path or a file in the way count."""
+    why = folder_name_problem(path)
+    if why:
+        return why
     p = Path(path).expanduser()
+    link = symlink_on_path(p)
+    if link is not None:
+        return (f"{link} is a symbolic link (to {os.readlink(link)}): results and reports are never written "
+                f"through a symlink; give the real path {os.path.realpath(p)}")
     probe = p
     while not probe.exists():
         if probe.is_symlink():
@@ -84,14 +129,36 @@ def folder_problem(path, write: bool = True) -> str | None:
                 else f"its parent {probe} is a file, not a folder")
     if not write:
         return None
+    if _read_only_fs(probe):
+        return f"{where} is on a read-only file system"
     if not os.access(probe, os.W_OK | os.X_OK):
         return f"{where} is not writable (permission denied)"
     try:  # os.access says yes for root, and on a read-only or virtual file system (/proc, /sys)
         fd, name = tempfile.mkstemp(prefix=".granbench-probe-", dir=probe)
     except OSError as e:
-        return f"cannot create a file in {where} ({e.strerror or e})"
+        return f"cannot create a file in {where} ({os_reason(e)})"
     os.close(fd)
     os.unlink(name)
+    return None
+
+
+def _read_only_fs(path) -> bool:
+    try:
+        return bool(os.statvfs(path).f_flag & os.ST_RDONLY)
+    except (OSError, AttributeError):
+        return False
+
+
+def scheduler_error(address) -> str | None:
+    """The ``error: …`` line when ``--scheduler ADDRESS`` is given but dask.distributed cannot be
+    imported here (the dist extra is missing), or None: checked before anything runs."""
+    if not address:
+        return None
+    try:
+        import distributed  # noqa: F401 — only asked whether it imports
+    except ImportError as e:
+        return (f"error: --scheduler {address}: needs dask.distributed, which is not installed here ({e}); "
+                "install it with pip install 'granbench[dist]', or run without --scheduler")
     return None
 
 

@@ -28,10 +28,11 @@ import sys
 from pathlib import Path
 
 from ..external import imported_results
-from ..loader import CaseError
+from ..loader import NO_VALUE, CaseError
 from ..results import verify_result
 from ..runner import Target, default_results, run_targets
-from .options import RESULTS_HELP, SET_HELP, SOLVER_HELP, folder_error, nonneg_float, positive_float, positive_int
+from .options import (RESULTS_HELP, SET_HELP, SOLVER_HELP, folder_arg, folder_error, job_count, nonneg_float,
+                      positive_float, seed_count)
 
 
 def build_parser() -> argparse.ArgumentParser:
@@ -39,18 +40,18 @@ def build_parser() -> argparse.ArgumentParser:
                                  formatter_class=argparse.RawDescriptionHelpFormatter)
     ap.add_argument("case", nargs="+", metavar="CASE", help="library case or .toml path, optionally :variant")
     ap.add_argument("--solver", choices=("dem", "mpm", "both"), default="both", help=SOLVER_HELP)
-    ap.add_argument("-j", "--jobs", type=positive_int, default=1, help="runs in parallel (default 1)")
-    ap.add_argument("--out", default="reports", help="report folder (default reports/)")
+    ap.add_argument("-j", "--jobs", type=job_count, default=1, help="runs in parallel (default 1, at most 256)")
+    ap.add_argument("--out", default="reports", type=folder_arg, help="report folder (default reports/)")
     ap.add_argument("--cutoff-hz", type=nonneg_float, default=None,
                     help="low-pass cut-off of the force filter, Hz (default 20; 0 = no filter)")
-    ap.add_argument("--results", default=None, metavar="DIR", help=RESULTS_HELP)
+    ap.add_argument("--results", default=None, type=folder_arg, metavar="DIR", help=RESULTS_HELP)
     ap.add_argument("--set", action="append", default=[], dest="overrides", metavar="KEY=VALUE",
                     help=SET_HELP + "; applied to every case")
-    ap.add_argument("--seeds", type=positive_int, default=1, metavar="N",
+    ap.add_argument("--seeds", type=seed_count, default=1, metavar="N",
                     help="ensemble: N DEM packing seeds (the nominal one and N − 1 others) and MPM at three grid "
                          "spacings (× 0.8, 1, 1.25); the force figure shows each solver's mean and min–max band, "
                          "the tables [mean ± std, min–max, n] beside every number; each member is a cached run "
-                         "(default 1: no ensemble; chute cases only)")
+                         "(default 1: no ensemble; chute cases only; at most 100)")
     ap.add_argument("--no-run", action="store_true", help="do not run anything; report on existing results only")
     ap.add_argument("--no-external", action="store_true",
                     help="leave out the imported results of other codes (granbench import; by default every import "
@@ -120,6 +121,14 @@ def main(argv=None) -> int:
             skipped = sorted({spec for spec in a.case if cases[spec].geometry.kind != "chute"})
             if skipped:
                 print(f"note: --seeds applies to chute cases; no ensemble for {', '.join(skipped)}", flush=True)
+        # the report holds every result it analyses: their outputs together must fit (before anything runs)
+        from ..runner.targets import results_memory_error
+        every = [*targets.values(), *(t for ms in members.values() for _, t in ms[1:]),
+                 *(t for vt in variant_targets.values() for t in vt.values())]
+        why = results_memory_error(every, f"granbench report --seeds {a.seeds}")
+        if why:
+            raise CaseError(", ".join(dict.fromkeys(c.source for c in cases.values())), None,
+                            NO_VALUE, why)
     except CaseError as e:
         print(f"error: {e}", file=sys.stderr)
         return 2
@@ -128,6 +137,12 @@ def main(argv=None) -> int:
         extra = [t for ms in members.values() for _, t in ms[1:]]
         extra += [t for vt in variant_targets.values() for t in vt.values()]
         todo = [t for t in (*targets.values(), *extra) if t.state()[0] != "done"]
+        from .capability import unrunnable   # a solver's model that cannot run a case: before any worker
+        unable = unrunnable(todo)
+        for why in unable:
+            print(f"error: {why}", file=sys.stderr)
+        if unable:
+            return 2
         if todo:
             print(f"running {len(todo)} missing/stale target(s) with {a.jobs} job(s) → {rdir}", flush=True)
             try:

@@ -46,9 +46,10 @@ import sys
 import textwrap
 from pathlib import Path
 
+from ..limits import MAX_SWEEP_POINTS
 from ..loader import CaseError, load_case
 from ..runner import Interrupted, Target, default_results, run_targets, slug, sweep
-from .options import RESULTS_HELP, SET_HELP, SOLVER_HELP, folder_error, positive_float, positive_int
+from .options import RESULTS_HELP, SET_HELP, SOLVER_HELP, folder_arg, folder_error, job_count, positive_float
 
 
 def sweep_metrics(path) -> dict:
@@ -143,15 +144,17 @@ def build_parser() -> argparse.ArgumentParser:
     ap.add_argument("--set", action="append", default=[], dest="overrides", metavar="KEY=VALUE",
                     help=SET_HELP + "; fixed for every point")
     ap.add_argument("--solver", choices=("dem", "mpm", "both"), default="both", help=SOLVER_HELP)
-    ap.add_argument("-j", "--jobs", type=positive_int, default=1, help="targets run in parallel locally (default 1)")
+    ap.add_argument("-j", "--jobs", type=job_count, default=1,
+                    help="targets run in parallel locally (default 1, at most 256)")
     ap.add_argument("--scheduler", default=None, metavar="ADDRESS", help="run on this dask.distributed scheduler")
     ap.add_argument("--timeout", type=positive_float, default=None, metavar="S", help="seconds before a worker is killed")
     ap.add_argument("--checkpoint-interval", type=positive_float, default=None, metavar="S",
                     help="wall seconds between checkpoints (default 300)")
     ap.add_argument("--dry-run", action="store_true", help="list the targets with their state; run nothing")
     ap.add_argument("--force", action="store_true", help="rerun points that are up to date")
-    ap.add_argument("--results", default=None, metavar="DIR", help=RESULTS_HELP)
-    ap.add_argument("--out", default=None, help="folder of the sweep table and figure (default <results>/sweeps)")
+    ap.add_argument("--results", default=None, type=folder_arg, metavar="DIR", help=RESULTS_HELP)
+    ap.add_argument("--out", default=None, type=folder_arg,
+                    help="folder of the sweep table and figure (default <results>/sweeps)")
     ap.add_argument("-q", "--quiet", action="store_true", help="no progress lines")
     ap.add_argument("--family", choices=("column",), default=None,
                     help="also build a family report from the sweep's results: 'column' = the column-collapse "
@@ -169,6 +172,13 @@ def main(argv=None, metrics_fn=None) -> int:
     a = build_parser().parse_args(argv)
     try:
         grid = sweep.parse_grid(a.grid)
+        count = 1
+        for _, values in grid:   # counted before the product is built
+            count *= len(values)
+        if count > MAX_SWEEP_POINTS:
+            raise ValueError(f"--grid {' × '.join(f'{k} ({len(v)})' for k, v in grid)} = {count:,} points; at most "
+                             f"{MAX_SWEEP_POINTS:,} are allowed (cases.limits.MAX_SWEEP_POINTS: each point is a run "
+                             "per solver)")
         points = sweep.expand(grid, a.overrides)
     except ValueError as e:
         print(f"error: {e}", file=sys.stderr)
@@ -198,7 +208,12 @@ def main(argv=None, metrics_fn=None) -> int:
             return 2
     solvers = ("dem", "mpm") if a.solver == "both" else (a.solver,)
     results = Path(a.results) if a.results else default_results()
-    if not a.dry_run:  # the folders a sweep writes into, checked before anything runs
+    if not a.dry_run:  # dask for --scheduler, the folders a sweep writes into: checked before anything runs
+        from .options import scheduler_error
+        bad = scheduler_error(a.scheduler)
+        if bad:
+            print(bad, file=sys.stderr)
+            return 2
         bad = folder_error("--results", results) or folder_error("--out", Path(a.out) if a.out else results / "sweeps")
         if bad:
             print(bad, file=sys.stderr)
@@ -235,6 +250,12 @@ def main(argv=None, metrics_fn=None) -> int:
               f"{todo} would run)")
         return 0
 
+    from .capability import unrunnable   # a solver's model that cannot run a point: before any worker
+    unable = unrunnable(targets)
+    for why in unable:
+        print(f"error: {why}", file=sys.stderr)
+    if unable:
+        return 2
     try:
         recs = run_targets(targets, jobs=a.jobs, force=a.force, timeout=a.timeout, quiet=a.quiet,
                            scheduler=a.scheduler, checkpoint_interval=a.checkpoint_interval)

@@ -16,12 +16,19 @@ would resolve from its own working directory.
 Each run keeps its log: the previous ``<target>.log`` is rotated to ``.log.1``
 (… ``.log.5``, the oldest dropped) before a new run starts, so an interrupted
 rerun never overwrites the log of the complete result it would have replaced.
-The runner's own files (log, failure record, lock) are opened with
-``O_NOFOLLOW``, and a target with a symlink among its files is refused (a
-``failed`` record with ``refused``, no failure record written). An ``OSError``
-of the runner's own writes (disk full, permissions) becomes a ``failed`` record
-naming it (the failure record is still attempted; the record says when that
-failed too), and the other targets go on.
+The runner's own files (log, failure record, lock) follow the output rule of
+:mod:`cases.outputs` (regular files, ``O_NOFOLLOW``, a FIFO never blocks), and a
+target with a symlink on the way to its folder or among its files, or a file that
+is not a regular file, is refused (a ``failed`` record with ``refused``, no failure
+record written). An ``OSError`` of the runner's own writes (disk full, permissions)
+becomes a ``failed`` record naming it (the failure record is still attempted; the
+record says when that failed too), and the other targets go on; a worker that died
+of an exception has its last traceback line in the record's ``why``.
+
+After the worker exits, with the lock still held, :func:`tidy` removes what it
+cannot have finished (a killed worker's ``.partial.h5.tmp``, checkpoint files the
+manifest does not name, e.g. a save cut short by a full disk) and, when the run
+completed, the ``.incomplete.h5`` of an earlier failed run.
 """
 
 from __future__ import annotations
@@ -30,6 +37,7 @@ import collections
 import errno
 import json
 import os
+import re
 import signal
 import subprocess
 import sys
@@ -38,6 +46,8 @@ import time
 from pathlib import Path
 
 from ..checkpoint import Checkpoints
+from ..outputs import check_output, describe_unsafe, open_regular
+from ..results import incomplete_path, tmp_path
 from .locks import Lock, Locked
 from .sources import ROOT
 from .targets import LOG_KEEP, Target
@@ -97,10 +107,10 @@ class _Log:
     not raised, and the run goes on; the last lines are kept in memory (``tail``) for the
     failure record, whether or not they reached the file."""
 
-    def __init__(self, path: Path, header: str, n: int = 40):
+    def __init__(self, path: Path, header: str, n: int = 40, checked: bool = False):
         self.path, self.error, self._f = path, None, None
         self.lines = collections.deque(maxlen=n)
-        fd = os.open(path, os.O_WRONLY | os.O_CREAT | os.O_TRUNC | os.O_NOFOLLOW, 0o644)
+        fd = open_regular(path, checked=checked)   # the output rule: regular file, no symlink, no FIFO
         self._f = os.fdopen(fd, "w")
         self.write(header)
 
@@ -139,7 +149,9 @@ def rotate_logs(log_path: Path, keep: int = LOG_KEEP):
 
 
 def write_record(path: Path, record: dict):
-    """Write a failure record atomically (``NAME.tmp`` → rename), never through a symlink."""
+    """Write a failure record atomically (``NAME.tmp`` → rename), never through a symlink nor onto
+    anything but a regular file (:func:`cases.outputs.check_output`; an OutputError is an OSError)."""
+    check_output(path)
     tmp = path.with_name(path.name + ".tmp")
     try:
         fd = os.open(tmp, os.O_WRONLY | os.O_CREAT | os.O_TRUNC | os.O_NOFOLLOW, 0o644)
@@ -167,7 +179,25 @@ def _stopped_why(path: Path, key: str, ck_path: Path, reason: str) -> str:
     return f"{stopped}; no checkpoint yet: the next run starts over"
 
 
-def _describe_exit(rc: int, timed_out: bool, timeout) -> str:
+_EXC_LINE = re.compile(r"^(?:[A-Za-z_][\w.]*\.)?[A-Z]\w*(?:Error|Exception)\b(?::.*)?$")
+
+
+def _cause(tail: str) -> str:
+    """The exception line that ends a traceback in the log tail (``OSError: [Errno 28] …``), with
+    a hint for a full disk, or ""."""
+    for line in reversed(tail.splitlines()):
+        line = line.strip()
+        if not line:
+            continue
+        if not _EXC_LINE.match(line):
+            return ""
+        hint = " (disk full?)" if ("[Errno 28]" in line or "No space left" in line
+                                   or "[Errno 122]" in line) else ""
+        return (line if len(line) <= 300 else line[:300] + "…") + hint
+    return ""
+
+
+def _describe_exit(rc: int, timed_out: bool, timeout, tail: str = "") -> str:
     if timed_out:
         return f"timed out after {timeout:g} s (worker killed)"
     if rc == 3:
@@ -180,7 +210,35 @@ def _describe_exit(rc: int, timed_out: bool, timeout) -> str:
         except ValueError:
             name = f"signal {-rc}"
         return f"worker killed by {name}"
-    return f"worker crashed, exit status {rc}"
+    cause = _cause(tail)
+    return f"worker crashed, exit status {rc}" + (f": {cause}" if cause else "")
+
+
+def tidy(path: Path, key: str, completed: bool):
+    """After the worker exited, with the target's lock held: remove what it cannot have finished.
+    Always: the unstamped ``.partial.h5`` and its ``.tmp`` (a killed or timed-out worker's; a
+    resume starts from the checkpoint's copy, never from them), a ``.partial.incomplete.h5`` is
+    given the target's name (``.incomplete.h5``), and checkpoint files that the manifest does not
+    name (a save cut short by a full disk: ``.ckpt.N.h5.part``, ``.ckpt.N.state.npz``; all of them
+    when no manifest is usable). On a completed run also the ``.incomplete.h5`` of an earlier
+    failed one. Errors (a read-only folder) are ignored: this only tidies."""
+    work = path.with_name(path.stem + ".partial.h5")   # worker.partial_path (not imported: the worker runs as -m)
+    try:
+        for q in (tmp_path(work), work):
+            if os.path.lexists(q):
+                os.unlink(q)
+        if os.path.lexists(incomplete_path(work)):
+            os.replace(incomplete_path(work), incomplete_path(path))
+        if completed and os.path.lexists(incomplete_path(path)):
+            os.unlink(incomplete_path(path))
+        ck = Checkpoints(path.with_suffix(".ckpt"), key=key)
+        m = ck.meta()
+        keep = {ck.path.name, ck._h5(m["generation"]).name, ck._state_file(m["generation"]).name} if m else set()
+        for q in ck.files():
+            if q.name not in keep:
+                q.unlink(missing_ok=True)
+    except OSError:
+        pass
 
 
 def worker_env(threads: int | None = None) -> dict:
@@ -221,11 +279,10 @@ def run_target(target: Target, *, force: bool = False, timeout: float | None = N
         return {**rec, "status": "failed", "exit_status": None,
                 "why": f"this machine computes key {key}, the runner {expected_key}: its source or case "
                        "files differ from the runner's"}
-    links = target.symlinked(key)
-    if links:
+    bad = target.unsafe_files(key)   # the output rule (cases.outputs): symlinks, FIFOs, device nodes
+    if bad:
         return {**rec, "status": "failed", "exit_status": None, "refused": True,
-                "why": f"refusing symlinked {', '.join(map(str, links))}: symlinks in a results folder are "
-                       "never followed; remove them (no failure record written)"}
+                "why": describe_unsafe(bad) + " (no failure record written)"}
     state, why = target.state()
     if state == "done" and not force:
         return {**rec, "status": "skipped", "why": why}
@@ -279,9 +336,11 @@ def _run(target: Target, key: str, path: Path, rec: dict, why: str, t0: float, *
         for o in target.overrides:
             cmd += ["--set", o]
         env = worker_env(threads)
+        header = (f"# {target.name}  key {key}  started {time.strftime('%Y-%m-%dT%H:%M:%S%z')}  "
+                  "(python -m cases.runner.worker …)\n")
+        check_output(log_path)        # the output rule, before the rotation (so the new log follows at once)
         rotate_logs(log_path)
-        log = _Log(log_path, f"# {target.name}  key {key}  started {time.strftime('%Y-%m-%dT%H:%M:%S%z')}  "
-                             "(python -m cases.runner.worker …)\n")
+        log = _Log(log_path, header, checked=True)
         logs.append(log)
         try:
             proc = subprocess.Popen(cmd, stdin=subprocess.PIPE, stdout=subprocess.PIPE, stderr=subprocess.STDOUT,
@@ -328,6 +387,8 @@ def _run(target: Target, key: str, path: Path, rec: dict, why: str, t0: float, *
         finally:
             control.discard(proc)
             log.close()
+            if proc.poll() is not None:   # never under a live worker
+                tidy(path, key, completed=proc.returncode == 0 and path.exists())
     finally:
         lock.__exit__(None, None, None)
     seconds = time.time() - t0
@@ -338,7 +399,7 @@ def _run(target: Target, key: str, path: Path, rec: dict, why: str, t0: float, *
     if control.cancelled and not timed_out.is_set():
         return {**rec, "status": "interrupted", "exit_status": rc,
                 "why": _stopped_why(path, key, ck_path, control.reason)}
-    error = _describe_exit(rc, timed_out.is_set(), timeout)
+    error = _describe_exit(rc, timed_out.is_set(), timeout, log.tail)
     if rc == 0:
         error = "worker exited 0 but wrote no result"
     error += log_note

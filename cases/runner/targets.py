@@ -9,8 +9,9 @@ and reads as completed. A completed result of the same target for another key
 makes it *stale*; :meth:`Target.state` names what changed. A completed file
 that does not read back whole (:func:`cases.results.verify_result`: a dataset
 checksum, the attribute digest, or a file of an older writer without checksums)
-is *stale* too, so a run replaces it; a symlink among the target's files is
-never followed (the target is reported stale and the runner refuses it).
+is *stale* too, so a run replaces it; a symlink on the way to the target's folder
+or among its files, or one of them not a regular file (a FIFO, a device), is never
+followed nor opened (cases/outputs.py; reported stale, the runner refuses it).
 :func:`discover` finds the targets a results folder holds (sweep points, …).
 
 The files a target owns are exactly :meth:`Target.owned_files` (``granbench
@@ -24,25 +25,39 @@ import hashlib
 import json
 import os
 import re
+import stat
 import threading
 from dataclasses import dataclass, field
 from pathlib import Path
 
 import h5py
 
-from .. import derived
+from .. import environment, limits
 from ..checkpoint import Checkpoints
 from ..loader import LIBRARY, NO_VALUE, CaseError, load_case, resolve_path
+# the memory limit of a run and of a report's results: cases.limits (every run limit in one place)
+from ..limits import MEMORY_FRACTION, machine_memory, memory_error, memory_limit, results_memory_error  # noqa: F401
+from ..outputs import describe_unsafe, folder_name_problem, symlink_on_path, unsafe_entries
 from ..results import SCHEMA_VERSION, read_root_attrs, verify_result
 from .locks import Lock
 from .sources import ROOT, SOLVERS, source_version
 
-DEFAULT_RESULTS = Path(os.environ.get("GRANBENCH_RESULTS", ROOT / "results"))  # at import; see default_results()
+DEFAULT_RESULTS = Path(os.environ.get("GRANBENCH_RESULTS") or ROOT / "results")  # at import; see default_results()
+
+
+def results_folder(value, source: str = "results") -> Path:
+    """``value`` as a Path; an empty or blank one raises CaseError naming ``source`` (issue 24 item 12)."""
+    why = folder_name_problem(value)
+    if why:
+        raise CaseError(source, None, os.fspath(value), why)
+    return Path(value)
 
 
 def default_results() -> Path:
-    """$GRANBENCH_RESULTS at the time of the call, else ./results of the repository."""
-    return Path(os.environ.get("GRANBENCH_RESULTS", ROOT / "results"))
+    """$GRANBENCH_RESULTS at the time of the call, else ./results of the repository; a variable set
+    to an empty string is refused (:func:`results_folder`), never taken as the current folder."""
+    env = os.environ.get("GRANBENCH_RESULTS")
+    return ROOT / "results" if env is None else results_folder(env, "$GRANBENCH_RESULTS")
 
 
 # ------------------------------------------------------------------ result attributes
@@ -82,52 +97,11 @@ LOG_KEEP = 5
 
 # case blocks a solver does not read (they never make its target stale), and its execution keys
 _SOLVER_DROPS = {"dem": ("continuum", "numerics.mpm", "description", "reference",
-                         "numerics.dem.threads", "numerics.dem.max_memory_GB"),
+                         "numerics.dem.threads", "numerics.dem.max_memory_GB", "numerics.dem.max_steps",
+                         "numerics.dem.max_hours"),
                  "mpm": ("contact", "numerics.dem", "description", "reference",
-                         "numerics.mpm.threads", "numerics.mpm.max_memory_GB")}
-
-
-# ------------------------------------------------------------------ memory
-MEMORY_FRACTION = 0.5   # of this machine's memory, the default limit of a run's estimate
-
-
-def machine_memory() -> tuple[float, str]:
-    """(bytes, what) of the memory this process can have: the physical memory
-    (``os.sysconf``), or the cgroup's ``memory.max`` where that is lower."""
-    total = float(os.sysconf("SC_PAGE_SIZE") * os.sysconf("SC_PHYS_PAGES"))
-    what = "physical memory"
-    try:
-        raw = Path("/sys/fs/cgroup/memory.max").read_text().strip()
-        if raw != "max" and 0 < float(raw) < total:
-            total, what = float(raw), "the cgroup memory limit"
-    except (OSError, ValueError):
-        pass
-    return total, what
-
-
-def memory_limit(case, solver: str, max_memory_GB: float | None = None) -> tuple[float, str]:
-    """(bytes, where it comes from) of the memory a run may need: ``max_memory_GB`` (the
-    command line's ``--max-memory``), else the case's ``numerics.<solver>.max_memory_GB``, else
-    :data:`MEMORY_FRACTION` of :func:`machine_memory`."""
-    if max_memory_GB is not None:
-        return max_memory_GB * 1e9, f"--max-memory {max_memory_GB:g}"
-    own = getattr(case.numerics, solver).max_memory_GB
-    if own is not None:
-        return own * 1e9, f"numerics.{solver}.max_memory_GB = {own:g}"
-    total, what = machine_memory()
-    return MEMORY_FRACTION * total, f"{MEMORY_FRACTION:g} × {total / 1e9:.3g} GB {what}"
-
-
-def memory_error(case, solver: str, max_memory_GB: float | None = None) -> str | None:
-    """Why a run of ``case`` by ``solver`` is refused for memory, or None if its estimate
-    (:func:`cases.derived.memory_estimate`) fits under :func:`memory_limit`."""
-    est = derived.memory_estimate(case, solver)
-    limit, how = memory_limit(case, solver, max_memory_GB)
-    if est["total"] <= limit:
-        return None
-    return (f"{solver}: estimated memory {derived.describe_memory(est)} exceeds the limit {limit / 1e9:.3g} GB "
-            f"({how}); raise it with numerics.{solver}.max_memory_GB in the case (or --set "
-            f"numerics.{solver}.max_memory_GB=GB) or granbench run --max-memory GB")
+                         "numerics.mpm.threads", "numerics.mpm.max_memory_GB", "numerics.mpm.max_steps",
+                         "numerics.mpm.max_hours")}
 
 
 def _flatten(d, prefix=""):
@@ -182,13 +156,17 @@ class ResultIndex:
             return []
         pat = re.compile(rf"^{re.escape(solver)}-([0-9a-f]{{16}})\.h5$")
         files = []
+        if symlink_on_path(folder):   # never followed (Target.unsafe_files says so)
+            return []
         for p in folder.iterdir():
             m = pat.match(p.name)
             if m:
                 try:
-                    files.append((p, m.group(1), p.stat().st_mtime_ns))
+                    st = p.lstat()
                 except FileNotFoundError:
-                    pass
+                    continue
+                if stat.S_ISREG(st.st_mode):   # a symlink or a device node is never read
+                    files.append((p, m.group(1), st.st_mtime_ns))
         files.sort(key=lambda x: x[2], reverse=True)
         out = []
         for p, k, mt in files:
@@ -228,7 +206,7 @@ class Target:
     def __post_init__(self):
         object.__setattr__(self, "overrides", tuple(self.overrides))
         # absolute: the worker runs in the repository root, so a relative folder would point elsewhere there
-        object.__setattr__(self, "results_dir", Path(self.results_dir).absolute())
+        object.__setattr__(self, "results_dir", results_folder(self.results_dir).absolute())
         object.__setattr__(self, "spec", _absolute_spec(self.spec))
         if self.solver not in SOLVERS:
             raise ValueError(f"solver must be one of {SOLVERS}, got {self.solver!r}")
@@ -251,12 +229,19 @@ class Target:
 
     def check_memory(self, max_memory_GB: float | None = None):
         """Raise :class:`cases.loader.CaseError` (naming the case file, the estimate, the limit and
-        how to raise it) if this run would need more memory than :func:`memory_limit` allows;
-        called for every target before any worker starts."""
+        how to raise it) if this run would need more memory than :func:`memory_limit` allows, more
+        time steps than ``numerics.<solver>.max_steps`` or an estimated wall time above
+        ``numerics.<solver>.max_hours`` (:func:`cases.limits.run_time_error`), or more DEM threads than
+        numba can start here (:func:`cases.limits.threads_error`); called for every target before any
+        worker starts."""
+        origin = self.case.source + (f" (--set {', '.join(self.overrides)})" if self.overrides else "")
         why = memory_error(self.case, self.solver, max_memory_GB)
         if why:
-            origin = self.case.source + (f" (--set {', '.join(self.overrides)})" if self.overrides else "")
             raise CaseError(origin, None, NO_VALUE, why)
+        bad = limits.run_time_error(self.case, self.solver) or limits.threads_error(self.case, self.solver)
+        if bad is not None:
+            key, value, rule = bad
+            raise CaseError(origin, key, NO_VALUE if key is None else value, rule)
 
     @property
     def source(self) -> str:
@@ -326,14 +311,14 @@ class Target:
             ".partial.h5", ".partial.h5.tmp", ".partial.incomplete.h5",           # the worker's unstamped file
             ".log", *(f".log.{i}" for i in range(1, LOG_KEEP + 1)),               # this run's log, earlier runs'
             ".failed.json", ".failed.json.tmp", ".lock",
-            ".xdmf", ".xdmf.h5")]                                                 # granbench export's, beside it
+            ".xdmf", ".xdmf.h5", ".xdmf.tmp", ".xdmf.h5.tmp")]                    # granbench export's, beside it
 
     def owned_files(self, key: str | None = None) -> list[Path]:
         """The files (symlinks included, never followed) this target has for ``key``
         (default: current): :meth:`owned_names` that exist and the checkpoint's files."""
         p = self.path_for(key or self.key)
-        if not p.parent.is_dir():
-            return []
+        if not p.parent.is_dir() or symlink_on_path(p.parent):
+            return []                        # a symlinked folder is never listed (unsafe_files refuses it)
         ck = re.compile(rf"^{re.escape(p.stem)}\.ckpt(\.part|\.\d+\.(h5|h5\.part|state\.npz))?$")
         files = [p.parent / n for n in self.owned_names(key) if os.path.lexists(p.parent / n)]
         files += [q for q in Checkpoints(p.with_suffix(".ckpt")).files() if ck.match(q.name)]
@@ -343,9 +328,10 @@ class Target:
         """Every file this target has for ``key`` (default: current): :meth:`owned_files`."""
         return self.owned_files(key)
 
-    def symlinked(self, key: str | None = None) -> list[Path]:
-        """Those of the target's files that are symlinks (the runner refuses to write through them)."""
-        return [q for q in self.owned_files(key) if q.is_symlink()]
+    def unsafe_files(self, key: str | None = None) -> list[tuple[Path, str]]:
+        """[(path, what)] that make the runner refuse this target (:func:`cases.outputs.unsafe_entries`):
+        a symlink on the way to its folder or among its files, a file that is not a regular file."""
+        return unsafe_entries(self.folder, self.owned_files(key))
 
     def _stale_reason(self, other: Path) -> str:
         a = read_attrs(other) or {}
@@ -363,10 +349,9 @@ class Target:
         """('done' | 'stale' | 'missing' | 'failed' | 'running', why)."""
         key = self.key
         path = self.path_for(key)
-        links = self.symlinked(key)
-        if links:
-            return "stale", (f"refusing symlinked {', '.join(q.name for q in links)} (symlinks in a results "
-                             "folder are never followed; remove them)")
+        bad = self.unsafe_files(key)
+        if bad:
+            return "stale", describe_unsafe(bad, names=True)
         if path.exists():
             a = read_attrs(path)
             if a is None:
@@ -375,7 +360,8 @@ class Target:
                 bad = VERIFY(path)
                 if bad:  # "damaged: …", "written without checksums (…)"
                     return "stale", f"{path.name}: {bad}"
-                return "done", f"{path.name} is complete"
+                moved = environment.differences(a)   # recorded, not part of the key: said, not rerun
+                return "done", f"{path.name} is complete" + (f" (other environment: {'; '.join(moved)})" if moved else "")
             return "stale", f"{path.name} is incomplete or carries another key"
         holder = Lock.holder(path.with_suffix(".lock"))
         if holder:
@@ -421,10 +407,12 @@ def discover(results_dir=None) -> list[Target]:
     root = Path(results_dir or default_results())
     seen, out = set(), []
     result_name = re.compile(rf"^({'|'.join(map(re.escape, SOLVERS))})-[0-9a-f]{{16}}\.h5$")
-    if not root.exists():
+    if not root.exists() or symlink_on_path(root):
         return out
-    for p in sorted(root.rglob("*")):
+    for p in sorted(root.rglob("*")):   # rglob does not descend into symlinked folders
         ident = None
+        if p.is_symlink() or not p.is_file():   # nor is a symlinked file, a FIFO or a device read
+            continue
         if result_name.match(p.name):
             a = read_attrs(p) or {}
             if a.get("target_spec"):

@@ -189,7 +189,7 @@ TABLE = [
     Bad("run-timeout-negative", args(*RUN, "--timeout", "-5"), ("--timeout", "'-5'", "> 0")),
     Bad("run-timeout-inf", args(*RUN, "--timeout", "inf"), ("--timeout", "'inf'")),
     Bad("run-timeout-zero", args(*RUN, "--timeout", "0"), ("--timeout", "'0'")),
-    Bad("run-jobs-zero", args(*RUN, "-j", "0"), ("-j/--jobs", "'0'", "integer ≥ 1")),
+    Bad("run-jobs-zero", args(*RUN, "-j", "0"), ("-j/--jobs", "'0'", "integer in [1, 256]")),
     Bad("run-jobs-negative", args(*RUN, "-j", "-3"), ("-j/--jobs", "'-3'")),
     Bad("run-jobs-not-integer", args(*RUN, "--jobs", "2.5"), ("-j/--jobs", "'2.5'")),
     Bad("run-checkpoint-negative", args(*RUN, "--checkpoint-interval", "-1"), ("--checkpoint-interval", "'-1'")),

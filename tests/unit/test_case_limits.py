@@ -29,6 +29,7 @@ from tests.fakes.util import LIB, cli, use_fake
 BASE = (LIB / "chute_40.toml").read_text()
 # chute_40 with grains 1/68 of their size: 1.57e9 grains (the issue's 1.55e9-grain case)
 HUGE = ["material.d_min_m=1.38e-4", "material.d50_m=2.07e-4", "material.d_max_m=2.76e-4"]
+TIME_OK = ["numerics.dem.max_steps=1e9", "numerics.dem.max_hours=1e12"]   # its run limits raised (cases.limits)
 
 
 def _sets(overrides):
@@ -127,11 +128,12 @@ def test_limit_is_per_solver_and_can_be_raised(capsys, tmp_path, monkeypatch):
     # the grain count does not enter the MPM model: the MPM target of the same case runs
     assert main(["run", "chute_40", *_sets(HUGE), "--solver", "mpm", "--results", str(res), "-q"]) == 0
     capsys.readouterr()
-    # --max-memory raises the limit (the fake solver then runs it)
-    assert main(["run", "chute_40", *_sets(HUGE), "--solver", "dem", "--max-memory", "1e6",
+    # --max-memory raises the limit (the fake solver then runs it; its 2.7e8 steps need the step and
+    # wall-time limits raised too, cases.limits)
+    assert main(["run", "chute_40", *_sets(HUGE + TIME_OK), "--solver", "dem", "--max-memory", "1e6",
                  "--results", str(res), "-q"]) == 0
     # so does the numerics key, which is not part of the key: the target is already done
-    sets = [*HUGE, "numerics.dem.max_memory_GB=1e6"]
+    sets = [*HUGE, *TIME_OK, "numerics.dem.max_memory_GB=1e6"]
     t = Target("chute_40", "dem", tuple(sets), results_dir=res)
     assert t.state()[0] == "done"
     assert t.key == Target("chute_40", "dem", tuple(HUGE), results_dir=res).key
@@ -347,4 +349,4 @@ def test_undecodable_override_text_is_refused(capsys):
     """A byte that is not UTF-8 on the command line arrives as a lone surrogate."""
     _refused(capsys, ["show", "chute_40", "--set", "reference.citation=ab\udcffcd"],
              "key 'reference.citation' = 'ab\\udcffcd'", "must be valid UTF-8 text")
-    _refused(capsys, ["show", "chute_40", "--set", "run.seed\udcff=1"], "key 'run.seed\\udcff'", "unknown key")
+    _refused(capsys, ["show", "chute_40", "--set", "run.seed\udcff=1"], "key 'run.seed\\udcff'", "a key is names of letters")

@@ -168,7 +168,7 @@ def test_normal_tangential_form_equals_vector_form(tmp_path):
 
 
 # ------------------------------------------------------------------ bad input
-T2 = "0.0,1.0\n0.01,2.0\n"
+T2 = "0.0,1.0\n0.01,2.0\n0.02,3.0\n"   # the fewest rows an import takes (cases.external_checks.MIN_ROWS)
 
 
 @pytest.mark.parametrize("text,parts", [

@@ -51,6 +51,9 @@ RUN_TIME_IMPORTS = {
     # (cases.runner.solvers: entry points "granbench.solvers", or the $GRANBENCH_SOLVER_MODULE_*
     # test seam) names at run time; that is how the runner runs dem/mpm without importing them.
     "cases.runner.worker": (1, "the solver module named by the solver registry (cases.runner.solvers)"),
+    # The front end asks a solver what its model can run before any worker starts: the module of the
+    # capability check that the solver's package registers (entry points "granbench.solver_checks").
+    "cases.cli.capability": (1, "the capability check named by the registry (granbench.solver_checks)"),
 }
 
 DYNAMIC = {"import_module", "__import__", "find_spec"}

@@ -69,7 +69,8 @@ def test_every_dataset_is_checksummed_and_values_are_bitwise_the_same(tmp_path, 
             assert fa[n].dtype == fb[n].dtype and fa[n][()].tobytes() == fb[n][()].tobytes(), n
     assert R.verify_result(a) is None
     assert "written without checksums" in R.verify_result(b)   # an older writer's file …
-    assert R.read_result(b).completed                           # … is still readable
+    with pytest.raises(R.ResultFormatError, match="without checksums.*never read as data; rerun it"):
+        R.read_result(b)                                        # … is never read as data (issue 24)
     assert R.DIGEST_ATTR not in R.read_result(a).attrs          # integrity metadata, not a result attribute
 
 
