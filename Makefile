@@ -5,16 +5,42 @@ VENV   ?= .venv
 BIN    := $(VENV)/bin
 GB     := $(BIN)/granbench
 JOBS   ?= 2
+LOCK   := requirements.lock
 
-.PHONY: install test test-all validation demo report bodies paper bench status clean-venv example-external calibrate column-family
+.PHONY: install test test-all validation demo report bodies paper bench status clean-venv example-external calibrate column-family lock venv-latest test-latest
 
-$(BIN)/.installed: pyproject.toml
+# The default environment is the lock file: exact versions with their SHA-256 hashes (pip refuses
+# anything else), every dependency pinned (--no-deps), the package itself installed editable against
+# the locked setuptools (--no-build-isolation: no unpinned build environment). CI uses it too.
+$(BIN)/.installed: pyproject.toml $(LOCK)
 	$(PYTHON) -m venv $(VENV)
-	$(BIN)/python -m pip install --upgrade pip >/dev/null
-	$(BIN)/python -m pip install -e ".[test,dist]"
+	$(BIN)/python -m pip install --no-deps --require-hashes -r $(LOCK)
+	$(BIN)/python -m pip install --no-deps --no-build-isolation -e .
+	$(BIN)/python -m pip check
 	touch $@
 
 install: $(BIN)/.installed
+
+# The newest versions pyproject.toml allows, in a venv of their own (.venv-latest): `make test-latest`
+# runs the default tier with them.
+venv-latest: .venv-latest/bin/.installed
+.venv-latest/bin/.installed: pyproject.toml
+	$(PYTHON) -m venv .venv-latest
+	.venv-latest/bin/python -m pip install --upgrade -e ".[test,dist]"
+	touch $@
+
+test-latest: venv-latest
+	.venv-latest/bin/python -m pip list --format=freeze | grep -iE '^(numpy|numba|llvmlite|taichi|scipy|h5py)=='
+	.venv-latest/bin/python -m pytest -q
+
+# Refresh the lock from pyproject.toml's ranges (pip-tools in a throw-away venv; needs the network):
+# the newest versions that satisfy them today, with hashes; review the diff, run make test, commit.
+lock:
+	rm -rf .venv-lock && $(PYTHON) -m venv .venv-lock
+	.venv-lock/bin/python -m pip install --quiet "pip-tools>=7.4"
+	.venv-lock/bin/pip-compile --quiet --generate-hashes --allow-unsafe --strip-extras --all-build-deps \
+	  --extra test --extra dist --no-emit-index-url --no-emit-find-links --upgrade -o $(LOCK) pyproject.toml
+	rm -rf .venv-lock
 
 # Default tier: unit + verification + regression (under 15 min on 2 cores).
 test: install
@@ -76,4 +102,4 @@ column-family: install
 	  -j $(JOBS) --family column --out reports/column_slot
 
 clean-venv:
-	rm -rf $(VENV)
+	rm -rf $(VENV) .venv-latest

@@ -1,16 +1,27 @@
 """Regression baselines: stored metrics of the regression cases and their tolerances.
 
 A baseline file ``tests/baselines/<case>__<solver>.json`` holds, for one case and
-solver, the nominal run's metrics, the runs that
-measured the variability (DEM: other packing seeds; MPM: other grid spacings),
-their spread (sample standard deviation over nominal + variability runs) and
-the tolerance of each metric::
+solver, the metrics of an ensemble of realizations — the nominal run and the runs that
+measure the variability (DEM: other packing seeds; MPM: other grid spacings; a DEM lattice
+sample: other time steps) — their mean, spread (sample standard deviation s over the n
+runs) and the tolerance of each metric: a prediction interval for one new realization::
 
-    tolerance = max(TOL_MULTIPLE × spread, floor)
+    value = mean of the n runs,   tolerance = max(TOL_MULTIPLE × s × √(1 + 1/n), floor)
 
 with ``floor`` a small absolute value per metric (one output interval for
-times, 1 % of the nominal for forces and lengths), so that a metric that
-happens not to vary between seeds still gets a non-zero, stated tolerance.
+times, 1 % of the mean for forces and lengths), so that a metric that
+happens not to vary between seeds still gets a non-zero, stated tolerance. The band is
+centred on the ensemble mean, not on the nominal run (issue 23): a run on another machine,
+with other library versions or after a change of the summation order is another
+realization of the same physics, which falls within ± TOL_MULTIPLE × s √(1 + 1/n) of the
+mean with the chance the Student-t tail leaves (with n = 12, TOL_MULTIPLE = 4: 0.2 % per
+metric), whereas a band of 3 s around one realization (the old rule) holds a new one only
+within 2.1 of its standard deviations (3.5 %). The scatter between machines and library
+versions was measured separately and is nil for the DEM and MPM baselines
+(tests/baselines/CHANGELOG.md, 2026-12-18): they are bitwise the same under numba's host and
+generic targets, glibc's FMA and SSE2 libm, NumPy with and without AVX2 loops, OpenBLAS's
+Prescott kernels, and numpy 1.26/numba 0.59/taichi 1.7.0 against numpy 2.4/numba 0.68/taichi
+1.7.4, so the seed (or grid) ensemble is the whole spread.
 
 Metrics (:func:`metrics_for`): every case gets the deposit measures — runout
 (99 % front), centroid travel and deposit centroid height; a case with a
@@ -61,7 +72,10 @@ CHANGELOG = BASELINE_DIR / "CHANGELOG.md"
 
 WALL_METRICS = {  # metric → (unit, floor rule)
     "peak_kN_m": ("kN/m", "rel"),
-    "t_peak_s": ("s", "interval"),
+    # the loading time (filtered force first at 90 % of the static force), not the time of the maximum:
+    # a 30° force history rises to a plateau and its maximum may sit anywhere on it (issue 23: t_peak of
+    # chute_30:small moved by 0.155 s between two machines, over its band of 3 seeds' spreads)
+    "t_rise90_s": ("s", "interval"),
     "static_kN_m": ("kN/m", "rel"),
     "arrival_s": ("s", "interval"),
 }
@@ -101,11 +115,11 @@ def metrics_for(case) -> dict:
     return {**(WALL_METRICS if case.geometry.retaining_wall else {}), **DEPOSIT_METRICS}
 
 
-TOL_MULTIPLE = 3.0
+TOL_MULTIPLE = 4.0
 REL_FLOOR = 0.01
-DEFAULT_SEEDS = (2, 3, 4, 5, 6)             # DEM: packings other than the nominal seed
+DEFAULT_SEEDS = tuple(range(2, 13))         # DEM: 11 packings other than the nominal seed (n = 12)
 DEFAULT_CELL_FACTORS = (0.8, 1.25)          # MPM: grid spacing × these
-DEFAULT_DT_FACTORS = (0.8, 0.9, 1.1, 1.2)   # DEM with a deterministic preparation (lattice): dt × these
+DEFAULT_DT_FACTORS = (0.8, 0.85, 0.9, 0.95, 1.05, 1.1, 1.15, 1.2)  # DEM, lattice sample: dt × these (n = 9)
 
 
 def baseline_path(spec: str, solver: str) -> Path:
@@ -171,17 +185,22 @@ def _floor(metric: str, nominal: float, interval: float) -> float:
 
 
 def summarise(nominal: dict, variations: list[dict], interval: float, metrics: dict = METRICS) -> dict:
-    """Per metric: nominal value, spread (sample std over all runs), tolerance."""
+    """Per metric: the ensemble mean (``value``), the nominal run's value, the spread (sample std
+    over all runs) and the tolerance of one new realization (module docstring)."""
     out = {}
     for m, (unit, _) in metrics.items():
         vals = np.array([nominal.get(m, math.nan)] + [v.get(m, math.nan) for v in variations], float)
         finite = vals[np.isfinite(vals)]
-        spread = float(np.std(finite, ddof=1)) if len(finite) > 1 else math.nan
-        floor = _floor(m, float(vals[0]), interval)
-        tol = max(TOL_MULTIPLE * spread, floor) if math.isfinite(spread) else floor
-        out[m] = {"value": float(vals[0]), "unit": unit, "spread": spread, "tolerance": tol,
-                  "runs": [float(v) for v in vals],
-                  "rule": f"max({TOL_MULTIPLE:g} × spread, floor {floor:.4g} {unit})"}
+        n = len(finite)
+        spread = float(np.std(finite, ddof=1)) if n > 1 else math.nan
+        mean = float(np.mean(finite)) if n else math.nan
+        floor = _floor(m, mean, interval)
+        widen = math.sqrt(1.0 + 1.0 / n) if n else 1.0
+        tol = max(TOL_MULTIPLE * spread * widen, floor) if math.isfinite(spread) else floor
+        out[m] = {"value": mean, "nominal": float(vals[0]), "unit": unit, "spread": spread, "tolerance": tol,
+                  "n": n, "runs": [float(v) for v in vals],
+                  "rule": f"max({TOL_MULTIPLE:g} × spread × √(1 + 1/{n}), floor {floor:.4g} {unit}) about the mean "
+                          f"of {n} runs"}
     return out
 
 

@@ -784,7 +784,26 @@ RUN_PROVENANCE = [
     ("dt (s)", lambda r, m: r.attrs.get("dt_s")), ("dt set by", lambda r, m: r.attrs.get("dt_reason")),
     ("steps", lambda r, m: r.attrs.get("steps")), ("wall time (s)", lambda r, m: r.attrs.get("wall_seconds")),
     ("throughput (steps/s)", lambda r, m: m.get("steps_per_s"))]
+def _env(r, keys) -> str:
+    """Environment attributes of a result (cases.environment), "—" for an import or an older file."""
+    if str(r.solver).startswith("external:") or "env_numpy" not in r.attrs:
+        return "—" if str(r.solver).startswith("external:") else "not recorded"
+    return ", ".join(f"{k} {r.attrs.get('env_' + k, '?')}" for k in keys)
+
+
+def _env_moved(r) -> str:
+    from cases.environment import differences
+    if str(r.solver).startswith("external:"):
+        return "—"
+    moved = differences(r.attrs)
+    return "; ".join(moved) if moved else "no (the report's own)"
+
+
 RUN_PROVENANCE_END = [
+    ("libraries", lambda r, m: _env(r, ("python", "numpy", "numba", "llvmlite", "taichi", "scipy", "h5py"))),
+    ("CPU", lambda r, m: _env(r, ("cpu_model", "numba_cpu", "numpy_simd", "libc"))),
+    ("threads", lambda r, m: _env(r, ("threads", "threading_layer"))),
+    ("made in another environment than this report", lambda r, m: _env_moved(r)),
     ("started", lambda r, m: r.attrs.get("start_time")), ("completed", lambda r, m: r.completed),
     ("numerics used", lambda r, m: ", ".join(f"{k}={v}" for k, v in sorted(r.numerics.items()))[:300])]
 
@@ -957,11 +976,17 @@ def _status_lines(cr: CaseReport) -> list[tuple[str, bool]]:
         if e is None:
             continue
         if e.analysis is not None:
-            extra = (f"; ensemble of {len(e.members)} runs ({', '.join(e.member_labels)})"
-                     if len(e.members) > 1 else "")
+            extra = (f"; ensemble of {len(e.members)} runs ({', '.join(e.member_labels)}): each number is the "
+                     "nominal run's, with [mean ± standard deviation, min–max, n] of the ensemble beside it"
+                     if len(e.members) > 1 else "; ONE realization: its numbers carry no spread between "
+                     "realizations (granbench report --seeds N gives it)")
             out.append((f"{NAMES[s]}: result {Path(e.path).name}{extra}", True))
             if e.warning:
                 out.append((f"{NAMES[s]}: {e.warning}", False))
+            moved = _env_moved(e.analysis.result)
+            if moved not in ("—", "no (the report's own)"):
+                out.append((f"{NAMES[s]}: made in another environment than this report's ({moved}); its numbers "
+                            "are those of that environment (docs/DECISIONS.md: what is bitwise reproducible)", False))
         elif e.status == "not run":  # the case leaves this solver out (run.solvers): its reason
             out.append((f"{NAMES[s]}: not run: {e.note or 'the case leaves this solver out (run.solvers)'}", False))
         else:

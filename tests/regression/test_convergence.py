@@ -8,9 +8,12 @@ grid), and the finest two agree within 10 % (the plateau ripple is ~5 %).
 DEM: impact_block:small at dt_safety 0.1 (t_c/10, the library's default: docs/DECISIONS.md
 "DEM time step") and 0.05 (t_c/20). A dense granular impact is chaotic: any perturbation, a
 smaller dt included, decorrelates the grain-scale history, so the answer cannot converge to
-round-off. The claim tested is that halving dt moves the peak and static forces by less than
-twice the spread between packing seeds recorded in the baseline file
-(tests/baselines/impact_block__small__dem.json): the time step is not what sets the answer.
+round-off. The claim tested is that the run at dt/2 is one more realization of the baseline's
+seed ensemble (tests/baselines/impact_block__small__dem.json, 12 packing seeds at dt): its peak and
+static forces fall inside the baseline's band (mean ± 4 s √(1 + 1/n), the same rule as the regression
+tier), so the time step is not what sets the answer. (The earlier form — |F(dt/2) − F(dt)| < 2 s —
+compared two realizations at 1.4 standard deviations of their difference and failed on one in six
+draws by chance alone; issue 23.)
 (Measured, `granbench sweep impact_block:small --grid numerics.dem.dt_safety=0.025,0.05,0.1,0.15`:
 peak 0.927 / 0.981 / 0.973 / 0.981 kN/m, static 0.148 / 0.145 / 0.139 / 0.144 kN/m, seed σ of
 the peak 0.041 kN/m.)
@@ -47,8 +50,10 @@ def test_mpm_grid_convergence():
 
 def test_dem_time_step_convergence():
     from compare.baseline import load_baseline
-    spread = {k: v["spread"] for k, v in load_baseline("impact_block:small", "dem")["metrics"].items()}
-    base, half = _metrics("impact_block:small", "dem", [(), ("numerics.dem.dt_safety=0.05",)])
+    band = load_baseline("impact_block:small", "dem")["metrics"]
+    (half,) = _metrics("impact_block:small", "dem", [("numerics.dem.dt_safety=0.05",)])
     for key in ("peak_kN_m", "static_kN_m"):
-        assert abs(half[key] - base[key]) < 2 * spread[key], (
-            f"{key}: dt/2 moves it {half[key] - base[key]:+.4g} kN/m, seed spread {spread[key]:.3g}")
+        b = band[key]
+        assert abs(half[key] - b["value"]) <= b["tolerance"], (
+            f"{key}: at dt/2 {half[key]:.4g} kN/m, the dt ensemble {b['value']:.4g} ± {b['tolerance']:.3g} "
+            f"(seed spread {b['spread']:.3g}, n {b.get('n', len(b['runs']))})")

@@ -1,37 +1,36 @@
-"""Runs are deterministic for a fixed seed and thread count: two runs, identical data.
+"""Runs are deterministic: two runs of one target in one environment, identical answers.
 
 Each solver runs a short chute_40:small (0.6 s: release, flow and first impact)
-twice into separate folders; every time-series column and every snapshot field
-must be bitwise equal. Only bookkeeping attributes (clock times, wall seconds)
-may differ.
+twice into separate folders; every dataset (time series and snapshots) and every
+*physics* attribute must be bitwise equal. What a run records about itself — clock
+times, wall seconds, rates, thread counts, the environment (``env_*``), the runner's
+stamps — is recorded, not compared (:func:`cases.results.is_physics_attr`): the fair
+core share gives a run 1 thread when another granbench run is alive on the machine and
+2 when it is alone, and the result must not care (issue 23). That the thread count was
+in fact free to differ is not assumed: the recorded counts are printed.
 """
 
 import h5py
 import numpy as np
 import pytest
 
+from cases.results import physics_attrs
 from cases.runner import Target, run_targets
 
-# the integrity digest covers the clock attributes too, so it is as volatile as they are
-VOLATILE = {"start_time", "end_time", "wall_seconds", "git_commit", "integrity_sha256"}
-
-
-def _volatile(name: str) -> bool:
-    """Clock readings: timestamps and anything measured in wall seconds or per second."""
-    return name in VOLATILE or "wall_s" in name or name.endswith("per_s")
 OVERRIDES = ("run.end_time_s=0.6",)
 
 
 def _datasets(path):
     out = {}
     with h5py.File(path, "r") as f:
-        attrs = {k: f.attrs[k] for k in f.attrs if not _volatile(k)}
+        attrs = physics_attrs(f.attrs)
+        threads = str(f.attrs.get("env_threads", "?"))
 
         def visit(name, obj):
             if isinstance(obj, h5py.Dataset):
                 out[name] = obj[()]
         f.visititems(visit)
-    return attrs, out
+    return attrs, out, threads
 
 
 @pytest.mark.parametrize("solver", ["dem", "mpm"])
@@ -40,8 +39,10 @@ def test_two_runs_identical(tmp_path, solver):
     b = Target("chute_40:small", solver, OVERRIDES, tmp_path / "b")
     recs = run_targets([a, b], jobs=1, quiet=True, timeout=600)
     assert all(r["status"] == "done" for r in recs), recs
-    attrs_a, da = _datasets(a.path)
-    attrs_b, db = _datasets(b.path)
+    attrs_a, da, ta = _datasets(a.path)
+    attrs_b, db, tb = _datasets(b.path)
+    print(f"{solver}: threads {ta} and {tb}")
+    assert "env_numpy" not in attrs_a and "dt_s" in attrs_a       # the split is the intended one
     assert attrs_a == attrs_b
     assert da.keys() == db.keys() and len(da) > 10
     for k in da:

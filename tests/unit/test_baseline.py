@@ -20,16 +20,35 @@ def test_metrics_for_wall_and_free_cases():
     assert set(free) == set(B.DEPOSIT_METRICS), "a case without a wall has no wall-force metric"
 
 
-def test_tolerance_is_the_stated_multiple_of_the_spread():
-    nominal = {"peak_kN_m": 0.30, "t_peak_s": 0.50}
-    runs = [{"peak_kN_m": v, "t_peak_s": 0.50} for v in (0.28, 0.33, 0.31)]
+def test_tolerance_is_a_prediction_interval_about_the_ensemble_mean():
+    nominal = {"peak_kN_m": 0.30, "t_rise90_s": 0.50}
+    runs = [{"peak_kN_m": v, "t_rise90_s": 0.50} for v in (0.28, 0.33, 0.31)]
     s = B.summarise(nominal, runs, interval=0.005, metrics={k: B.METRICS[k] for k in nominal})
-    sd = float(np.std([0.30, 0.28, 0.33, 0.31], ddof=1))
+    vals = [0.30, 0.28, 0.33, 0.31]
+    sd = float(np.std(vals, ddof=1))
     assert s["peak_kN_m"]["spread"] == pytest.approx(sd, rel=1e-12)
-    assert s["peak_kN_m"]["tolerance"] == pytest.approx(B.TOL_MULTIPLE * sd, rel=1e-12)
-    assert s["peak_kN_m"]["runs"] == [0.30, 0.28, 0.33, 0.31]
+    # centred on the mean of the 4 runs (not the nominal 0.30), widened by √(1 + 1/n) for one new realization
+    assert s["peak_kN_m"]["value"] == pytest.approx(np.mean(vals), rel=1e-12) and s["peak_kN_m"]["nominal"] == 0.30
+    assert s["peak_kN_m"]["tolerance"] == pytest.approx(B.TOL_MULTIPLE * sd * math.sqrt(1 + 1 / 4), rel=1e-12)
+    assert s["peak_kN_m"]["runs"] == vals and s["peak_kN_m"]["n"] == 4
     # no variation at all: the floor (one output interval for a time) applies
-    assert s["t_peak_s"]["spread"] == 0.0 and s["t_peak_s"]["tolerance"] == 0.005
+    assert s["t_rise90_s"]["spread"] == 0.0 and s["t_rise90_s"]["tolerance"] == 0.005
+
+
+def test_a_new_realization_falls_inside_the_band_as_the_t_tail_says():
+    """The band is what it claims: draws of a normal ensemble (n = 12 realizations) and one new draw;
+    the new draw falls outside 4 s √(1 + 1/12) about the mean in about 0.2 % of the trials (Student t,
+    11 degrees of freedom: 2 P(t > 4) = 0.0021) — the old rule (3 s about one realization) in 3.5 %."""
+    rng = np.random.default_rng(5)
+    trials, n, out_new, out_old = 20000, 12, 0, 0
+    for _ in range(trials):
+        x = rng.normal(0.0, 1.0, n + 1)
+        s = B.summarise({"peak_kN_m": x[0]}, [{"peak_kN_m": v} for v in x[1:n]], interval=0.0,
+                        metrics={"peak_kN_m": ("kN/m", "interval")})["peak_kN_m"]
+        out_new += abs(x[n] - s["value"]) > s["tolerance"]
+        out_old += abs(x[n] - x[0]) > 3.0 * s["spread"]
+    assert 0.0005 < out_new / trials < 0.005, out_new / trials
+    assert 0.02 < out_old / trials < 0.06, out_old / trials
 
 
 def test_relative_floor_when_runs_agree():

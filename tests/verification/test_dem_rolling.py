@@ -22,6 +22,7 @@ a = (5/7) g (sin θ − μ_r cos θ) while it rolls, and it can stand still only
 needs, F R = m g sin θ R, is at most M_max = μ_r R m g cos θ: **threshold tan θ = μ_r**.
 """
 
+import json
 import math
 from pathlib import Path
 
@@ -343,15 +344,24 @@ def test_rolling_resistance_only_dissipates():
     assert ends["constant_torque"] < ends["none"] and ends["elastic_plastic"] < ends["none"]
 
 
-# ------------------------------------------------------------------ d) "none" is the old code, bitwise
+# ------------------------------------------------------------------ d) the stored reference, and bitwise twins
 REFERENCE = Path(__file__).parent / "data" / "dem_rolling_none_reference.npz"
+REFERENCE_STEPS = 5000
+# Tolerance of the stored reference, relative to each field's largest magnitude. The flow is chaotic, so
+# the horizon is short: after 5 000 steps one ulp in one grain's position has grown to 3.5e-15 m, 9e-13 m/s
+# and 3e-10 rad/s, and one ulp in 68 of the 300 masses (r**3 by libm against r*r*r) to 1e-14 m, 5e-12 m/s and
+# 2e-10 rad/s — at most 4e-13 of the field maxima (0.09 m, 2.7 m/s, 617 rad/s) — while a 0.1 % change of
+# the damping ratio moves them by 6e-4 m, 0.14 m/s and 81 rad/s (7e-3 to 0.13 of the maxima). 1e-9 sits
+# 2 500× above the first and 7e6× below the second: any change of the physics fails, a change of the
+# summation order or of a library's last bit passes (that one is the in-process twins' business below).
+REFERENCE_RTOL = 1e-9
 
 
 def _reference_system(**kw):
     """300 grains in a box with a two-sided paddle body rotating at 30 rad/s, random velocities and
-    spins, 20000 steps: the run whose final state the code before rolling resistance was added stored in
-    ``data/dem_rolling_none_reference.npz`` (pos, vel, omega, hist; written by this function and
-    ``s.step(20000)`` at commit ef3cf21)."""
+    spins: the run whose state after :data:`REFERENCE_STEPS` steps is stored in
+    ``data/dem_rolling_none_reference.npz`` (pos, vel, omega, hist, and the provenance of the run that
+    wrote it; :func:`write_reference` regenerates it: ``python -m tests.verification.test_dem_rolling``)."""
     rng = np.random.default_rng(7)
     n = 300
     rad = rng.uniform(0.003, 0.005, n)
@@ -373,15 +383,35 @@ def _reference_system(**kw):
                   dt=2e-6, skin=0.002, vel=vel, omega=om, **kw)
 
 
-def test_model_none_is_bitwise_the_code_before_rolling_resistance():
-    """The stored final state of the pre-change code, reproduced bit for bit (same arithmetic on the
-    same machine type: numba without fastmath, no FMA contraction; a deliberate change of the DEM's
-    arithmetic must regenerate the file with :func:`_reference_system`)."""
+def write_reference(path=REFERENCE):
+    """Store the reference run's state with the environment and commit that made it (a deliberate change
+    of the DEM's physics regenerates it; say why in the commit)."""
+    from cases.environment import describe
+    from cases.results import git_commit
     s = _reference_system()
-    s.step(20000)
-    ref = np.load(REFERENCE)
-    for k in ("pos", "vel", "omega", "hist"):
-        assert np.array_equal(s.state[k], ref[k]), k
+    s.step(REFERENCE_STEPS)
+    prov = dict(describe(), steps=REFERENCE_STEPS, git_commit=git_commit())
+    np.savez_compressed(path, provenance=np.array(json.dumps(prov)),
+                        **{k: s.state[k] for k in ("pos", "vel", "omega", "hist")})
+
+
+def test_model_none_reproduces_the_stored_reference_within_its_tolerance():
+    """The stored state of the reference run (made on another machine, maybe with other library versions)
+    reproduced to :data:`REFERENCE_RTOL` of each field's largest magnitude — not bit for bit: bitwise
+    comparisons are only between runs of one test session (the twins below; tests/unit/test_cpu_targets.py
+    for two CPU targets). The contact history (tangential springs, 3e-6 m at most) gets the same relative
+    tolerance on its own scale."""
+    s = _reference_system()
+    s.step(REFERENCE_STEPS)
+    with np.load(REFERENCE, allow_pickle=False) as ref:
+        made_by = json.loads(str(ref["provenance"]))
+        for k in ("pos", "vel", "omega", "hist"):
+            a, b = s.state[k], ref[k]
+            assert a.shape == b.shape, (k, a.shape, b.shape)
+            tol = REFERENCE_RTOL * np.abs(b).max()
+            err = float(np.abs(a - b).max())
+            assert err <= tol, (f"{k}: max |now − stored| = {err:.3g} > {tol:.3g} (stored by {made_by.get('git_commit')} "
+                                f"on {made_by.get('env_cpu_model')}, numba {made_by.get('env_numba')})")
 
 
 def test_zero_mu_r_is_bitwise_model_none():
@@ -486,3 +516,8 @@ def test_rolling_case_errors_name_key_value_and_file(tmp_path, lines, key, value
     assert err.key == key and str(p) in str(err) and needle in str(err)
     if value is not None:
         assert err.value == value
+
+
+if __name__ == "__main__":   # regenerate data/dem_rolling_none_reference.npz (a deliberate physics change)
+    write_reference()
+    print(f"wrote {REFERENCE}")

@@ -1,0 +1,69 @@
+"""``granbench show-result FILE.h5 …``: what a result file is and what made it.
+
+Prints, per file: the case, solver and version, the target key, whether it completed, the time
+step and its reason, steps and wall time, and the environment that made it (cases.environment:
+Python and library versions, CPU model, numba's CPU target, NumPy's SIMD targets, threads and
+threading layer), then how that environment differs from this one (``granbench status`` says the
+same in one line). Reads root attributes only (no dataset), so a damaged file still shows what
+it claims to be; ``--flags`` adds the CPU's full flag list. Exit status: 0, or 2 when a file
+cannot be read.
+"""
+
+from __future__ import annotations
+
+import argparse
+import sys
+from pathlib import Path
+
+from ..environment import COMPARED, differences
+from ..results import read_root_attrs
+
+ROWS = (("case", "case_label"), ("solver", "solver"), ("solver version", "solver_version"),
+        ("target key", "target_key"), ("completed", "completed"), ("failure", "failure"),
+        ("dt (s)", "dt_s"), ("dt reason", "dt_reason"), ("steps", "steps"),
+        ("wall time (s)", "wall_seconds"), ("started", "start_time"), ("git commit", "git_commit"))
+
+
+def describe(path: Path, flags: bool = False, out=sys.stdout) -> bool:
+    a = read_root_attrs(path)
+    if a is None:
+        print(f"error: {path}: not a readable result file (HDF5)", file=sys.stderr)
+        return False
+    print(f"{path}")
+    for label, key in ROWS:
+        if key in a and a[key] not in ("", None):
+            print(f"  {label:<22} {a[key]}", file=out)
+    env = sorted(k for k in a if k.startswith("env_") and (flags or k != "env_cpu_flags"))
+    if env:
+        print("  environment", file=out)
+        for k in env:
+            print(f"    {k[4:]:<20} {a[k]}", file=out)
+        if not flags and "env_cpu_flags" in a:
+            print(f"    {'cpu_flags':<20} ({len(str(a['env_cpu_flags']).split())} flags; --flags lists them)", file=out)
+    if str(a.get("solver", "")).startswith("external:"):
+        print("  (an import: the environment of the code that made it is in its provenance lines)", file=out)
+        return True
+    moved = differences(a)
+    print(f"  this environment      {'the same (' + ', '.join(k[4:] for k in COMPARED) + ')' if not moved else '; '.join(moved)}",
+          file=out)
+    return True
+
+
+def main(argv=None) -> int:
+    ap = argparse.ArgumentParser(prog="granbench show-result", description=__doc__,
+                                 formatter_class=argparse.RawDescriptionHelpFormatter)
+    ap.add_argument("file", nargs="+", type=Path, help="result file(s) (.h5)")
+    ap.add_argument("--flags", action="store_true", help="also list the CPU's flags")
+    a = ap.parse_args(argv)
+    ok = True
+    for p in a.file:
+        if not p.is_file():
+            print(f"error: {p}: no such file" if not p.exists() else f"error: {p}: not a regular file", file=sys.stderr)
+            ok = False
+            continue
+        ok = describe(p, a.flags) and ok
+    return 0 if ok else 2
+
+
+if __name__ == "__main__":
+    sys.exit(main())
