@@ -1,6 +1,6 @@
-"""Argument types of the benchmark workloads' parsers: the counts of cases/cli/options.py
+"""Argument types of the benchmark workloads' parsers: the counts of granbench/cli/options.py
 (same rules, same messages). By the layer rules (tests/unit/test_import_rules.py) the
-benchmarks import dem, mpm and the contract only, never cases.cli, hence this copy."""
+benchmarks import dem, mpm and the contract only, never granbench.cli, hence this copy."""
 
 from __future__ import annotations
 

@@ -13,7 +13,7 @@ them until KE/m < 1e-4 J/kg again; other N are settled directly. Settled beds ar
 ``.cache/dem_packings``. Then S steps are timed — stepping only; the JIT
 compile (a warm-up of a few steps) is timed separately.
 
-    python -m benchmarks.dem_bed --n 5000 --steps 200 [--threads T] [--json]
+    python -m granbench.benchmarks.dem_bed --n 5000 --steps 200 [--threads T] [--json]
 """
 
 from __future__ import annotations
@@ -38,13 +38,13 @@ N_TILE_MAX = 5000
 
 
 def _dt():
-    from cases.derived import contact_duration
+    from granbench.cases.derived import contact_duration
     m_min = RHO * math.pi * D_MIN ** 3 / 6
     return 0.05 * contact_duration(KN, m_min / 2, BETA)
 
 
 def _system(pos, rad, side, vel=None, omega=None):
-    from dem.system import System, box_walls
+    from granbench.dem.system import System, box_walls
     return System(pos, rad, density=RHO, kn=KN, ks=KS, beta=BETA, mu=MU,
                   walls=box_walls((0, 0, 0), (side, side, 10.0), MU_BASE, MU_SIDE),
                   gravity=(0.0, 0.0, -G), dt=_dt(), skin=0.2 * D_MAX, vel=vel, omega=omega)
@@ -52,7 +52,7 @@ def _system(pos, rad, side, vel=None, omega=None):
 
 def settled_bed(n, seed=0, log=print):
     """(pos, radius, vel, omega, side) of a settled bed of n grains (cached)."""
-    from dem import packing
+    from granbench.dem import packing
     side = 0.005 * math.sqrt(n)
     key = packing.cache_key({"bench": "dem_bed", "n": n, "seed": seed, "dt": _dt(), "bed_version": 2})
     hit = packing.load_cached(key)
@@ -96,7 +96,7 @@ def run_bench(n, steps, threads=0, json_out=False, log=print, driver="compiled",
     earlier kernel-by-kernel loop, System.step_python, kept as the before figure)."""
     import numba
 
-    from dem import THREADING_LAYER
+    from granbench.dem import THREADING_LAYER
 
     from .harness import busy as busy_load
     from .harness import load_avg, summarize, window

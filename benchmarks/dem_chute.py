@@ -25,7 +25,7 @@ from .harness import add_common_arguments, busy, load_avg, summarize
 
 
 def _released_model(case):
-    from dem.solver import make_model
+    from granbench.dem.solver import make_model
     m = make_model(case)
     m.prepare(None, False)
     m.release()
@@ -35,7 +35,7 @@ def _released_model(case):
 def run_bench(case_spec="chute_40", steps=40000, threads=0, repeat=1, busy_k=0, json_out=False, log=print):
     import numba
 
-    from cases.loader import load_case
+    from granbench.cases.loader import load_case
     ov = [f"numerics.dem.threads={int(threads)}"] if threads else []
     case = load_case(case_spec, ov)
     t0 = time.perf_counter()
@@ -89,7 +89,7 @@ def phase_profile(system, steps: int) -> dict:
     (:data:`PHASES`) plus "total". The fused driver (:func:`dem.stepper.advance`) does the kick
     inside the gather pass, so "kick" is what that fusion saves; Python's call overhead (a few µs
     per call) is inside each phase."""
-    from dem import contact, integrate
+    from granbench.dem import contact, integrate
     acc = dict.fromkeys(PHASES, 0.0)
 
     def timed(name, f):
@@ -135,7 +135,7 @@ def main(argv=None):
     if a.profile:
         import numba
 
-        from cases.loader import load_case
+        from granbench.cases.loader import load_case
         case = load_case(a.case, [f"numerics.dem.threads={a.threads}"] if a.threads else [])
         m = _released_model(case)
         m.sysm.step_python(3)                       # compile the kernels outside the timing

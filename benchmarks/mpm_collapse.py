@@ -1,6 +1,6 @@
 """MPM benchmark: granular column collapse, particle-steps per second.
 
-    python -m benchmarks.mpm_collapse --particles 40000 [--threads T] [--dim 2|3]
+    python -m granbench.benchmarks.mpm_collapse --particles 40000 [--threads T] [--dim 2|3]
                                       [--steps S] [--warmup W] [--precision f64|f32] [--json]
     granbench bench mpm-collapse --particles N [--threads T] [--dim 2|3] [--json]
 
@@ -32,7 +32,7 @@ from .harness import add_common_arguments, busy, load_avg, summarize, window
 
 
 def setup(n_particles: int, dim: int):
-    from mpm.sim import MpmSim, SimConfig, fill_box
+    from granbench.mpm.sim import MpmSim, SimConfig, fill_box
     dx = 0.01
     ppc = 2
     per_cell = ppc ** dim
@@ -87,7 +87,7 @@ def main(argv=None) -> int:
     add_common_arguments(ap, repeat_count, busy_count, window_seconds)
     a = ap.parse_args(argv)
 
-    from mpm import runtime
+    from granbench.mpm import runtime
     t0 = time.perf_counter()
     rt = runtime.init(a.arch, a.precision, a.threads or None, a.fast_math)
     t_init = time.perf_counter() - t0

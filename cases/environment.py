@@ -129,6 +129,6 @@ def summary(attrs) -> str:
             f"{g('env_threading_layer')}")
 
 
-if __name__ == "__main__":   # pragma: no cover — a quick look: python -m cases.environment
+if __name__ == "__main__":   # pragma: no cover — a quick look: python -m granbench.cases.environment
     for k, v in describe().items():
         print(f"{k:<18} {v[:100]}{'…' if len(v) > 100 else ''}", file=sys.stdout)

@@ -1,5 +1,5 @@
 """compare: reads result files (through cases.results) and never imports a solver or
-starts a run (the command line, cases/cli/, runs targets and then calls compare).
+starts a run (the command line, granbench/cli/, runs targets and then calls compare).
 
     signals     force per unit width, alignment, resampling, zero-phase low-pass,
                 peak, arrival, static plateau, impulse, normalised error

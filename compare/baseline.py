@@ -49,7 +49,7 @@ current code's nominal run with the stored values.
 This module is pure: it computes metrics from result files, builds the baseline
 record from the result files and values it is given, compares and stores. The
 runs themselves (nominal and variability targets) are started by the command
-line (:mod:`cases.cli.baseline`); compare never starts a run.
+line (:mod:`granbench.cli.baseline`); compare never starts a run.
 """
 
 from __future__ import annotations
@@ -61,8 +61,8 @@ from pathlib import Path
 
 import numpy as np
 
-from cases.loader import load_case
-from cases.results import read_result
+from granbench.cases.loader import load_case
+from granbench.cases.results import read_result
 
 from .metrics import run_metrics
 

@@ -67,10 +67,10 @@ from dataclasses import asdict, dataclass, field
 
 import numpy as np
 
-from cases import derived
-from cases.bodies import unit
-from cases.derived import G
-from cases.results import body_column
+from granbench.cases import derived
+from granbench.cases.bodies import unit
+from granbench.cases.derived import G
+from granbench.cases.results import body_column
 
 from . import signals
 

@@ -71,9 +71,9 @@ matplotlib.use("Agg")
 import matplotlib.pyplot as plt  # noqa: E402
 import numpy as np  # noqa: E402
 
-from cases.bodies import sample  # noqa: E402
-from cases.derived import G  # noqa: E402
-from cases.results import read_result  # noqa: E402
+from granbench.cases.bodies import sample  # noqa: E402
+from granbench.cases.derived import G  # noqa: E402
+from granbench.cases.results import read_result  # noqa: E402
 
 
 @dataclass(frozen=True)

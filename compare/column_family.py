@@ -68,8 +68,8 @@ from pathlib import Path
 import numpy as np
 import pandas as pd
 
-from cases.results import read_result
-from cases.schema import Case
+from granbench.cases.results import read_result
+from granbench.cases.schema import Case
 
 THRESHOLDS = (0.01, 0.02, 0.05, 0.10)     # runout thresholds, fractions of L0 (sensitivity)
 DEFAULT_THRESHOLD = 0.05                  # the runout's threshold: h > 5 % of L0
@@ -654,7 +654,7 @@ def build_family_report(paths, out_dir, title: str | None = None, extra_notes=()
     ``out_dir``; returns the HTML path. NotAColumnCollapse if a file's case is not a column collapse;
     a file that cannot be measured otherwise becomes a line on the page."""
     from .report import CSS, _html_table, _md_table, md_escape
-    from cases.results import ResultFormatError
+    from granbench.cases.results import ResultFormatError
     out = Path(out_dir)
     out.mkdir(parents=True, exist_ok=True)
     runs, problems = [], []
@@ -728,10 +728,10 @@ def build_family_report(paths, out_dir, title: str | None = None, extra_notes=()
 
 
 def main(argv=None) -> int:
-    """``python -m compare.column_family --out DIR RESULT.h5 …``: the family page from result files."""
+    """``python -m granbench.compare.column_family --out DIR RESULT.h5 …``: the family page from result files."""
     import argparse
     import sys
-    ap = argparse.ArgumentParser(prog="python -m compare.column_family", description=main.__doc__)
+    ap = argparse.ArgumentParser(prog="python -m granbench.compare.column_family", description=main.__doc__)
     ap.add_argument("results", nargs="+", help="result files (.h5) of one column-collapse family")
     ap.add_argument("--out", required=True, help="folder of the page")
     a = ap.parse_args(argv)

@@ -38,7 +38,7 @@ import numpy as np
 import pandas as pd
 from scipy import ndimage
 
-from cases.schema import Case
+from granbench.cases.schema import Case
 
 DEFAULT_THRESHOLD_M_S = 0.05
 DEFAULT_WINDOW_S = 0.10

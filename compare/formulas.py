@@ -31,7 +31,7 @@ from __future__ import annotations
 import math
 from dataclasses import dataclass
 
-from cases.derived import G
+from granbench.cases.derived import G
 
 K_DEFAULT = 1.0
 ALPHA_DEFAULT = 1.0

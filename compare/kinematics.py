@@ -30,8 +30,8 @@ from dataclasses import dataclass
 import numpy as np
 import pandas as pd
 
-from cases.derived import G
-from cases.schema import Case
+from granbench.cases.derived import G
+from granbench.cases.schema import Case
 
 SURFACE_QUANTILE = 0.95
 FRONT_MASS_FRACTION = 0.99

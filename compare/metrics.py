@@ -19,9 +19,9 @@ from pathlib import Path
 import numpy as np
 import pandas as pd
 
-from cases.derived import G
-from cases.results import IncompleteResultError, ResultFormatError, read_result
-from cases import walls as W
+from granbench.cases.derived import G
+from granbench.cases.results import IncompleteResultError, ResultFormatError, read_result
+from granbench.cases import walls as W
 
 from . import deadzone as DZ
 from . import formulas, kinematics, references, signals

@@ -13,7 +13,7 @@ from dataclasses import dataclass
 from functools import lru_cache
 from pathlib import Path
 
-from cases.schema import Case
+from granbench.cases.schema import Case
 
 DATA = Path(__file__).resolve().parent / "data"
 MEASUREMENTS_FILE = DATA / "chute_measurements.json"

@@ -30,8 +30,8 @@ import matplotlib.pyplot as plt  # noqa: E402
 import numpy as np  # noqa: E402
 import pandas as pd  # noqa: E402
 
-from cases import derived  # noqa: E402
-from cases.schema import Case  # noqa: E402
+from granbench.cases import derived  # noqa: E402
+from granbench.cases.schema import Case  # noqa: E402
 
 from . import kinematics, metrics, references  # noqa: E402
 from . import formulas as FM  # noqa: E402
@@ -253,7 +253,7 @@ def attach_members(cr: CaseReport, solver: str, members, settings: metrics.Setti
     """Give the entry of ``solver`` its ensemble: ``members`` is ``[(label, path)]`` of the runs
     (the nominal run first); each readable one is analysed with the report's settings. Returns the
     ``[(label, why)]`` of members that could not be used (their count is named in the status)."""
-    from cases.results import ResultFormatError, read_result
+    from granbench.cases.results import ResultFormatError, read_result
     e = cr.entries.get(solver)
     if e is None or e.analysis is None:
         return [(lab, "the nominal run is missing") for lab, _ in members]
@@ -741,7 +741,7 @@ def _setup_model(r) -> str:
             model = f"μ(I) (μs {k.mu_s:.4g}, μ2 {k.mu_2:.4g}, I0 {k.I0:.4g}, d {k.grain_diameter_m * 1e3:g} mm)"
         return (f"MPM, {'2-D plane strain' if dim == 2 else '3-D'} {model} continuum, "
                 + (f"slice {w:g} m wide (forces per unit width)" if dim == 2 else f"channel {w:g} m wide"))
-    from cases.external import external_info
+    from granbench.cases.external import external_info
     x = external_info(r)
     who = "; ".join(f"{k} {x[k]}" for k in ("code", "version", "who") if x.get(k))
     return (f"imported result of another code or an experiment ({who or 'no provenance given'}), "
@@ -792,7 +792,7 @@ def _env(r, keys) -> str:
 
 
 def _env_moved(r) -> str:
-    from cases.environment import differences
+    from granbench.cases.environment import differences
     if str(r.solver).startswith("external:"):
         return "—"
     moved = differences(r.attrs)
@@ -830,7 +830,7 @@ def provenance_frame(cr: CaseReport) -> pd.DataFrame:
 
 def _import_source(r) -> str:
     """An imported result's source: its file, SHA-256, the code's parameters; "—" for our solvers."""
-    from cases.external import external_info
+    from granbench.cases.external import external_info
     x = external_info(r)
     if not x:
         return "—"
@@ -1207,7 +1207,7 @@ def build_index(reports: list[CaseReport], out_dir: Path) -> Path:
 def case_report_from_paths(label: str, paths: dict, notes: dict | None = None,
                            settings: metrics.Settings | None = None) -> CaseReport:
     """A CaseReport from {solver: result path or None}; unreadable files become a plain note."""
-    from cases.results import IncompleteResultError, ResultFormatError, read_result
+    from granbench.cases.results import IncompleteResultError, ResultFormatError, read_result
     settings = settings or metrics.Settings()
     notes = notes or {}
     entries = {}

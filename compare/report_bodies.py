@@ -25,13 +25,13 @@ import matplotlib.pyplot as plt  # noqa: E402
 import numpy as np  # noqa: E402
 import pandas as pd  # noqa: E402
 
-from cases.bodies import reference_direction, travel, unit  # noqa: E402
-from cases.derived import sphere_mass  # noqa: E402
-from cases.results import body_column  # noqa: E402
-from cases.schema import Case  # noqa: E402
+from granbench.cases.bodies import reference_direction, travel, unit  # noqa: E402
+from granbench.cases.derived import sphere_mass  # noqa: E402
+from granbench.cases.results import body_column  # noqa: E402
+from granbench.cases.schema import Case  # noqa: E402
 
 from . import bodies as B  # noqa: E402
-from cases.derived import G  # noqa: E402
+from granbench.cases.derived import G  # noqa: E402
 
 from . import signals  # noqa: E402
 from .report import (COLORS, NAMES, RUN_PROVENANCE, RUN_PROVENANCE_END, CaseReport, SolverEntry,  # noqa: E402
@@ -308,7 +308,7 @@ def bodies_case_report(label: str, paths: dict, notes: dict | None = None, setti
     """A BodiesCaseReport from {solver: result path or None}; ``notes`` {solver: (status, note)} for
     a solver without a path (status "not run" for a solver the case leaves out of run.solvers);
     unreadable files become a plain note (as :func:`compare.report.case_report_from_paths`)."""
-    from cases.results import IncompleteResultError, ResultFormatError, read_result
+    from granbench.cases.results import IncompleteResultError, ResultFormatError, read_result
     st = BodiesSettings.of(settings)
     notes = notes or {}
     entries = {}
@@ -701,7 +701,7 @@ def bodies_case_frame(case: Case) -> pd.DataFrame:
     rows += [("grain density ρs", m.grain_density_kg_m3, "kg/m³"),
              ("d50 (d_min – d_max)", f"{m.d50_m * 1e3:g} ({m.d_min_m * 1e3:g} – {m.d_max_m * 1e3:g})", "mm")]
     try:
-        from cases.bodies import sample
+        from granbench.cases.bodies import sample
         n = len(sample(case).pos)
         rows += [("grains at t = 0 (DEM)", n, "1"),
                  ("grain mass in all", n * sphere_mass(m.d50_m, m.grain_density_kg_m3), "kg")]

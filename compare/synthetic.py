@@ -16,9 +16,9 @@ import math
 
 import numpy as np
 
-from cases import load_case
-from cases.results import ResultWriter
-from cases.walls import REPORTED
+from granbench.cases import load_case
+from granbench.cases.results import ResultWriter
+from granbench.cases.walls import REPORTED
 
 
 def pulse(t, t_arrival: float, peak_part: float, static: float, tau: float = 0.04, tau_s: float = 0.03):

@@ -29,10 +29,10 @@ import math
 
 import numpy as np
 
-from cases import load_case
-from cases.bodies import reference_direction, rotate, sample, speed_factor, travel, unit
-from cases.derived import G, sphere_mass
-from cases.results import ResultWriter, body_column
+from granbench.cases import load_case
+from granbench.cases.bodies import reference_direction, rotate, sample, speed_factor, travel, unit
+from granbench.cases.derived import G, sphere_mass
+from granbench.cases.results import ResultWriter, body_column
 
 from . import bodies as B
 

@@ -48,8 +48,8 @@ from pathlib import Path
 import h5py
 import numpy as np
 
-from cases.outputs import check_output, replacing, write_output
-from cases.results import G_SNAPSHOTS, SNAPSHOT_FIELDS
+from granbench.cases.outputs import check_output, replacing, write_output
+from granbench.cases.results import G_SNAPSHOTS, SNAPSHOT_FIELDS
 
 POSITION = "position_m"
 

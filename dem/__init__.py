@@ -15,7 +15,7 @@ a fresh cache.
 import os as _os
 from pathlib import Path as _Path
 
-from cases.results import package_source_hash as _package_source_hash
+from granbench.cases.results import package_source_hash as _package_source_hash
 
 __version__ = "0.1.0"
 

@@ -14,7 +14,7 @@ from __future__ import annotations
 
 from numba import njit
 
-from cases import detmath
+from granbench.cases import detmath
 
 # sin and cos of a body's angle every step: cases.detmath.sin_cos compiled (binary64 operations only,
 # the same bits as the Python twin cases.bodies.rotate on every machine — libm's cos and sin are not)

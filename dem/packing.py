@@ -22,7 +22,7 @@ from pathlib import Path
 import numpy as np
 from numba import njit
 
-from cases.grading import diameters_from_uniform
+from granbench.cases.grading import diameters_from_uniform
 
 PACKING_VERSION = "1"      # bump when the placement or settling algorithm changes
 
@@ -228,7 +228,7 @@ def load_cached(key, folder=None, inputs=None, check=None, log=None):
     key is (exactly ``inputs``, when given); the SHA-256 of its arrays matches; ``check(data)`` (the
     caller's shapes, dtypes and index ranges: why not, or None) passes. An entry that fails is
     reported through ``log``, removed and None returned, so the caller settles it again."""
-    from cases.integrity import IntegrityError, read_npz
+    from granbench.cases.integrity import IntegrityError, read_npz
     d = cache_dir(folder)
     p = d / f"{key}.npz" if d is not None else None
     if p is None or not os.path.lexists(p):
@@ -254,7 +254,7 @@ def load_cached(key, folder=None, inputs=None, check=None, log=None):
 
 
 def _entry_problem(z: dict, key: str, inputs) -> str | None:
-    from cases.integrity import arrays_digest
+    from granbench.cases.integrity import arrays_digest
     rec = z.get("integrity")
     if rec is None or rec.dtype.kind != "U" or rec.shape != () or "meta" not in z:
         return "no integrity record (an entry without checksums is never used)"
@@ -279,7 +279,7 @@ def save_cached(key, meta, folder=None, inputs=None, **arrays):
     (format, key, the inputs' :func:`cache_blob`, SHA-256 of the arrays): a new file beside the entry
     (O_EXCL, never through a symlink), renamed over it. Returns its path, or None when there is no
     cache folder or the write failed (the run goes on uncached)."""
-    from cases.integrity import arrays_digest
+    from granbench.cases.integrity import arrays_digest
     d = cache_dir(folder)
     if d is None:
         return None

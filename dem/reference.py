@@ -88,7 +88,7 @@ def body_contacts(pos, vel, omega, radius, mass, walls, t, kn, ks, beta, mu_unus
     Returns (F (N, 3), T (N, 3), force on each wall (nw, 3), torque on each wall about its centre
     (nw, 3), power each wall gives the grains (nw,)).
     """
-    from cases import bodies as cb  # noqa: PLC0415 — the Python motion formulas
+    from granbench.cases import bodies as cb  # noqa: PLC0415 — the Python motion formulas
 
     n, nw = len(pos), len(walls)
     F, T = np.zeros((n, 3)), np.zeros((n, 3))

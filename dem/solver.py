@@ -27,12 +27,12 @@ from pathlib import Path
 
 import numpy as np
 
-from cases import bodies as case_bodies
-from cases import driver
-from cases.derived import G, bulk_density, contact_parameters, dem_time_step
-from cases.results import body_column, solver_version
-from cases.driver import Setup, TimeStep
-from cases.walls import wall as _wall
+from granbench.cases import bodies as case_bodies
+from granbench.cases import driver
+from granbench.cases.derived import G, bulk_density, contact_parameters, dem_time_step
+from granbench.cases.results import body_column, solver_version
+from granbench.cases.driver import Setup, TimeStep
+from granbench.cases.walls import wall as _wall
 
 from . import packing
 from .state import SAME_AS_BUILT, check_model_extra, check_packing, load_state, save_state  # noqa: F401

@@ -19,8 +19,8 @@ from pathlib import Path
 
 import numpy as np
 
-from cases.checkpoint import CheckpointError
-from cases.integrity import IntegrityError, need_array, need_csr, need_index, need_json_scalars, read_npz
+from granbench.cases.checkpoint import CheckpointError
+from granbench.cases.integrity import IntegrityError, need_array, need_csr, need_index, need_json_scalars, read_npz
 
 # arrays indexed by grain whose rows the kernels read for active grains only (an inactive grain
 # may have left the domain with a non-finite position)

@@ -14,9 +14,9 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from cases import detmath
-from cases.bodies import MOTION_CODES, plane_axes
-from cases.driver import BlowUp
+from granbench.cases import detmath
+from granbench.cases.bodies import MOTION_CODES, plane_axes
+from granbench.cases.driver import BlowUp
 
 from . import bodies, contact, integrate, neighbours, stepper
 

@@ -15,39 +15,44 @@
     path = granbench.run("chute_40:small", "dem", overrides=["run.end_time_s=0.5"])
     case = granbench.load_case("chute_40:small", ["geometry.inclination_deg=35"])
 
-The column-naming rule is in :mod:`granbench.api`. Nothing in the project imports this
-package (it may import every layer, like the command line ``cases.cli``).
+The column-naming rule is in :mod:`granbench.api`. The API may import every layer below it;
+only the command line :mod:`granbench.cli` imports it.
 
-Immune to a user's ``compare.py``
----------------------------------
-The project's packages are called ``cases``, ``compare``, ``dem``, ``mpm``. Before anything
-else, this module calls :func:`granbench._isolation.ensure_project_packages`, which imports
-the project's ``cases`` and ``compare`` from the folder beside this package, whatever is first
-on ``sys.path`` (a ``compare.py`` or ``cases.py`` in the working folder no longer breaks
-``import granbench``), and raises :class:`ShadowError` (an ImportError naming the module and
-its file) if a same-named module that is not the project's was imported before granbench:
-one process can hold one module per name. If the user's same-named module exists but was
-not imported yet, a :class:`ShadowWarning` says that ``import compare`` in this process now
-gives granbench's package. The full reasoning is in :mod:`granbench._isolation`.
+One installed name
+------------------
+The solvers, the contract and the comparison live in the repository's top-level folders
+(``cases/``, ``dem/``, ``mpm/``, ``compare/``, ``benchmarks/``) and are installed as
+subpackages of this one (``granbench.cases`` …; setuptools' package-dir mapping in
+pyproject.toml), so a user's ``compare.py`` or an unrelated ``cases`` package never meets
+ours. In a checkout (editable install, or the repository on ``PYTHONPATH``) the folder
+above this package is added to its ``__path__``, which is how ``granbench.cases`` finds
+``<checkout>/cases``; an installed wheel holds them inside the package and needs nothing.
 """
 
-from ._isolation import ShadowError, ShadowWarning, ensure_project_packages
+from pathlib import Path as _Path
 
-ensure_project_packages()
+_checkout = _Path(__file__).resolve().parent.parent
+if (_checkout / "pyproject.toml").is_file() and (_checkout / "cases" / "schema.py").is_file() \
+        and str(_checkout) not in __path__:
+    __path__.append(str(_checkout))
 
-from .api import ArgumentError, Run, RunError, Snapshot, load, load_case, run  # noqa: E402
-
-
-def _version() -> str:
-    from importlib import metadata
-    try:
-        return metadata.version("granbench")
-    except metadata.PackageNotFoundError:  # a checkout used through PYTHONPATH only
-        from cases import __version__ as v
-        return v
+_API = ("ArgumentError", "Run", "RunError", "Snapshot", "load", "load_case", "run")
 
 
-__version__ = _version()
+def __getattr__(name: str):
+    """The API (:mod:`granbench.api`, which imports pandas) is loaded on first use, so that
+    ``import granbench.cases.loader`` in a worker or the command line stays light (PEP 562)."""
+    if name in _API:
+        from . import api
+        return getattr(api, name)
+    if name == "__version__":
+        from importlib import metadata
+        try:
+            return metadata.version("granbench")
+        except metadata.PackageNotFoundError:  # a checkout used through PYTHONPATH only
+            from .cases import __version__ as v
+            return v
+    raise AttributeError(f"module 'granbench' has no attribute {name!r}")
 
-__all__ = ["ArgumentError", "Run", "RunError", "ShadowError", "ShadowWarning", "Snapshot", "__version__", "load", "load_case",
-           "run"]
+
+__all__ = [*_API, "__version__"]

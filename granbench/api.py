@@ -1,7 +1,7 @@
 """The Python API: :func:`load` a result file as a :class:`Run`, :func:`run` a case, :func:`load_case`.
 
-Imported by ``granbench/__init__.py`` after :mod:`granbench._isolation` has made sure that
-``cases`` and ``compare`` are the project's own packages.
+Loaded by ``granbench/__init__.py`` on first use of one of its names. It may import every
+layer below it (the contract, the runner, compare); only the command line imports it.
 
 Time-series column names (:attr:`Run.timeseries`)
 -------------------------------------------------
@@ -42,9 +42,9 @@ from typing import Iterable, NamedTuple
 import numpy as np
 import pandas as pd
 
-from cases.loader import load_case as _load_case
-from cases.results import WALLS, read_result
-from cases.schema import Case
+from granbench.cases.loader import load_case as _load_case
+from granbench.cases.results import WALLS, read_result
+from granbench.cases.schema import Case
 
 __all__ = ["ArgumentError", "Run", "RunError", "Snapshot", "load", "load_case", "run", "split_columns"]
 
@@ -175,7 +175,7 @@ def _is_number(v) -> bool:
 
 @contextlib.contextmanager
 def _keep_matplotlib_backend():
-    """compare.report / compare.report_bodies call ``matplotlib.use("Agg")`` when first
+    """granbench.compare.report / compare.report_bodies call ``matplotlib.use("Agg")`` when first
     imported (they draw reports headless). Importing them for their analysis alone must not
     switch a user's interactive backend (nor close their open figures): the call is made a
     no-op while they are imported; their figures are not drawn by :meth:`Run.metrics`."""
@@ -197,9 +197,9 @@ def _analyse(result, settings):
     compare.report_bodies for a bodies case."""
     if result.case.geometry.kind == "bodies":
         with _keep_matplotlib_backend():
-            from compare import report_bodies
+            from granbench.compare import report_bodies
         return report_bodies.analyse_bodies_run(result, settings).metrics, report_bodies.UNITS
-    from compare import metrics
+    from granbench.compare import metrics
     an = metrics.analyse_run(result, settings if settings is not None else metrics.Settings())
     return an.metrics, metrics.UNITS
 
@@ -304,9 +304,9 @@ def _check_settings(result, settings):
     """``settings`` must be the analysis settings of the result's case family, else ArgumentError."""
     if result.case.geometry.kind == "bodies":
         with _keep_matplotlib_backend():
-            from compare.report_bodies import BodiesSettings as want
+            from granbench.compare.report_bodies import BodiesSettings as want
     else:
-        from compare.metrics import Settings as want
+        from granbench.compare.metrics import Settings as want
     if not isinstance(settings, want):
         _refuse("Run.metrics", "settings", settings, f"None (the report's settings) or a {want.__module__}."
                 f"{want.__name__} (this is a {result.case.geometry.kind} case)")
@@ -349,13 +349,13 @@ def run(spec, solver: str = "dem", overrides: Iterable[str] = (), results=None, 
     ``timeout``: seconds before the worker is killed (None: no limit; a finite number > 0, else
     :class:`ArgumentError`); ``quiet``: only the runner's one-line
     summary, no progress lines. A solver the case leaves out, or whose model cannot run it (its
-    capability check, :mod:`cases.cli.capability`), raises ValueError with the reason; a failed or locked run raises :class:`RunError` (its ``record`` holds the runner's
+    capability check, :mod:`granbench.cases.runner.capability`), raises ValueError with the reason; a failed or locked run raises :class:`RunError` (its ``record`` holds the runner's
     record, with the log tail)."""
-    from cases.runner import Target, default_results, run_targets
-    from cases.runner.targets import results_folder
+    from granbench.cases.runner import Target, default_results, run_targets
+    from granbench.cases.runner.targets import results_folder
     where = "granbench.run"
     spec, overrides = _spec(where, spec), _overrides(where, overrides)
-    from cases.runner.solvers import solver_names
+    from granbench.cases.runner.solvers import solver_names
     if not isinstance(solver, str) or solver not in solver_names():
         _refuse(where, "solver", solver, f"a registered solver's name: {', '.join(solver_names())}")
     if timeout is not None:
@@ -370,7 +370,7 @@ def run(spec, solver: str = "dem", overrides: Iterable[str] = (), results=None, 
     why = t.refusal()
     if why:
         raise ValueError(why)
-    from cases.cli.capability import solver_refusal   # what the solver's model can run, before a worker starts
+    from granbench.cases.runner.capability import solver_refusal   # what the solver's model can run, before a worker starts
     why = solver_refusal(solver, t.case)
     if why:
         raise ValueError(why)

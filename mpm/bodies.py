@@ -33,9 +33,9 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from cases import bodies as case_bodies
-from cases import detmath
-from cases import derived
+from granbench.cases import bodies as case_bodies
+from granbench.cases import detmath
+from granbench.cases import derived
 
 MAX_PLANES = 4          # fixed planes at most (mpm.kernels sizes its parameter and accumulator blocks by it)
 _AXIS_TOL = 1e-9        # |a_x|, |a_z| of a unit axis along ±y; |n_y| of a plane normal in x–z

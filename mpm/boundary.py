@@ -37,7 +37,7 @@ plane) and the impulse m (v - v') summed per body into force, torque and power.
 
 import taichi as ti
 
-from cases.walls import CHUTE_WALLS, wall
+from granbench.cases.walls import CHUTE_WALLS, wall
 
 N_WALLS = len(CHUTE_WALLS)
 BASE = wall("base").id

@@ -1,12 +1,12 @@
 """What the MPM model can run, asked before a worker starts (the capability check registered under
-``granbench.solver_checks`` in pyproject.toml; the hook: cases/cli/capability.py).
+``granbench.solver_checks`` in pyproject.toml; the hook: granbench/cli/capability.py).
 
 Pure Python of the contract (no Taichi): every valid chute case runs; a bodies case runs when
 :func:`mpm.bodies.plan` accepts it (one cylinder about ±y in plane strain, fixed planes).
 """
 from __future__ import annotations
 
-from mpm import bodies as mb
+from granbench.mpm import bodies as mb
 
 
 def check(case) -> None:

@@ -29,13 +29,13 @@ from __future__ import annotations
 import numpy as np
 
 # return kinds: the one enumeration (mpm.constitutive.KINDS) shared with the Taichi law
-from mpm.constitutive import APEX, EDGE_LEFT, EDGE_RIGHT, ELASTIC, PLANE
+from granbench.mpm.constitutive import APEX, EDGE_LEFT, EDGE_RIGHT, ELASTIC, PLANE
 
 
 def elastic_moduli(E: float, nu: float) -> tuple[float, float]:
     """(K, G) from Young's modulus and Poisson ratio."""
     try:
-        from cases.derived import bulk_modulus, shear_modulus
+        from granbench.cases.derived import bulk_modulus, shear_modulus
         return float(bulk_modulus(E, nu)), float(shear_modulus(E, nu))
     except Exception:  # cases.derived not present yet
         return E / (3.0 * (1.0 - 2.0 * nu)), E / (2.0 * (1.0 + nu))
@@ -135,7 +135,7 @@ def mu_i_return(sig_tr, G: float, dt: float, mu_s: float, mu_2: float, I0: float
     decreasing, r(0) > 0, r(τ̄ / (G dt)) < 0 — is bisected to a relative bracket of 1e-15
     (no closed form: an independent check of the Taichi quadratic), and the deviator is
     scaled by the new τ̄ / τ̄_tr at unchanged p."""
-    from mpm.constitutive import MU_I_FLOW
+    from granbench.mpm.constitutive import MU_I_FLOW
     sig_tr = np.asarray(sig_tr, float)
     p = -np.trace(sig_tr) / 3.0
     if p <= 0.0:

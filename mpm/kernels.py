@@ -29,10 +29,10 @@ momentum term).
 """
 import taichi as ti
 
-from mpm.bodies import MAX_PLANES
-from mpm.boundary import (BACK, BASE, GATE, LAT_LEFT, LAT_RIGHT, N_WALLS, RETAINING,
+from granbench.mpm.bodies import MAX_PLANES
+from granbench.mpm.boundary import (BACK, BASE, GATE, LAT_LEFT, LAT_RIGHT, N_WALLS, RETAINING,
                           coulomb_contact, moving_wall_contact)
-from mpm.constitutive import (DILUTE, ELASTIC, stress_update_3d, stress_update_mu_i_3d, stress_update_mu_i_ps,
+from granbench.mpm.constitutive import (DILUTE, ELASTIC, stress_update_3d, stress_update_mu_i_3d, stress_update_mu_i_ps,
                               stress_update_ps)
 
 SLAB = 2              # slab width in cells (>= 2 keeps same-colour slabs apart)

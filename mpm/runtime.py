@@ -36,7 +36,7 @@ def init(arch: str = "cpu", precision: str = "f64", threads: int | None = None, 
     if threads is None and _STATE is None and arch == "cpu":
         # nothing fixes the count: this run's share of the cores among the granbench runs alive on the
         # machine (cases/cores.py; Taichi fixes its threads here, for the life of the process)
-        from cases.cores import share, usable_cores
+        from granbench.cases.cores import share, usable_cores
         n = share()
         threads = n if n < usable_cores() else None
     want = {"arch": arch, "precision": precision, "threads": threads, "fast_math": bool(fast_math)}
@@ -79,12 +79,12 @@ def state() -> dict | None:
 def np_float() -> type:
     """NumPy float type matching the initialised precision."""
     if _STATE is None:
-        raise RuntimeError("mpm.runtime.init() has not been called")
+        raise RuntimeError("granbench.mpm.runtime.init() has not been called")
     return np.float64 if _STATE["precision"] == "f64" else np.float32
 
 
 def ti_float():
     import taichi as ti
     if _STATE is None:
-        raise RuntimeError("mpm.runtime.init() has not been called")
+        raise RuntimeError("granbench.mpm.runtime.init() has not been called")
     return ti.f64 if _STATE["precision"] == "f64" else ti.f32

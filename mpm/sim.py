@@ -14,12 +14,12 @@ from dataclasses import dataclass, field
 import numpy as np
 import taichi as ti
 
-from cases import detmath
-from cases.bodies import speed_factor
-from cases.derived import bulk_modulus, shear_modulus
-from mpm import kernels as K
-from mpm import runtime
-from mpm.boundary import N_WALLS
+from granbench.cases import detmath
+from granbench.cases.bodies import speed_factor
+from granbench.cases.derived import bulk_modulus, shear_modulus
+from granbench.mpm import kernels as K
+from granbench.mpm import runtime
+from granbench.mpm.boundary import N_WALLS
 
 TRANSFERS = {"apic": K.T_APIC, "pic": K.T_PIC, "flip": K.T_FLIP}
 MAX_BINS = K.MAX_BINS

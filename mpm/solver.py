@@ -53,15 +53,15 @@ from pathlib import Path
 
 import numpy as np
 
-from cases import derived, driver
-from cases.driver import BlowUp, Setup, TimeStep
-from cases.results import body_column, solver_version
+from granbench.cases import derived, driver
+from granbench.cases.driver import BlowUp, Setup, TimeStep
+from granbench.cases.results import body_column, solver_version
 
-from cases.checkpoint import CheckpointError
-from mpm import bodies as mb
-from mpm import runtime
-from mpm.state import check_model_extra, load_state, read_state, save_state  # noqa: F401  (the solver's API)
-from mpm.boundary import BASE, LAT_LEFT, LAT_RIGHT, RETAINING
+from granbench.cases.checkpoint import CheckpointError
+from granbench.mpm import bodies as mb
+from granbench.mpm import runtime
+from granbench.mpm.state import check_model_extra, load_state, read_state, save_state  # noqa: F401  (the solver's API)
+from granbench.mpm.boundary import BASE, LAT_LEFT, LAT_RIGHT, RETAINING
 
 __all__ = ["make_model", "MpmModel", "run", "MpmBlowUp", "build", "time_step", "SOLVER_VERSION"]
 
@@ -151,7 +151,7 @@ SCHEME_BODIES = dict(SCHEME, contact="grid-node Coulomb friction relative to a r
 
 def build(case):
     """SimConfig, points and initial state for a case (before preparation)."""
-    from mpm.sim import MpmSim, SimConfig, fill_box
+    from granbench.mpm.sim import MpmSim, SimConfig, fill_box
 
     if not case.geometry.is_chute:
         return build_bodies(case, mb.plan(case))
@@ -191,7 +191,7 @@ def build(case):
 def build_bodies(case, plan):
     """SimConfig, points and state of a bodies case (2-D, :mod:`mpm.bodies`) before preparation;
     the cylinder is held at rest (``bodies_at_rest``) until :func:`release`."""
-    from mpm.sim import CylinderWall, MpmSim, PlaneWall, SimConfig
+    from granbench.mpm.sim import CylinderWall, MpmSim, PlaneWall, SimConfig
 
     m, c, n = case.material, case.continuum, case.numerics.mpm
     if n.shape != "quadratic_bspline":

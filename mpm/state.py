@@ -18,8 +18,8 @@ from pathlib import Path
 
 import numpy as np
 
-from cases.checkpoint import CheckpointError
-from cases.integrity import IntegrityError, need_array, read_npz
+from granbench.cases.checkpoint import CheckpointError
+from granbench.cases.integrity import IntegrityError, need_array, read_npz
 
 POINT_ARRAYS = ("x", "v", "C", "sig", "syy", "vol", "mass")
 FLOATS = {"time": 0.0, "mass_lost": 0.0, "imp_time": 0.0}      # name → lower bound (finite, ≥)

@@ -1,6 +1,6 @@
 """The make-style runner: a run target is (case, variant, overrides, solver) → one result file.
 
-Imports the contract (``cases/*.py``) only; the command line (:mod:`cases.cli`)
+Imports the contract (``cases/*.py``) only; the command line (:mod:`granbench.cli`)
 composes it with compare. Modules:
 
     sources      the solver source version (hash of the files a run executes)
@@ -13,7 +13,7 @@ composes it with compare. Modules:
     progress     the progress display
     sweep        parameter grids over a case → targets, the sweep table and figure
     solvers      the solver registry (entry points ``granbench.solvers``)
-    worker       the worker process (``python -m cases.runner.worker``)
+    worker       the worker process (``python -m granbench.cases.runner.worker``)
 
 Targets and keys
 ----------------
@@ -46,7 +46,7 @@ progress).
 
 Execution
 ---------
-Each run executes in its own worker process (``python -m cases.runner.worker``),
+Each run executes in its own worker process (``python -m granbench.cases.runner.worker``),
 which runs the solver's model through the run driver (:mod:`cases.driver`: the
 run semantics and the checkpoint protocol are documented there), so numba's and
 Taichi's process state never mix, with an optional timeout; the worker gets

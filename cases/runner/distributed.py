@@ -2,7 +2,7 @@
 
 Each target becomes one dask task that calls :func:`cases.runner.run_target` on
 a dask worker: that takes the target's lock, runs the same worker subprocess
-(``python -m cases.runner.worker``) as a local run and writes the same failure record,
+(``python -m granbench.cases.runner.worker``) as a local run and writes the same failure record,
 so results land atomically (the writer's ``.tmp`` → rename, then the worker's
 stamped ``.partial.h5`` → final rename) and a target is never written twice.
 

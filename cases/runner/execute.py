@@ -1,6 +1,6 @@
 """Running one target: the worker subprocess, its timeout, its log and failure record.
 
-Each run executes in its own worker process (``python -m cases.runner.worker``,
+Each run executes in its own worker process (``python -m granbench.cases.runner.worker``,
 which runs the solver through :mod:`cases.driver`), so numba's and Taichi's
 process state never mix. The target's lock (:mod:`cases.runner.locks`) is held
 while it runs; the worker's output goes to ``<target>.log`` and to ``on_line``
@@ -328,7 +328,7 @@ def _run(target: Target, key: str, path: Path, rec: dict, why: str, t0: float, *
         if force:
             Checkpoints(ck_path).remove()
         fail_path.unlink(missing_ok=True)
-        cmd += [sys.executable, "-u", "-m", "cases.runner.worker", "--case", target.spec, "--solver", target.solver,
+        cmd += [sys.executable, "-u", "-m", "granbench.cases.runner.worker", "--case", target.spec, "--solver", target.solver,
                 "--case-json", "-", "--solver-hash", target.case_hash,
                 "--out", str(path), "--key", key, "--checkpoint", str(ck_path),
                 "--checkpoint-interval", str(checkpoint_interval or DEFAULT_CHECKPOINT_INTERVAL_S),
@@ -337,7 +337,7 @@ def _run(target: Target, key: str, path: Path, rec: dict, why: str, t0: float, *
             cmd += ["--set", o]
         env = worker_env(threads)
         header = (f"# {target.name}  key {key}  started {time.strftime('%Y-%m-%dT%H:%M:%S%z')}  "
-                  "(python -m cases.runner.worker …)\n")
+                  "(python -m granbench.cases.runner.worker …)\n")
         check_output(log_path)        # the output rule, before the rotation (so the new log follows at once)
         rotate_logs(log_path)
         log = _Log(log_path, header, checked=True)

@@ -1,7 +1,7 @@
 """Which solvers exist and which module implements each: the runner knows no solver by name.
 
 A solver registers itself in ``pyproject.toml`` under the entry-point group
-``granbench.solvers`` (``dem = "dem.solver"``); the module exposes
+``granbench.solvers`` (``dem = "granbench.dem.solver"``); the module exposes
 ``make_model(case, log) -> model`` (the protocol of :mod:`cases.driver`). The
 runner reads the registry without importing the solver (a worker process does
 the import), so the runner package never imports dem/ or mpm/.

@@ -32,6 +32,8 @@ def find_module_file(module: str) -> Path | None:
     """The file of ``module`` without importing anything: searched in the repository,
     ``$PYTHONPATH`` and ``sys.path`` (the places a worker process imports from)."""
     parts = module.split(".")
+    if parts[0] == "granbench" and len(parts) > 1 and (ROOT / parts[1]).is_dir():
+        parts = parts[1:]      # granbench.<folder>…: the repository's folder (pyproject's package-dir)
     roots = [ROOT, *(Path(p) for p in os.environ.get("PYTHONPATH", "").split(os.pathsep) if p),
              *(Path(p) for p in sys.path if p)]
     for r in roots:
@@ -45,7 +47,7 @@ def find_module_file(module: str) -> Path | None:
 def solver_source_files(solver: str) -> list[Path]:
     """The files whose content is the solver's source version (see the module docstring)."""
     module = solver_module_name(solver)
-    if module == f"{solver}.solver":
+    if module == f"granbench.{solver}.solver" and (ROOT / solver / "solver.py").is_file():
         files = sorted((ROOT / solver).rglob("*.py"))
     else:
         f = find_module_file(module)

@@ -8,7 +8,7 @@ table (:func:`table_rows`, :func:`print_table`, :func:`write_csv`) and the figur
 (:func:`plot`: peak force vs the first grid parameter) are filled from the
 result files by a ``metrics_fn(path) -> dict`` with the keys of :data:`METRICS`,
 which the caller passes in: the measures are compare's, and the runner does not
-import compare. The command (``granbench sweep``) is :mod:`cases.cli.sweep`.
+import granbench.compare. The command (``granbench sweep``) is :mod:`granbench.cli.sweep`.
 """
 
 from __future__ import annotations
@@ -108,7 +108,7 @@ def validate(spec: str, points) -> list[str]:
 # ------------------------------------------------------------------ metrics
 # The measures come from compare (one implementation of every derived measure,
 # DESIGN.md §5): the runner may not import compare, so the command line
-# (cases.cli.sweep) passes compare's metrics function in as `metrics_fn`
+# (granbench.cli.sweep) passes compare's metrics function in as `metrics_fn`
 # (a callable path -> dict with the keys of METRICS).
 
 HEADERS = {"peak_force_kN_m": "peak kN/m", "t_peak_s": "t_peak s", "static_force_kN_m": "static kN/m",

@@ -1,6 +1,6 @@
 """Worker process: run one solver on one case through the run driver, write one result file.
 
-``python -m cases.runner.worker --case SPEC --solver NAME --out PATH [--key KEY] [--set k=v ...]
+``python -m granbench.cases.runner.worker --case SPEC --solver NAME --out PATH [--key KEY] [--set k=v ...]
 [--case-json -|FILE --solver-hash HASH] [--checkpoint CKPT --checkpoint-interval S] [--stamp-json JSON]``
 
 The runner passes the case it validated and keyed as its canonical JSON on
@@ -99,7 +99,7 @@ def _load(a):
 
 
 def main(argv=None) -> int:
-    ap = argparse.ArgumentParser(prog="python -m cases.runner.worker", description=__doc__,
+    ap = argparse.ArgumentParser(prog="python -m granbench.cases.runner.worker", description=__doc__,
                                  formatter_class=argparse.RawDescriptionHelpFormatter)
     ap.add_argument("--case", required=True)
     ap.add_argument("--solver", required=True)

@@ -36,8 +36,8 @@ import time
 
 import numpy as np
 
-from cases.derived import G
-from cases.driver import BlowUp, Setup, TimeStep
+from granbench.cases.derived import G
+from granbench.cases.driver import BlowUp, Setup, TimeStep
 
 VERSION = "fake-1"
 

@@ -54,9 +54,9 @@ def copy_fake_package(tmp_path: Path, monkeypatch, pkg: str = "fakecopy") -> Pat
 
 
 def cli(*args, env=None, timeout=120, **kw) -> subprocess.CompletedProcess:
-    """Run ``python -m cases.cli ARGS`` in a subprocess (current environment + ``env``)."""
+    """Run ``python -m granbench.cli ARGS`` in a subprocess (current environment + ``env``)."""
     e = dict(os.environ, PYTHONPATH=str(ROOT) + os.pathsep + os.environ.get("PYTHONPATH", ""), **(env or {}))
-    return subprocess.run([sys.executable, "-m", "cases.cli", *map(str, args)], capture_output=True, text=True,
+    return subprocess.run([sys.executable, "-m", "granbench.cli", *map(str, args)], capture_output=True, text=True,
                           env=e, cwd=ROOT, timeout=timeout, **kw)
 
 
@@ -64,7 +64,7 @@ def popen_cli(*args, env=None) -> subprocess.Popen:
     e = dict(os.environ, PYTHONPATH=str(ROOT) + os.pathsep + os.environ.get("PYTHONPATH", ""), **(env or {}))
     # a shell's background job inherits SIGINT ignored, and Python keeps an ignored SIGINT
     # ignored: reset it in the child so the Ctrl-C tests test the CLI, not the caller's shell
-    return subprocess.Popen([sys.executable, "-m", "cases.cli", *map(str, args)], stdout=subprocess.PIPE,
+    return subprocess.Popen([sys.executable, "-m", "granbench.cli", *map(str, args)], stdout=subprocess.PIPE,
                             stderr=subprocess.STDOUT, text=True, env=e, cwd=ROOT, start_new_session=True,
                             preexec_fn=lambda: signal.signal(signal.SIGINT, signal.SIG_DFL))
 

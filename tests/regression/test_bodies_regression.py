@@ -13,9 +13,9 @@ from __future__ import annotations
 
 import pytest
 
-from cases import load_case
-from cases.runner import Target, run_targets
-from compare.baseline import compare_to_baseline, load_baseline, metrics_of, provenance_mismatch
+from granbench.cases import load_case
+from granbench.cases.runner import Target, run_targets
+from granbench.compare.baseline import compare_to_baseline, load_baseline, metrics_of, provenance_mismatch
 from tests.regression.test_chute_regression import RESULTS
 
 SPECS = ("drum:small", "mixer:small")

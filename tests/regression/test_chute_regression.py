@@ -30,12 +30,12 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-from cases import load_case
-from cases.derived import G
-from cases.results import read_result
-from cases.runner import Target, run_targets
-from compare.baseline import compare_to_baseline, load_baseline, provenance_mismatch
-from compare.metrics import run_metrics
+from granbench.cases import load_case
+from granbench.cases.derived import G
+from granbench.cases.results import read_result
+from granbench.cases.runner import Target, run_targets
+from granbench.compare.baseline import compare_to_baseline, load_baseline, provenance_mismatch
+from granbench.compare.metrics import run_metrics
 
 ROOT = Path(__file__).resolve().parents[2]
 SPECS = ("chute_30:small", "chute_40:small", "impact_block:small", "column_collapse")
@@ -172,7 +172,7 @@ def test_column_family_deposit_comes_to_rest(nominal, spec, solver):
     1e-5 J/kg for each of the last 20 outputs) holds at a = 1 by 1.5 s — for DEM thanks to the
     rolling resistance (free spheres keep rolling: issue 15), and the deposit's normalised runout
     lies in the family's measured range (0.4–1.6 for a = 1 at the 5 % threshold: DEM 1.03, MPM 1.25)."""
-    from compare.column_family import measure_run
+    from granbench.compare.column_family import measure_run
     r = read_result(nominal[(spec, solver)].path)
     run = measure_run(r)
     assert run.at_rest, f"{spec}/{solver}: not at rest, {run.rest}"

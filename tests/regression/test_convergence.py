@@ -24,9 +24,9 @@ from pathlib import Path
 
 import pytest
 
-from cases.results import read_result
-from cases.runner import Target, run_targets
-from compare.metrics import run_metrics
+from granbench.cases.results import read_result
+from granbench.cases.runner import Target, run_targets
+from granbench.compare.metrics import run_metrics
 
 ROOT = Path(__file__).resolve().parents[2]
 RESULTS = Path(os.environ.get("GRANBENCH_REGRESSION_RESULTS", ROOT / ".cache" / "regression-results"))
@@ -49,7 +49,7 @@ def test_mpm_grid_convergence():
 
 
 def test_dem_time_step_convergence():
-    from compare.baseline import load_baseline
+    from granbench.compare.baseline import load_baseline
     band = load_baseline("impact_block:small", "dem")["metrics"]
     (half,) = _metrics("impact_block:small", "dem", [("numerics.dem.dt_safety=0.05",)])
     for key in ("peak_kN_m", "static_kN_m"):

@@ -14,8 +14,8 @@ import h5py
 import numpy as np
 import pytest
 
-from cases.results import physics_attrs
-from cases.runner import Target, run_targets
+from granbench.cases.results import physics_attrs
+from granbench.cases.runner import Target, run_targets
 
 OVERRIDES = ("run.end_time_s=0.6",)
 

@@ -7,19 +7,20 @@ import os
 import subprocess
 import sys
 import textwrap
+from pathlib import Path
 
 import numpy as np
 import pandas as pd
 import pytest
 
 import granbench
-from cases import Case, load_case
-from cases import results as R
-from compare import synthetic_bodies as SB
-from compare.metrics import run_metrics
-from compare.synthetic import write_synthetic
+from granbench.cases import Case, load_case
+from granbench.cases import results as R
+from granbench.compare import synthetic_bodies as SB
+from granbench.compare.metrics import run_metrics
+from granbench.compare.synthetic import write_synthetic
 
-ROOT = granbench._isolation.ROOT
+ROOT = Path(__file__).resolve().parents[2]
 EDGES = np.linspace(0.0, 0.3, 9)
 
 
@@ -175,82 +176,77 @@ def test_run_the_real_dem_and_load_it(tmp_path, monkeypatch):
     assert r.metrics()["value"].dtype == np.float64
 
 
-# ------------------------------------------------------------------ shadowing
-def _python(code_or_script, cwd, *args):
-    env = dict(os.environ, PYTHONPATH=str(ROOT))   # '' (the working folder) still comes first
+# ------------------------------------------------------------------ one installed name (issue 25)
+def _python(code_or_script, cwd, *args, env=None):
+    env = dict(os.environ, PYTHONPATH=str(ROOT), **(env or {}))   # '' (the working folder) still comes first
     return subprocess.run([sys.executable, *args, code_or_script], cwd=cwd, env=env, capture_output=True,
-                          text=True, timeout=120)
+                          text=True, timeout=300)
 
 
 @pytest.fixture
-def shadowing_folder(tmp_path):
-    """A user's folder whose own modules would break the project's if they were imported."""
+def users_folder(tmp_path):
+    """A user's folder holding modules named like our subpackages: they are the user's own."""
     d = tmp_path / "user"
     d.mkdir()
     for name in ("compare", "cases", "dem", "mpm", "benchmarks"):
-        (d / f"{name}.py").write_text(f"raise RuntimeError('the user\\'s {name}.py was imported')\n")
+        (d / f"{name}.py").write_text(f"MINE = 'the user own {name}.py'\n")
     return d
 
 
-def test_import_granbench_beside_a_users_compare_py(shadowing_folder, chute, drum):
-    p = _python(f"import granbench, sys; r = granbench.load({str(chute)!r}); print(len(r.timeseries))",
-                shadowing_folder, "-c")
-    assert p.returncode == 0, p.stderr
-    assert p.stdout.strip() == str(len(granbench.load(chute).timeseries))
-    assert "ShadowWarning" in p.stderr and str(shadowing_folder / "compare.py") in p.stderr
-    # a script beside them: metrics (compare imported later, through its own __path__), and the
-    # user's matplotlib backend is left alone by the reports' matplotlib.use("Agg")
-    (shadowing_folder / "analysis.py").write_text(textwrap.dedent(f"""
+def test_a_users_modules_and_ours_never_meet(users_folder, chute, drum):
+    """The user's compare.py (imported first or later) stays theirs; granbench uses its own."""
+    (users_folder / "analysis.py").write_text(textwrap.dedent(f"""
         import matplotlib
         matplotlib.use("svg")
-        import granbench, compare, cases
+        import compare, cases
+        import granbench
+        import granbench.compare, granbench.cases
         for path in ({str(chute)!r}, {str(drum)!r}):
             m = granbench.load(path).metrics()
             assert m["value"].dtype == "float64", m.dtypes
-        print(compare.__file__, cases.__file__, matplotlib.get_backend())
+        import dem, mpm, benchmarks
+        print(compare.MINE, "|", cases.MINE, "|", dem.MINE)
+        print(granbench.compare.__file__, granbench.cases.__file__, matplotlib.get_backend())
     """))
-    p = _python("analysis.py", shadowing_folder)
+    p = _python("analysis.py", users_folder)
     assert p.returncode == 0, p.stderr
-    assert p.stdout.split() == [str(ROOT / "compare" / "__init__.py"), str(ROOT / "cases" / "__init__.py"), "svg"]
+    mine, ours = p.stdout.strip().splitlines()
+    assert mine == "the user own compare.py | the user own cases.py | the user own dem.py"
+    assert ours.split() == [str(ROOT / "compare" / "__init__.py"), str(ROOT / "cases" / "__init__.py"), "svg"]
+    assert "Warning" not in p.stderr, p.stderr
 
 
-def test_a_users_compare_imported_first_is_a_clear_error(tmp_path):
-    d = tmp_path / "user"
-    d.mkdir()
-    (d / "compare.py").write_text("MINE = 'the user compare'\n")
-    code = textwrap.dedent("""
-        import sys
-        import compare
-        try:
-            import granbench
-        except ImportError as e:
-            print(type(e).__name__, "|", e)
-        print(compare.MINE, sys.modules["compare"] is compare, "cases" in sys.modules)
+def test_the_wheel_installs_one_top_level_package(tmp_path, users_folder, chute):
+    """``pip install .`` puts only ``granbench`` into site-packages; installed (not the checkout),
+    the subpackages, the case library and the measurements are found inside it."""
+    wheels, target = tmp_path / "wheels", tmp_path / "site"
+    build = subprocess.run([sys.executable, "-m", "pip", "wheel", "--no-deps", "--no-build-isolation", "-q",
+                            "-w", str(wheels), str(ROOT)], capture_output=True, text=True, timeout=300)
+    assert build.returncode == 0, build.stderr
+    [whl] = list(wheels.glob("granbench-*.whl"))
+    import zipfile
+    tops = {n.split("/")[0] for n in zipfile.ZipFile(whl).namelist()}
+    assert {t for t in tops if not t.endswith(".dist-info")} == {"granbench"}, tops
+    inst = subprocess.run([sys.executable, "-m", "pip", "install", "--no-deps", "-q", "--target", str(target),
+                           str(whl)], capture_output=True, text=True, timeout=300)
+    assert inst.returncode == 0, inst.stderr
+    installed = {p.name for p in target.iterdir() if not p.name.endswith(".dist-info")}
+    assert installed == {"granbench", "bin"} and (target / "bin" / "granbench").is_file(), installed  # + the command
+    # -S: no site hooks, so the checkout's editable install is not seen; numpy & co from site-packages
+    import numpy
+    site = str(Path(numpy.__file__).resolve().parents[1])
+    code = textwrap.dedent(f"""
+        import compare, granbench, granbench.compare.metrics, granbench.cli
+        c = granbench.load_case("chute_40:small")
+        r = granbench.load({str(chute)!r})
+        print(compare.MINE, "|", c.name, "|", len(r.metrics()) > 0)
+        print(granbench.__file__)
+        print(granbench.compare.metrics.__file__)
     """)
-    p = _python(code, d, "-c")
+    p = subprocess.run([sys.executable, "-S", "-c", code], cwd=users_folder, capture_output=True, text=True,
+                       timeout=300, env=dict(os.environ, PYTHONPATH=os.pathsep.join([str(target), site])))
     assert p.returncode == 0, p.stderr
-    err, mine = p.stdout.strip().splitlines()
-    assert err.startswith("ShadowError | ") and "'compare'" in err and str(d / "compare.py") in err
-    assert str(ROOT / "compare") in err and "Rename" in err
-    assert mine == "the user compare True False"     # theirs untouched, nothing of ours imported
-
-
-def test_the_project_packages_are_ours_in_this_process():
-    import cases
-    import compare
-    assert granbench._isolation.is_ours(cases, "cases") and granbench._isolation.is_ours(compare, "compare")
-
-
-# ------------------------------------------------------------------ import layers
-def test_granbench_may_import_everything_and_nothing_imports_it(tmp_path):
-    from test_import_rules import _tree, violations
-    root = _tree(tmp_path, {"granbench/__init__.py": "from cases.cli import main\nimport dem.solver\n"
-                                                     "from compare import metrics\nfrom . import api\n",
-                            "granbench/api.py": "from cases.runner import targets\nimport benchmarks\n"})
-    assert violations(root) == []
-    root = _tree(tmp_path, {"compare/metrics.py": "import granbench\n",
-                            "cases/cli/main.py": "from granbench import load\n"})
-    bad = violations(root)
-    assert len(bad) == 2, bad
-    assert any(v.startswith("compare.metrics ") and "imports granbench" in v for v in bad)
-    assert any(v.startswith("cases.cli.main ") and "imports granbench" in v for v in bad)
+    line, init, metrics = p.stdout.strip().splitlines()
+    assert line == "the user own compare.py | chute_40 | True"
+    assert init == str(target / "granbench" / "__init__.py")
+    assert metrics == str(target / "granbench" / "compare" / "metrics.py")

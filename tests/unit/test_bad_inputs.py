@@ -4,7 +4,7 @@ One table across the categories: schema values (a broken copy of chute_40.toml, 
 ``--set`` override), file-level faults (the case file itself), command-line options
 (every numeric option of every command, bench's workloads included) and folders
 (``--results`` / ``--out`` that cannot be written). Each entry runs through the CLI in
-process (``cases.cli.main.main``) with the fake solver, so that an entry that were
+process (``granbench.cli.main.main``) with the fake solver, so that an entry that were
 wrongly accepted would run quickly instead of hanging; afterwards nothing may read as
 complete (no result file anywhere under the test's folder).
 """
@@ -18,7 +18,7 @@ from typing import Callable
 
 import pytest
 
-from cases.cli.main import main
+from granbench.cli.main import main
 from tests.fakes.util import LIB, use_fake
 
 BASE = (LIB / "chute_40.toml").read_text()

@@ -22,13 +22,13 @@ import numpy as np
 import pytest
 
 import granbench
-from cases import external as E
-from cases import external_checks as X
-from cases import load_case
-from cases.cli.main import main
-from cases.loader import CaseError
-from cases.results import ResultWriter
-from compare import signals as S
+from granbench.cases import external as E
+from granbench.cases import external_checks as X
+from granbench.cases import load_case
+from granbench.cli.main import main
+from granbench.cases.loader import CaseError
+from granbench.cases.results import ResultWriter
+from granbench.compare import signals as S
 from tests.fakes.util import LIB, use_fake
 from tests.unit.test_bad_inputs_messages import GOOD, _tree, case_file, panel_case, snap
 
@@ -78,13 +78,13 @@ def _metrics(settings):
 
 
 def _bodies_settings():
-    from compare.report_bodies import BodiesSettings
+    from granbench.compare.report_bodies import BodiesSettings
     return BodiesSettings()
 
 
 def _drum_metrics_with_chute_settings(tmp):
-    from compare import synthetic_bodies as SB
-    from compare.metrics import Settings
+    from granbench.compare import synthetic_bodies as SB
+    from granbench.compare.metrics import Settings
     p = SB.write_drum(tmp / "results" / "dem-drum.h5", "dem", seed=1)[0]
     return granbench.load(p).metrics(settings=Settings())
 
@@ -114,9 +114,9 @@ API = [
     ApiBad("snapshot-text", _snapshot("0.1"), AE, ("argument t = '0.1'",)),
     ApiBad("snapshot-none", _snapshot(None), AE, ("argument t = None",)),
     ApiBad("metrics-settings-text", _metrics("bogus"), AE, ("Run.metrics", "argument settings = 'bogus'",
-                                                          "compare.metrics.Settings", "chute case")),
+                                                          "granbench.compare.metrics.Settings", "chute case")),
     ApiBad("metrics-settings-of-bodies-on-a-chute", _metrics(_bodies_settings), AE, ("argument settings",
-                                                                                   "compare.metrics.Settings")),
+                                                                                   "granbench.compare.metrics.Settings")),
     ApiBad("metrics-settings-dict", _metrics({"filter": None}), AE, ("argument settings = {'filter': None}",)),
     ApiBad("metrics-chute-settings-on-bodies", _drum_metrics_with_chute_settings, AE,
            ("argument settings", "BodiesSettings", "bodies case")),
@@ -284,12 +284,12 @@ def test_clean_on_a_read_only_folder_says_why(tmp_path, monkeypatch, capsys):
 
 # ------------------------------------------------------------------ the capability hook (item 10)
 def test_the_mpm_capability_check_is_registered_and_light():
-    from cases.cli.capability import registered_checks, solver_refusal
-    assert registered_checks().get("mpm") == "mpm.capability:check" and "dem" not in registered_checks()
+    from granbench.cases.runner.capability import registered_checks, solver_refusal
+    assert registered_checks().get("mpm") == "granbench.mpm.capability:check" and "dem" not in registered_checks()
     assert solver_refusal("mpm", load_case("drum:small")) is None
     assert solver_refusal("mpm", load_case("chute_40:small")) is None
     import subprocess   # in a fresh process: the check imports mpm.bodies, never Taichi
-    code = ("import sys; from cases.cli.capability import solver_refusal; from cases import load_case; "
+    code = ("import sys; from granbench.cases.runner.capability import solver_refusal; from granbench.cases import load_case; "
             "solver_refusal('mpm', load_case('drum:small')); print('taichi' in sys.modules)")
     out = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, cwd=LIB.parents[1], timeout=120)
     assert out.stdout.strip() == "False", out.stderr

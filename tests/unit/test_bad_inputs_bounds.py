@@ -2,7 +2,7 @@
 step and wall-time estimate that a user can set has an upper bound checked before any allocation").
 
 One table of bad inputs for the bounds (cases/limits.py and the commands' options): each entry runs
-through the CLI in process (``cases.cli.main.main``, the fake solver behind ``run``) and must exit 2
+through the CLI in process (``granbench.cli.main.main``, the fake solver behind ``run``) and must exit 2
 with a message naming the file or option, the key, the value and the bound, without a traceback,
 FAST (within :data:`FAST_S` seconds and :data:`PEAK_BYTES` of Python allocations, measured with
 tracemalloc: the "before" behaviour of these inputs grew to 11.5–24 GB), and write nothing at all
@@ -25,9 +25,9 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-from cases import bodies, derived, library_names, limits, load_case
-from cases.cli.main import main
-from cases.loader import list_variants
+from granbench.cases import bodies, derived, library_names, limits, load_case
+from granbench.cli.main import main
+from granbench.cases.loader import list_variants
 from tests.fakes.util import LIB, ROOT, use_fake
 from tests.unit.test_bad_inputs import Bad, _edit, args, case
 
@@ -213,16 +213,16 @@ def test_the_table_is_large_and_ids_are_unique():
 def _imported():
     """Import what the commands import lazily, so that the time and allocation measured below are the
     command's own (compare's pandas and matplotlib, the runner, the benchmarks' argument parsers)."""
-    import benchmarks.dem_bed  # noqa: F401
-    import compare.baseline  # noqa: F401
-    import compare.calibration  # noqa: F401
-    import compare.metrics  # noqa: F401
-    import compare.report  # noqa: F401
-    import compare.report_bodies  # noqa: F401
-    import cases.runner  # noqa: F401
-    import cases.cli.calibrate  # noqa: F401
-    import cases.cli.report  # noqa: F401
-    import cases.cli.sweep  # noqa: F401
+    import granbench.benchmarks.dem_bed  # noqa: F401
+    import granbench.compare.baseline  # noqa: F401
+    import granbench.compare.calibration  # noqa: F401
+    import granbench.compare.metrics  # noqa: F401
+    import granbench.compare.report  # noqa: F401
+    import granbench.compare.report_bodies  # noqa: F401
+    import granbench.cases.runner  # noqa: F401
+    import granbench.cli.calibrate  # noqa: F401
+    import granbench.cli.report  # noqa: F401
+    import granbench.cli.sweep  # noqa: F401
 
 
 def _files(folder: Path) -> set:
@@ -272,7 +272,7 @@ def test_refused_under_a_1_GB_address_space_cap(tmp_path, argv):
     def cap():
         resource.setrlimit(resource.RLIMIT_AS, (2 ** 30, 2 ** 30))
     argv = [a.replace("{tmp}", str(tmp_path)) for a in argv]
-    r = subprocess.run([sys.executable, "-m", "cases.cli", *argv], capture_output=True, text=True, cwd=tmp_path,
+    r = subprocess.run([sys.executable, "-m", "granbench.cli", *argv], capture_output=True, text=True, cwd=tmp_path,
                        preexec_fn=cap, timeout=120, env={"PYTHONPATH": str(ROOT), "PATH": "/usr/bin:/bin"})
     assert r.returncode == 2, r.stderr[-3000:]
     assert "Traceback" not in r.stderr and "error" in r.stderr and "MemoryError" not in r.stderr
@@ -347,8 +347,8 @@ def test_calibration_flows_are_within_the_default_limits():
 
     import tomllib
 
-    from cases.cli.calibration_cases import FlowGeometry, flow_case_text
-    from cases.loader import build_case
+    from granbench.cli.calibration_cases import FlowGeometry, flow_case_text
+    from granbench.cases.loader import build_case
     for geo in (FlowGeometry(), replace(FlowGeometry(), end_time_s=16.0), replace(FlowGeometry(), end_time_s=400.0,
                                                                                  snapshot_interval_s=0.05)):
         raw = tomllib.loads(flow_case_text(load_case("chute_40"), geo))
@@ -360,7 +360,7 @@ def test_calibration_flows_are_within_the_default_limits():
 def test_limits_are_outside_every_hash():
     """numerics.<solver>.max_steps / max_hours are execution resources: unset, they are not in the
     canonical JSON (content hash unchanged); set, they leave the solver hash and the key alone."""
-    from cases.runner import Target
+    from granbench.cases.runner import Target
     base = load_case("chute_40:small")
     assert "max_steps" not in base.to_json() and "max_hours" not in base.to_json()
     for s in ("dem", "mpm"):
@@ -412,7 +412,7 @@ def test_schema_sizes_follow_the_limits():
     cases.limits states (the schema declares them as literal numbers)."""
     import dataclasses
 
-    from cases.schema import Material, MpmNumerics, Output
+    from granbench.cases.schema import Material, MpmNumerics, Output
     ge = {f.name: f.metadata.get("ge") for f in dataclasses.fields(Material)}
     assert ge["d50_m"] == ge["d_min_m"] == ge["d_max_m"] == limits.MIN_SIZE_M
     assert {f.name: f.metadata.get("ge") for f in dataclasses.fields(MpmNumerics)}["cell_size_m"] == limits.MIN_SIZE_M

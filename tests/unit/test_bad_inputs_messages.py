@@ -2,7 +2,7 @@
 with a message that names what is wrong, and nothing outside the results folder is read or
 written (issue 24 items 6, 10, 11, 14, 15).
 
-:data:`TABLE` runs each entry through the CLI in process (``cases.cli.main.main``,
+:data:`TABLE` runs each entry through the CLI in process (``granbench.cli.main.main``,
 the fake solver, ``--results`` under the test's folder) and asserts its exit status (2 unless
 the entry says otherwise), the named message (file, line/key, value), no traceback, no result
 file and no new file outside ``<tmp>/results``. A SIGALRM guard fails an entry that blocks (a FIFO
@@ -22,7 +22,7 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-from cases.cli.main import main
+from granbench.cli.main import main
 from tests.fakes.util import LIB, use_fake
 from tests.unit.test_bad_inputs import Bad
 
@@ -208,10 +208,10 @@ TABLE = [
     Probe("sampling-too-uneven", imp(rows("0,1", "1e-9,2", "2e-9,3", "3e-9,3", "1e6,4")),
           ("too uneven", "uniform time base", "at most 4,000,000")),
     Probe("too-many-rows", imp(rows(*(f"{0.01 * i!r},1" for i in range(8)))), ("more than 5 data rows",),
-          patch=(("cases.external_checks.MAX_TIMESERIES_ROWS", 5),)),
+          patch=(("granbench.cases.external_checks.MAX_TIMESERIES_ROWS", 5),)),
     Probe("snapshot-csv-too-many-rows", imp(GOOD, snapshots="s.csv", files=(("s.csv", text_file(
         "snapshot_time [s],x [m],y [m],z [m],vx [m/s],vy [m/s],vz [m/s],mass [kg]\n" + "0,0,0,0,0,0,0,1\n" * 6)),)),
-          ("s.csv", "more than 4 data rows"), patch=(("cases.external_checks.MAX_SNAPSHOT_CSV_ROWS", 4),)),
+          ("s.csv", "more than 4 data rows"), patch=(("granbench.cases.external_checks.MAX_SNAPSHOT_CSV_ROWS", 4),)),
     Probe("two-rows", imp(rows("0.0,1", "0.01,2")), ("line 5", "2 data row(s)", "at least 3")),
     Probe("no-rows", imp(HEAD + COLS), ("0 data row(s)", "at least 3")),
     Probe("steps-beyond-bound", imp(HEAD + "# steps: 100000000000000000000000\n" + COLS + ROWS),
@@ -271,7 +271,7 @@ TABLE = [
     Probe("npz-not-a-zip", imp(GOOD, snapshots="s.npz", files=(("s.npz", lambda p: p.write_bytes(b"PK\x03\x04junk")),)),
           ("s.npz", "not a readable NPZ")),
     Probe("npz-expands-too-far", imp(GOOD, snapshots="s.npz", files=(("s.npz", snap(mass_kg_0=np.ones(2))),)),
-          ("s.npz", "expand to", "at most 100"), patch=(("cases.external_checks.MAX_NPZ_EXPANDED_BYTES", 100),)),
+          ("s.npz", "expand to", "at most 100"), patch=(("granbench.cases.external_checks.MAX_NPZ_EXPANDED_BYTES", 100),)),
     Probe("npz-too-many-snapshots", imp(GOOD, snapshots="s.npz", files=(("s.npz", snap(
         time_s=np.linspace(0, 0.02, 10_001))),)), ("key 'time_s'", "at most 10,000")),
     Probe("npz-header-claims-1e12-values", imp(GOOD, snapshots="s.npz", files=(("s.npz", raw_npz(

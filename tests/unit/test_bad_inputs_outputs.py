@@ -3,7 +3,7 @@ status 2, a message naming the option, the path and why, no traceback, and nothi
 removed or changed outside the folders the command may write (the test's own folder is
 compared file by file before and after; the repository's top level too).
 
-Every entry goes through the CLI in process (``cases.cli.main.main``) with the fake solver, like
+Every entry goes through the CLI in process (``granbench.cli.main.main``) with the fake solver, like
 tests/unit/test_bad_inputs.py, whose helpers (``Bad``, ``args``, ``with_ro``, ``RUN``, …) it uses.
 The hostile files are made in the test's folder: FIFOs, sockets, symlinks, folders in the way and,
 as root, device nodes made with ``mknod`` (never the system's /dev entries, which a regression run
@@ -22,7 +22,7 @@ from pathlib import Path
 
 import pytest
 
-from cases.cli.main import main
+from granbench.cli.main import main
 from tests.fakes.util import ROOT, use_fake
 from tests.unit.test_bad_inputs import RUN, SWEEP, Bad, args, read_only_folder
 
@@ -98,7 +98,7 @@ def ex(*argv, setup=None):
 
 
 def _target_stem(tmp: Path) -> str:
-    from cases.runner import Target
+    from granbench.cases.runner import Target
     return Target("chute_40:small", "dem", results_dir=tmp / "res").path.stem
 
 
@@ -365,7 +365,7 @@ def _ro_with_result(tmp: Path) -> str:
 
 @pytest.fixture(scope="module", autouse=True)
 def _result_file(tmp_path_factory):
-    from compare.synthetic import write_synthetic
+    from granbench.compare.synthetic import write_synthetic
     global RESULT
     p, _ = write_synthetic(tmp_path_factory.mktemp("res") / "dem-k.h5", "dem", end_time_s=0.2)
     RESULT = p

@@ -33,12 +33,12 @@ import numpy as np
 import pytest
 
 import granbench
-from cases import load_case
-from cases import results as R
-from cases.checkpoint import CheckpointError, Checkpoints
-from cases.cli.main import main
-from cases.driver import run as drive
-from cases.integrity import arrays_digest
+from granbench.cases import load_case
+from granbench.cases import results as R
+from granbench.cases.checkpoint import CheckpointError, Checkpoints
+from granbench.cli.main import main
+from granbench.cases.driver import run as drive
+from granbench.cases.integrity import arrays_digest
 from tests.fakes import fake_solver
 from tests.fakes.util import ROOT, assert_results_equal, use_fake
 
@@ -620,7 +620,7 @@ def test_the_real_checkpoint_resumes(tmp_path, fake_master):
 
 
 def test_schedule_at_is_what_due_leaves():
-    from cases.driver import OutputSchedule
+    from granbench.cases.driver import OutputSchedule
     for dt_ts, dt_snap in ((0.005, 0.05), (0.001, 0.025), (2e-5, 1e-3), (0.1, 0.3)):
         s, t = OutputSchedule(dt_ts, dt_snap, 10.0), 0.0
         s.due(0.0)
@@ -657,7 +657,7 @@ def assert_same_datasets(a, b):
 
 @pytest.fixture(scope="module")
 def dem_master(tmp_path_factory):
-    from dem import solver
+    from granbench.dem import solver
     d = tmp_path_factory.mktemp("dem_master")
     case = _tiny_case()
     ref = drive(solver.make_model(case), case, d / "ref.h5")
@@ -766,7 +766,7 @@ DEM_STATE_TABLE = [
 
 @pytest.mark.parametrize("bad", DEM_STATE_TABLE, ids=[b.id for b in DEM_STATE_TABLE])
 def test_bad_dem_state_is_discarded_and_the_run_starts_over(bad, tmp_path, dem_master):
-    from dem import solver
+    from granbench.dem import solver
     src, ref = dem_master
     for p in src.glob("r.ckpt*"):
         shutil.copyfile(p, tmp_path / p.name)
@@ -790,7 +790,7 @@ def test_bad_dem_state_is_discarded_and_the_run_starts_over(bad, tmp_path, dem_m
 
 def test_a_bad_dem_state_changes_nothing_in_the_system(dem_master, tmp_path):
     """load_state checks before it commits: after a refusal the system is bitwise what it was."""
-    from dem import solver
+    from granbench.dem import solver
     src, _ = dem_master
     case = _tiny_case()
     m = solver.make_model(case)
@@ -815,8 +815,8 @@ MPM_SHORT = ["run.end_time_s=0.05", "numerics.mpm.cell_size_m=0.01", "output.sna
 
 @pytest.fixture(scope="module")
 def mpm_sim():
-    from mpm import runtime
-    from mpm.solver import build
+    from granbench.mpm import runtime
+    from granbench.mpm.solver import build
     case = load_case("chute_40:small", MPM_SHORT)
     n = case.numerics.mpm
     runtime.init(n.arch, n.precision, n.threads or None, n.fast_math)
@@ -855,7 +855,7 @@ MPM_STATE_TABLE = [
 
 @pytest.mark.parametrize("bad", MPM_STATE_TABLE, ids=[b.id for b in MPM_STATE_TABLE])
 def test_bad_mpm_state_is_refused_before_the_kernels_see_it(bad, tmp_path, mpm_sim):
-    from mpm.state import check_model_extra, load_state, save_state
+    from granbench.mpm.state import check_model_extra, load_state, save_state
     save_state(mpm_sim, tmp_path / "s.npz", extra={"vmax_prev": 0.0, "vmax_row": 0.0, "dts": [1e-4]})
     with np.load(tmp_path / "s.npz") as z:
         arrays = {k: z[k] for k in z.files}
@@ -874,7 +874,7 @@ def test_bad_mpm_state_is_refused_before_the_kernels_see_it(bad, tmp_path, mpm_s
 def test_mpm_resume_from_a_bad_state_restarts_before_the_settling_is_skipped(tmp_path, mpm_sim):
     """MpmModel.check_state runs before prepare (which skips the settling for a resume): a bad state
     is discarded there and the run, with its settling, equals the uninterrupted one."""
-    from mpm import solver as mpm
+    from granbench.mpm import solver as mpm
     case = load_case("chute_40:small", MPM_SHORT)
     ref = drive(mpm.make_model(case), case, tmp_path / "ref.h5")
     ck = _killed(mpm.make_model(case), case, tmp_path, 0.03)
@@ -890,7 +890,7 @@ def test_mpm_resume_from_a_bad_state_restarts_before_the_settling_is_skipped(tmp
 @pytest.fixture(scope="module")
 def packing_master(tmp_path_factory):
     """A tiny chute run with a fresh packing (its cache entry kept) and its result."""
-    from dem import solver
+    from granbench.dem import solver
     d = tmp_path_factory.mktemp("packing_master")
     msgs = []
     ref = solver.run(_tiny_case(), d / "case" / "dem.h5", log=msgs.append)
@@ -928,7 +928,7 @@ def _lift(a):
 
 def _other_key(p: Path, tmp: Path):
     """The entry of another case (another seed) copied under this case's key."""
-    from dem import solver
+    from granbench.dem import solver
     other = tmp / "other"
     solver.run(load_case("chute_40:small", TINY + ["run.seed=9"]), other / "dem.h5")
     shutil.copyfile(next((other / ".packings").glob("*.npz")), p)
@@ -976,7 +976,7 @@ PACKING_TABLE = [
 
 @pytest.mark.parametrize("bad", PACKING_TABLE, ids=[b.id for b in PACKING_TABLE])
 def test_damaged_packing_is_reported_discarded_and_rebuilt(bad, tmp_path, packing_master):
-    from dem import packing, solver
+    from granbench.dem import packing, solver
     good, ref = packing_master
     cache = tmp_path / "case" / ".packings"
     cache.mkdir(parents=True)
@@ -1001,7 +1001,7 @@ def test_damaged_packing_is_reported_discarded_and_rebuilt(bad, tmp_path, packin
 
 def test_a_cached_packing_gives_the_fresh_packing_bitwise(tmp_path, packing_master):
     """The cache changes where packings live and how they are checked, never what a run computes."""
-    from dem import solver
+    from granbench.dem import solver
     good, ref = packing_master
     (tmp_path / "case" / ".packings").mkdir(parents=True)
     shutil.copyfile(good, tmp_path / "case" / ".packings" / good.name)
@@ -1012,7 +1012,7 @@ def test_a_cached_packing_gives_the_fresh_packing_bitwise(tmp_path, packing_mast
 
 
 def test_a_symlinked_packing_folder_is_not_used(tmp_path, packing_master):
-    from dem import solver
+    from granbench.dem import solver
     good, ref = packing_master
     elsewhere = tmp_path / "outside"
     elsewhere.mkdir()
@@ -1026,7 +1026,7 @@ def test_a_symlinked_packing_folder_is_not_used(tmp_path, packing_master):
 # ====================================================================== through the CLI (worker, clean)
 def _ck_for_target(t, case, kill_at=0.2):
     """A checkpoint of target ``t`` made as its worker would (fake model, the partial result name)."""
-    from cases.runner.worker import partial_path
+    from granbench.cases.runner.worker import partial_path
     t.folder.mkdir(parents=True, exist_ok=True)
     ck = Checkpoints(t.checkpoint_path, interval_s=1e-9, key=t.key)
     m = fake_solver.make_model(case)
@@ -1056,7 +1056,7 @@ CLI_PROBES = {
 def test_granbench_run_discards_a_bad_checkpoint_once_and_is_done(probe, tmp_path, monkeypatch, capsys):
     """Through the worker: exit 0, every row (not the checkpoint's count), the reason in the log; the
     next run finds it done (no failure on every rerun until --force)."""
-    from cases.runner import Target
+    from granbench.cases.runner import Target
     from tests.fakes.util import case_copy
     use_fake(monkeypatch)
     spec = f"{case_copy(tmp_path, end_time=3.0)}:small"
@@ -1077,8 +1077,8 @@ def test_granbench_run_discards_a_bad_checkpoint_once_and_is_done(probe, tmp_pat
 
 
 def test_clean_removes_the_packing_cache(tmp_path, monkeypatch, capsys):
-    from cases.driver import cache_folder
-    from cases.runner import Target
+    from granbench.cases.driver import cache_folder
+    from granbench.cases.runner import Target
     use_fake(monkeypatch)
     res = tmp_path / "res"
     t = Target("chute_40:small", "dem", results_dir=res)

@@ -1,4 +1,4 @@
-"""compare.baseline: tolerances from measured spread, the failure message, the
+"""granbench.compare.baseline: tolerances from measured spread, the failure message, the
 provenance check and the changelog written by an update (no solver runs: the
 measurement is replaced by fixed numbers)."""
 
@@ -8,9 +8,9 @@ import math
 import numpy as np
 import pytest
 
-from cases import load_case
-from cases.cli import baseline as CB
-from compare import baseline as B
+from granbench.cases import load_case
+from granbench.cli import baseline as CB
+from granbench.compare import baseline as B
 
 
 def test_metrics_for_wall_and_free_cases():

@@ -3,9 +3,9 @@ without changing what they compute, and puts its module attributes back."""
 
 import numpy as np
 
-from benchmarks.dem_chute import PHASES, phase_profile
-from dem import contact, integrate
-from dem.system import System, box_walls
+from granbench.benchmarks.dem_chute import PHASES, phase_profile
+from granbench.dem import contact, integrate
+from granbench.dem.system import System, box_walls
 
 
 def _bed(seed=3):

@@ -8,9 +8,9 @@ import math
 import numpy as np
 import pytest
 
-from cases import bodies as B
-from cases import derived
-from cases.loader import CaseError, load_case
+from granbench.cases import bodies as B
+from granbench.cases import derived
+from granbench.cases.loader import CaseError, load_case
 from tests.fakes.util import LIB
 
 DRUM = (LIB / "drum.toml").read_text()
@@ -108,7 +108,7 @@ def test_new_keys_leave_the_chute_hashes_unchanged():
 
 
 def test_case_json_round_trip_of_bodies_cases():
-    from cases.loader import case_from_json
+    from granbench.cases.loader import case_from_json
     for spec in ("drum:small", "mixer:rpm50", "sphere_pair:double"):
         c = load_case(spec)
         back = case_from_json(c.to_json(), "x.h5")
@@ -129,10 +129,10 @@ def test_speed_factor_and_travel():
 
 
 def test_numba_poses_match_the_python_formulas():
-    """dem.bodies.update_poses against cases.bodies.rotate/travel for a rotating blade set and a translating plane."""
-    from dem import bodies as DB
-    from dem.solver import body_walls
-    from dem.system import System
+    """granbench.dem.bodies.update_poses against cases.bodies.rotate/travel for a rotating blade set and a translating plane."""
+    from granbench.dem import bodies as DB
+    from granbench.dem.solver import body_walls
+    from granbench.dem.system import System
     case = load_case("mixer:rpm50")
     walls = body_walls(case)
     s = System(np.array([[0.0, 0.0, 0.05]]), np.array([0.0015]), density=2400.0, kn=100.0, ks=50.0, beta=0.3,
@@ -215,7 +215,7 @@ def test_viscoelastic_time_step_is_the_safety_factor_times_t_c():
 
 # ------------------------------------------------------------------ the command line
 def test_a_solver_the_case_leaves_out_is_refused_with_its_reason(tmp_path, capsys):
-    from cases.cli.main import main
+    from granbench.cli.main import main
     rc = main(["run", "mixer:small", "--solver", "mpm", "--results", str(tmp_path), "-q"])
     err = capsys.readouterr().err
     assert rc == 2 and "not run with MPM" in err and "moving-panel contact" in err
@@ -226,7 +226,7 @@ def test_a_solver_the_case_leaves_out_is_refused_with_its_reason(tmp_path, capsy
 
 
 def test_mpm_refuses_what_it_cannot_run_naming_the_body():
-    from mpm.solver import make_model
+    from granbench.mpm.solver import make_model
     with pytest.raises(ValueError, match=r"bodies\[1\] 'blades'.*moving-panel"):
         make_model(load_case("mixer:small"))
 

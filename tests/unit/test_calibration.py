@@ -11,8 +11,8 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-from cases.loader import CaseError, load_case
-from compare import calibration as C
+from granbench.cases.loader import CaseError, load_case
+from granbench.compare import calibration as C
 
 ROOT = Path(__file__).resolve().parents[2]
 
@@ -125,8 +125,8 @@ def test_a_synthetic_bagnold_profile_gives_back_its_inertial_number():
 
 # ---------------------------------------------------------------- the rough-base lattice and the flow case
 def test_the_flow_case_has_a_rough_polydisperse_base_and_the_chute_grains(tmp_path):
-    from cases import bodies
-    from cases.cli.calibration_cases import angle_override, write_flow_case
+    from granbench.cases import bodies
+    from granbench.cli.calibration_cases import angle_override, write_flow_case
     chute = load_case("chute_40")
     path = write_flow_case(chute, tmp_path)
     mtime = path.stat().st_mtime_ns
@@ -162,7 +162,7 @@ def test_the_flow_case_has_a_rough_polydisperse_base_and_the_chute_grains(tmp_pa
     ('lattice_sizes = "equal"', "material.d_max_m", "lattice_sizes = 'distribution'"),
 ])
 def test_rough_base_keys_errors_name_the_key(tmp_path, edit, key, words):
-    from cases.cli.calibration_cases import write_flow_case
+    from granbench.cli.calibration_cases import write_flow_case
     path = write_flow_case(load_case("chute_40"), tmp_path)
     text = path.read_text()
     k = edit.split(" = ")[0]
@@ -190,7 +190,7 @@ PROV = dict(date="2026-12-15T09:00:00+00:00", case="chute_40", case_hash="abc", 
 def _copy(tmp_path, name="chute_40.toml"):
     """The library's chute_40.toml without its calibrated block (the library's own variants are
     written by ``granbench calibrate --write``; these tests write their own)."""
-    from cases.cli.calibration_cases import MARK_BEGIN
+    from granbench.cli.calibration_cases import MARK_BEGIN
     text = (ROOT / "cases" / "library" / "chute_40.toml").read_text()
     if MARK_BEGIN in text:
         text = text[:text.index(MARK_BEGIN)].rstrip("\n") + "\n"
@@ -201,7 +201,7 @@ def _copy(tmp_path, name="chute_40.toml"):
 
 
 def test_write_variants_appends_then_replaces_the_block_keeping_the_rest_byte_for_byte(tmp_path):
-    from cases.cli.calibration_cases import MARK_BEGIN, MARK_END, write_variants
+    from granbench.cli.calibration_cases import MARK_BEGIN, MARK_END, write_variants
     p = _copy(tmp_path)
     original = p.read_bytes()
     case = load_case(str(p))
@@ -233,7 +233,7 @@ def test_write_variants_appends_then_replaces_the_block_keeping_the_rest_byte_fo
 
 
 def test_write_variants_refuses_a_hand_written_variant_and_a_read_only_file(tmp_path, monkeypatch):
-    from cases.cli.calibration_cases import write_variants
+    from granbench.cli.calibration_cases import write_variants
     p = _copy(tmp_path)
     p.write_text(p.read_text() + '\n[variants.mu_i]\ndescription = "by hand"\n')
     before = p.read_bytes()
@@ -245,7 +245,7 @@ def test_write_variants_refuses_a_hand_written_variant_and_a_read_only_file(tmp_
     os.chmod(q, stat.S_IRUSR)
     try:
         if os.access(q, os.W_OK):       # root writes read-only files: the check is os.access, so ask it "no"
-            import cases.cli.calibration_cases as cc
+            import granbench.cli.calibration_cases as cc
             monkeypatch.setattr(cc.os, "access", lambda path, mode: Path(path) != q)
         with pytest.raises(CaseError, match="not writable"):
             write_variants(load_case(str(q)), FIT, PROV)
@@ -256,7 +256,7 @@ def test_write_variants_refuses_a_hand_written_variant_and_a_read_only_file(tmp_
 
 # ---------------------------------------------------------------- the command
 def test_calibrate_bad_arguments_give_clear_errors(capsys):
-    from cases.cli.calibrate import main
+    from granbench.cli.calibrate import main
     assert main(["no_such_case"]) == 2
     assert "not a library case" in capsys.readouterr().err
     assert main(["drum"]) == 2
@@ -272,7 +272,7 @@ def test_calibrate_bad_arguments_give_clear_errors(capsys):
 def test_calibrate_runs_short_flows_through_the_runner_and_caches_them(tmp_path, capsys):
     """Three tiny periodic flows (≈ 100 grains, 0.25 s) through the runner: not steady that soon, so no
     fit (exit 1) but a full report naming each flow's status; the second call reruns nothing."""
-    from cases.cli.calibrate import main
+    from granbench.cli.calibrate import main
     args = ["chute_40", "--angles", "22,26,30", "--end-time", "0.25", "--depth-d50", "3", "--length-d50", "6",
             "--width-d50", "3", "-j", "2", "-q", "--out", str(tmp_path / "rep"), "--results", str(tmp_path / "res")]
     rc = main(args)
@@ -299,7 +299,7 @@ def test_full_calibration_of_chute_40(tmp_path, capsys):
     """The full `granbench calibrate chute_40` (6 flows, ≈ 12 min on 2 cores): a fit with finite,
     ordered parameters, μs below the tangent of every steady angle and μ2 above it."""
     import json
-    from cases.cli.calibrate import main
+    from granbench.cli.calibrate import main
     rc = main(["chute_40", "-j", "2", "-q", "--out", str(tmp_path / "rep")])
     doc = json.loads((tmp_path / "rep" / "calibration.json").read_text())
     fit = doc["fit"]

@@ -18,12 +18,12 @@ import h5py
 import numpy as np
 import pytest
 
-from cases import CaseError, derived, library_names, load_case
-from cases.cli.main import _wrap, main
-from cases.loader import list_variants
-from cases.runner import Target
-from cases.runner.targets import memory_error, memory_limit
-from cases.schema import MAX_DESCRIPTION_CHARS, MAX_SNAPSHOTS, MAX_TIMESERIES_ROWS
+from granbench.cases import CaseError, derived, library_names, load_case
+from granbench.cli.main import _wrap, main
+from granbench.cases.loader import list_variants
+from granbench.cases.runner import Target
+from granbench.cases.runner.targets import memory_error, memory_limit
+from granbench.cases.schema import MAX_DESCRIPTION_CHARS, MAX_SNAPSHOTS, MAX_TIMESERIES_ROWS
 from tests.fakes.util import LIB, cli, use_fake
 
 BASE = (LIB / "chute_40.toml").read_text()
@@ -84,7 +84,7 @@ def test_variant_name_must_be_safe(capsys, tmp_path):
 
 
 def test_stored_case_with_an_unsafe_name_or_variant_is_refused():
-    from cases.loader import case_from_json
+    from granbench.cases.loader import case_from_json
     import json
     d = json.loads(load_case("chute_40:small").to_json())
     for k, v in (("name", ".."), ("variant", "../x")):
@@ -330,7 +330,7 @@ def test_mpm_results_do_not_depend_on_the_thread_count(tmp_path):
     thread takes a slab changes no sum), points keep their index order within a slab (stable
     counting sort) and the wall sums run in node order in a serial pass, so no sum depends on
     the thread count (also seen on chute_40:small, 1 vs 3 threads, 1.5 s: every dataset equal)."""
-    from cases.runner import run_target
+    from granbench.cases.runner import run_target
     sets = ("run.end_time_s=0.1", "output.snapshot_interval_s=0.05")
     paths = []
     for th in (1, 2):

@@ -6,8 +6,8 @@ import re
 
 import pytest
 
-from cases import CaseError, library_names, load_case
-from cases.loader import LIBRARY, case_from_json
+from granbench.cases import CaseError, library_names, load_case
+from granbench.cases.loader import LIBRARY, case_from_json
 
 
 def _replace(text, old, new):
@@ -228,7 +228,7 @@ def test_unknown_library_case():
 
 def test_physics_never_silently_defaulted():
     """Only numerics, optional geometry/preparation keys and the rolling option may have defaults."""
-    from cases.schema import BLOCKS
+    from granbench.cases.schema import BLOCKS
     allowed = {("geometry", "wall_x_m"), ("geometry", "wall_height_m"), ("contact", "rolling_friction"),
                ("preparation", "initial_velocity_m_s"), ("preparation", "settle_ke_per_mass_J_kg"),
                ("preparation", "settle_max_time_s"), ("preparation", "drop_height_m"),

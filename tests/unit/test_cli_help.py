@@ -6,7 +6,7 @@ import re
 
 import pytest
 
-from cases.cli.main import main
+from granbench.cli.main import main
 
 
 def test_version_names_the_package_commit_and_solver_sources(capsys):

@@ -17,9 +17,9 @@ import math
 import numpy as np
 import pytest
 
-from cases.loader import load_case
-from cases.results import Result, Snapshot
-from compare import column_family as CF
+from granbench.cases.loader import load_case
+from granbench.cases.results import Result, Snapshot
+from granbench.compare import column_family as CF
 
 RHO, W = 1500.0, 0.02          # bulk density kg/m³, channel width m of the synthetic deposits
 
@@ -203,7 +203,7 @@ def test_measure_run_on_a_synthetic_result():
 def test_family_fits_and_page(tmp_path):
     """A synthetic family whose runout follows (L∞ − L0)/L0 = 1.5 a^0.7 exactly: the fit finds it;
     a run not at rest is flagged and left out; the page, figures (≥ 9 pt text) and CSVs are written."""
-    from compare.report import small_texts
+    from granbench.compare.report import small_texts
     base = load_case("column_slot")
     L0 = base.geometry.gate_x_m
     results = []
@@ -250,7 +250,7 @@ def test_not_a_column_collapse_is_refused():
 
 # ------------------------------------------------------------------ the case and the CLI
 def test_case_file_and_the_swept_aspect_ratio():
-    from cases.runner import sweep
+    from granbench.cases.runner import sweep
     c = load_case("column_slot")
     g, m = c.geometry, c.material
     assert g.inclination_deg == 0 and not g.retaining_wall and c.preparation.release == "gate"
@@ -272,7 +272,7 @@ def test_case_file_and_the_swept_aspect_ratio():
 
 
 def test_sweep_family_flag_bad_arguments(capsys):
-    from cases.cli import sweep as cli
+    from granbench.cli import sweep as cli
     rc = cli.main(["chute_40:small", "--grid", "geometry.sample_height_m=0.1,0.12", "--family", "column",
                    "--dry-run"])
     err = capsys.readouterr().err

@@ -6,10 +6,10 @@ import math
 import numpy as np
 import pytest
 
-from cases.derived import G
-from cases.loader import load_case
-from compare import bodies as B
-from compare.signals import FilterSpec
+from granbench.cases.derived import G
+from granbench.cases.loader import load_case
+from granbench.compare import bodies as B
+from granbench.compare.signals import FilterSpec
 
 
 # ------------------------------------------------------------------ bounces

@@ -1,4 +1,4 @@
-"""compare.deadzone on synthetic point clouds with a known dead zone.
+"""granbench.compare.deadzone on synthetic point clouds with a known dead zone.
 
 Cloud: a uniform layer 0 ≤ z ≤ 0.15 m over x ∈ [0.25, 0.65] m (wall at 0.65 m)
 at bulk density, moving at 1 m/s except inside the triangle
@@ -16,9 +16,9 @@ import types
 import numpy as np
 import pytest
 
-from cases import load_case
-from cases.results import Snapshot
-from compare import deadzone as DZ
+from granbench.cases import load_case
+from granbench.cases.results import Snapshot
+from granbench.compare import deadzone as DZ
 
 CASE = load_case("chute_40:small")   # the typed Case, as Result.case gives it
 RHO = 2650 * (1 - 0.48)

@@ -4,9 +4,9 @@ import math
 
 import pytest
 
-from cases import load_case
-from compare import formulas as F
-from compare import references as R
+from granbench.cases import load_case
+from granbench.compare import formulas as F
+from granbench.compare import references as R
 
 RHO = 2650 * (1 - 0.48)   # 1378 kg/m³
 

@@ -1,4 +1,4 @@
-"""compare.kinematics on synthetic point clouds with a known free surface h(x)."""
+"""granbench.compare.kinematics on synthetic point clouds with a known free surface h(x)."""
 
 import math
 import types
@@ -6,9 +6,9 @@ import types
 import numpy as np
 import pytest
 
-from cases import load_case
-from cases.results import Snapshot
-from compare import kinematics as K
+from granbench.cases import load_case
+from granbench.cases.results import Snapshot
+from granbench.compare import kinematics as K
 
 CASE = load_case("chute_40:small")
 RHO = CASE.material.bulk_density_kg_m3

@@ -10,11 +10,11 @@ import h5py
 import pandas as pd
 import pytest
 
-from cases.cli import report as cli_report
-from cases.runner import Target
-from compare import report
-from compare.metrics import metrics_table, wide
-from compare.synthetic import write_synthetic
+from granbench.cli import report as cli_report
+from granbench.cases.runner import Target
+from granbench.compare import report
+from granbench.compare.metrics import metrics_table, wide
+from granbench.compare.synthetic import write_synthetic
 
 
 @pytest.fixture(scope="module")
@@ -129,15 +129,15 @@ def test_cli_report_bad_arguments(capsys):
 
 
 def test_granbench_cli_delegates(capsys):
-    from cases.cli import main
+    from granbench.cli import main
     with pytest.raises(SystemExit) as e:
         main(["report", "--help"])
     assert e.value.code == 0 and "granbench report" in capsys.readouterr().out
 
 
 def test_aligned_forces_on_a_common_time_base(pair):
-    from cases.results import read_result
-    from compare.metrics import aligned_forces, analyse_run, discrepancy
+    from granbench.cases.results import read_result
+    from granbench.compare.metrics import aligned_forces, analyse_run, discrepancy
     pd_, pm_, td, tm = pair
     a, b = analyse_run(read_result(pd_)), analyse_run(read_result(pm_))
     df = aligned_forces([a, b], by="contact", dt=0.01)
@@ -320,7 +320,7 @@ def test_report_content_tables_labels_percent_setup_and_no_paths(tmp_path, pair)
         cr.entries["dem"].analysis.metrics["peak_kN_m"])
     # the discrepancy table: labels, not keys; relative differences in percent
     d = report.discrepancy_frame(cr)
-    from compare.metrics import UNITS
+    from granbench.compare.metrics import UNITS
     assert "peak force (filtered)" in set(d.quantity) and not set(d.quantity) & set(UNITS)
     a, b = (cr.entries[s].analysis.metrics["peak_kN_m"] for s in ("dem", "mpm"))
     rel = d.loc[d.quantity == "peak force (filtered)", "(MPM − DEM)/|DEM| (%)"].iloc[0]
@@ -337,10 +337,10 @@ def test_report_content_tables_labels_percent_setup_and_no_paths(tmp_path, pair)
 
 def test_solver_version_strings_have_one_form():
     """DEM and MPM write '<release>+<12 hex of the solver package source>' (issue 13, item 5)."""
-    import dem.solver
-    import mpm.solver
-    from cases import __version__
-    for v in (dem.solver.DemModel.version, mpm.solver.MpmModel.version):
+    import granbench.dem.solver
+    import granbench.mpm.solver
+    from granbench.cases import __version__
+    for v in (granbench.dem.solver.DemModel.version, granbench.mpm.solver.MpmModel.version):
         assert re.fullmatch(re.escape(__version__) + r"\+[0-9a-f]{12}", v), v
 
 
@@ -373,8 +373,8 @@ def test_ensemble_band_and_cells_are_the_members_statistics(tmp_path, pair):
 
 def test_cli_report_seeds_runs_and_caches_each_member(tmp_path, monkeypatch, capsys):
     monkeypatch.setenv("GRANBENCH_SOLVER_MODULE_DEM", "tests.fakes.fake_solver")
-    from compare.baseline import ensemble_overrides
-    from cases import load_case
+    from granbench.compare.baseline import ensemble_overrides
+    from granbench.cases import load_case
     case = load_case("chute_40:small")
     ov = ensemble_overrides(case, "dem", 3)
     assert [o for _, o in ov] == [("run.seed=2",), ("run.seed=3",)] and case.run.seed not in (2, 3)
@@ -397,7 +397,7 @@ def test_cli_report_shows_an_imported_result_beside_dem(tmp_path, monkeypatch, c
     report as its own column and curve, with the same measures as the DEM column (the round trip is
     exact: cases/external.py writes every value as its shortest float64 repr)."""
     monkeypatch.setenv("GRANBENCH_SOLVER_MODULE_DEM", "tests.fakes.fake_solver")
-    from cases.external import export_csv, import_external
+    from granbench.cases.external import export_csv, import_external
     rdir, out = tmp_path / "results", tmp_path / "reports"
     args = ["chute_40:small", "--solver", "dem", "--results", str(rdir), "--out", str(out), "-q"]
     assert cli_report.main(args) == 0

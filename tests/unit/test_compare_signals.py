@@ -1,4 +1,4 @@
-"""compare.signals on synthetic force histories with a known peak, plateau and noise.
+"""granbench.compare.signals on synthetic force histories with a known peak, plateau and noise.
 
 Signal (kN/m, 200 Hz like the library's 5 ms time-series interval): zero until
 t_a = 0.4 s, then S(1 − e^(−s/0.03)) + P (s/0.04) e^(1 − s/0.04), s = t − t_a,
@@ -11,8 +11,8 @@ import math
 import numpy as np
 import pytest
 
-from compare import signals as S
-from compare.synthetic import pulse
+from granbench.compare import signals as S
+from granbench.compare.synthetic import pulse
 
 DT = 0.005
 T = np.arange(0.0, 1.5 + 1e-9, DT)
@@ -130,8 +130,8 @@ def test_normalised_error():
 
 
 def test_per_unit_width_uses_the_models_own_width(tmp_path):
-    from compare.synthetic import write_synthetic
-    from cases.results import read_result
+    from granbench.compare.synthetic import write_synthetic
+    from granbench.cases.results import read_result
     p, truth = write_synthetic(tmp_path / "mpm-a.h5", "mpm", noise_kN_m=0.0, end_time_s=1.0)
     r = read_result(p)
     t, f = S.wall_force_kN_m(r)

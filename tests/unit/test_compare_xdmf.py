@@ -18,11 +18,11 @@ import h5py
 import numpy as np
 import pytest
 
-from cases import load_case
-from cases.cli.export import main as export_main
-from cases.results import ResultWriter
-from compare.synthetic import write_synthetic
-from compare.xdmf import write_xdmf
+from granbench.cases import load_case
+from granbench.cli.export import main as export_main
+from granbench.cases.results import ResultWriter
+from granbench.compare.synthetic import write_synthetic
+from granbench.compare.xdmf import write_xdmf
 
 
 def check_xdmf(xdmf_path, h5_path):

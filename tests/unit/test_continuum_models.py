@@ -7,7 +7,7 @@ from pathlib import Path
 
 import pytest
 
-from cases.loader import CaseError, load_case
+from granbench.cases.loader import CaseError, load_case
 
 LIB = Path(__file__).resolve().parents[2] / "cases" / "library"
 MU_I = ('continuum = { model = "mu_i", youngs_modulus_Pa = 50.0e3, poisson_ratio = 0.25, mu_s = 0.38, '
@@ -99,7 +99,7 @@ def test_a_mu_i_chute_runs_end_to_end_beside_mohr_coulomb_in_a_report(tmp_path):
 
     import h5py
 
-    from cases.cli.main import main
+    from granbench.cli.main import main
     p = _case_file(tmp_path, "[variants.mu]\n" + MU_I + "\n"
                    'geometry = { chute_length_m = 0.80, chute_width_m = 0.15, gate_x_m = 0.15, '
                    'sample_height_m = 0.15, wall_x_m = 0.65, wall_height_m = 0.30 }\n')

@@ -9,8 +9,8 @@ import sys
 import numba
 import pytest
 
-from cases import cores, load_case
-from cases.results import read_result
+from granbench.cases import cores, load_case
+from granbench.cases.results import read_result
 
 
 @pytest.fixture
@@ -64,7 +64,7 @@ def test_an_unwritable_registry_never_stops_a_run(tmp_path, monkeypatch):
 @pytest.mark.skipif(cores.usable_cores() < 2 or numba.config.NUMBA_NUM_THREADS < 2,
                     reason="needs 2 cores to see a share")
 def test_a_dem_run_by_hand_takes_its_share_beside_another_run(tmp_path, registry, other_run, monkeypatch):
-    from dem import solver
+    from granbench.dem import solver
     monkeypatch.delenv("NUMBA_NUM_THREADS", raising=False)
     full = min(numba.config.NUMBA_NUM_THREADS, cores.usable_cores())
     try:

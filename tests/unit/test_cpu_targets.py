@@ -33,7 +33,7 @@ from pathlib import Path
 import h5py
 import numpy as np
 
-from cases.results import physics_attrs
+from granbench.cases.results import physics_attrs
 
 ROOT = Path(__file__).resolve().parents[2]
 OLD_CPU = {
@@ -87,7 +87,7 @@ def test_dem_is_bitwise_the_same_on_an_emulated_older_cpu(tmp_path):
         env = _env(extra)    # numba's cache keys its entries by the target CPU: the two never mix
         child = subprocess.Popen([sys.executable, "-c", CHILD, str(ROOT), str(d / "box.npz")], env=env, cwd=d,
                                  stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
-        cli = subprocess.Popen([sys.executable, "-m", "cases.cli", "run", "chute_40:small", "drum:small", "--solver",
+        cli = subprocess.Popen([sys.executable, "-m", "granbench.cli", "run", "chute_40:small", "drum:small", "--solver",
                                 "dem", "--set", "run.end_time_s=0.3", "--results", str(d / "results"), "-q", "-j", "1"],
                                env=env, cwd=d, stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
         runs[name] = (d, child, cli)

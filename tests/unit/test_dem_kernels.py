@@ -7,8 +7,8 @@ import sys
 import numpy as np
 import pytest
 
-from dem import reference
-from dem.system import System, Wall
+from granbench.dem import reference
+from granbench.dem.system import System, Wall
 
 KN, KS, BETA, MU = 4.0e5, 1.0e5, 0.3, 0.6
 
@@ -66,7 +66,7 @@ def _run_bed(threads):
     code = f"""
 import numba, numpy as np
 numba.set_num_threads({threads})
-from dem.system import System, box_walls
+from granbench.dem.system import System, box_walls
 rng = np.random.default_rng(11)
 n = 300
 g = np.arange(7) * 0.02 + 0.012

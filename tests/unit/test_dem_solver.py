@@ -3,10 +3,10 @@
 import numpy as np
 import pytest
 
-from cases import load_case
-from cases.results import IncompleteResultError, read_result
-from dem import solver
-from dem.system import System, box_walls
+from granbench.cases import load_case
+from granbench.cases.results import IncompleteResultError, read_result
+from granbench.dem import solver
+from granbench.dem.system import System, box_walls
 
 
 def test_blow_up_raises_and_leaves_an_incomplete_file(tmp_path):
@@ -32,7 +32,7 @@ def test_configured_dt_above_the_bound_is_refused(tmp_path):
 
 def test_rolling_friction_without_a_rolling_model_is_refused_not_ignored(tmp_path):
     """μ_r ≠ 0 needs contact.rolling_model (issue 15; the models: tests/verification/test_dem_rolling.py)."""
-    from cases.loader import CaseError
+    from granbench.cases.loader import CaseError
     with pytest.raises(CaseError, match="rolling_model"):
         load_case("bounce", overrides=["contact.rolling_friction=0.1"])
     case = load_case("bounce", overrides=["contact.rolling_friction=0.1", "contact.rolling_model=constant_torque"])

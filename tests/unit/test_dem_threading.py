@@ -40,10 +40,10 @@ def _layer(pre: str, **env) -> str:
 
 
 def test_importing_dem_pins_a_layer_that_is_not_tbb():
-    import dem
-    got = _layer("import dem")
+    from granbench import dem
+    got = _layer("import granbench.dem")
     assert got == dem.THREADING_LAYER and got in ("omp", "workqueue"), got
 
 
 def test_the_user_choice_wins():
-    assert _layer("import dem", NUMBA_THREADING_LAYER="workqueue") == "workqueue"
+    assert _layer("import granbench.dem", NUMBA_THREADING_LAYER="workqueue") == "workqueue"

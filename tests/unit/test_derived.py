@@ -6,8 +6,8 @@ import numpy as np
 import pytest
 from scipy.integrate import solve_ivp
 
-from cases import derived as d
-from cases import load_case
+from granbench.cases import derived as d
+from granbench.cases import load_case
 
 RHO_S, D50, KN, BETA = 2650.0, 0.0141, 400e3, 0.3
 M50 = RHO_S * math.pi / 6 * D50 ** 3  # 3.8896e-3 kg by hand
@@ -156,8 +156,8 @@ def test_summary_lists_the_issue_numbers():
 ])
 def test_mpm_point_and_node_counts_are_the_models(spec, sets):
     """The estimate counts what mpm/solver.py builds: fill_box's points and MpmSim's nodes."""
-    from mpm.sim import fill_box
-    from mpm.solver import _geometry
+    from granbench.mpm.sim import fill_box
+    from granbench.mpm.solver import _geometry
     case = load_case(spec, sets)
     dim, dx, width, lo, hi, box = _geometry(case)
     x, _ = fill_box(box[0], box[1], dx, case.numerics.mpm.particles_per_cell, thickness=width, dim=dim)
@@ -165,15 +165,15 @@ def test_mpm_point_and_node_counts_are_the_models(spec, sets):
     assert d.mpm_point_and_node_counts(case) == (len(x), int(np.prod(nn)))
     est = d.mpm_memory_estimate(case)
     floats = 2 * dim + 2 * dim * dim + 4                                          # mpm.kernels.layout(dim)["n"]
-    from mpm.kernels import layout, n_grid_cols
+    from granbench.mpm.kernels import layout, n_grid_cols
     assert layout(dim)["n"] == floats
     assert est["grid"] == est["nodes"] * n_grid_cols(dim) * 8
     assert est["total"] == pytest.approx(sum(est[k] for k in ("state", "grid", "snapshots", "timeseries", "base")))
 
 
 def test_dem_grain_count_is_what_the_packing_draws():
-    """dem.packing.draw_diameters draws to the sample mass: its count matches the estimate."""
-    from dem.packing import draw_diameters
+    """granbench.dem.packing.draw_diameters draws to the sample mass: its count matches the estimate."""
+    from granbench.dem.packing import draw_diameters
     case = load_case("chute_40:small")
     m, g = case.material, case.geometry
     target = m.bulk_density_kg_m3 * g.sample_volume_m3
@@ -186,7 +186,7 @@ def test_dem_grain_count_is_what_the_packing_draws():
 
 def test_dem_bytes_per_grain_against_system_nbytes():
     """The per-grain and per-pair figures reproduce dem.system.System.nbytes() of a small bed."""
-    from dem.system import System, box_walls
+    from granbench.dem.system import System, box_walls
     rng = np.random.default_rng(11)
     n = 300
     g = np.arange(7) * 0.02 + 0.012

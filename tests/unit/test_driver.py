@@ -6,10 +6,10 @@ import math
 import numpy as np
 import pytest
 
-from cases.checkpoint import Checkpoints
-from cases.driver import BlowUp, OutputSchedule, run
-from cases.loader import load_case
-from cases.results import incomplete_path, read_result
+from granbench.cases.checkpoint import Checkpoints
+from granbench.cases.driver import BlowUp, OutputSchedule, run
+from granbench.cases.loader import load_case
+from granbench.cases.results import incomplete_path, read_result
 from tests.fakes import fake_solver
 from tests.fakes.util import assert_results_equal, use_fake
 

@@ -19,12 +19,12 @@ import math
 import numpy as np
 import pytest
 
-from cases import external as E
-from cases import load_case
-from cases.results import ResultWriter, read_result
-from compare import baseline as B
-from compare.metrics import metrics_table, run_metrics
-from compare.synthetic import write_synthetic
+from granbench.cases import external as E
+from granbench.cases import load_case
+from granbench.cases.results import ResultWriter, read_result
+from granbench.compare import baseline as B
+from granbench.compare.metrics import metrics_table, run_metrics
+from granbench.compare.synthetic import write_synthetic
 
 FORCE_MEASURES = ("peak_kN_m", "t_peak_s", "peak_raw_kN_m", "t_peak_raw_s", "arrival_s", "static_kN_m",
                   "static_std_kN_m", "plateau_start_s", "plateau_end_s", "plateau_found", "impulse_kNs_m",
@@ -131,7 +131,7 @@ def test_snapshot_csv_equals_npz(synthetic, tmp_path):
 # ------------------------------------------------------------------ units and forms
 def test_per_width_and_absolute_units_agree(tmp_path):
     t = np.arange(0.0, 1.0 + 1e-9, 0.005)
-    from compare.synthetic import pulse
+    from granbench.compare.synthetic import pulse
     f = pulse(t, 0.3, 0.6, 0.25)
     metrics = {}
     for unit in ("kN/m", "N/m", "N", "kN"):
@@ -318,7 +318,7 @@ def test_interval_check_verdicts():
 
 
 def test_baseline_check_external_cli(synthetic, tmp_path, capsys):
-    from cases.cli.main import main
+    from granbench.cli.main import main
     res = tmp_path / "results"
     assert main(["import", str(synthetic["csv"]), "--name", "syn", "--results", str(res)]) == 0
     out = capsys.readouterr().out
@@ -340,7 +340,7 @@ def test_baseline_check_external_cli(synthetic, tmp_path, capsys):
 
 
 def test_import_and_export_cli_exit_codes(synthetic, tmp_path, capsys):
-    from cases.cli.main import main
+    from granbench.cli.main import main
     res = tmp_path / "results"
     out_csv = tmp_path / "out.csv"
     assert main(["export", str(synthetic["src"]), "--csv", str(out_csv), "--snapshots", str(tmp_path / "o.npz")]) == 0
@@ -374,8 +374,8 @@ def test_import_and_export_cli_exit_codes(synthetic, tmp_path, capsys):
 
 
 def test_sweep_external_rows(synthetic, tmp_path, capsys):
-    from cases.cli import sweep as CS
-    from cases.runner import sweep
+    from granbench.cli import sweep as CS
+    from granbench.cases.runner import sweep
     res = tmp_path / "results"
     E.import_external(synthetic["csv"], "syn", res, overrides=["geometry.inclination_deg=35"])
     points = sweep.expand(sweep.parse_grid(["geometry.inclination_deg=35,40"]))

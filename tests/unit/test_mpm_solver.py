@@ -5,9 +5,9 @@ import math
 import numpy as np
 import pytest
 
-from cases import load_case
-from cases.results import read_result
-from mpm import runtime
+from granbench.cases import load_case
+from granbench.cases.results import read_result
+from granbench.mpm import runtime
 
 
 @pytest.fixture(scope="module", autouse=True)
@@ -16,7 +16,7 @@ def _ti():
 
 
 def test_time_step_refuses_dt_above_cfl_bound():
-    from mpm.solver import time_step
+    from granbench.mpm.solver import time_step
     dt, why, bound = time_step(0.01, 10.0, 0.0, 0.5)
     assert dt == pytest.approx(0.5 * 0.01 / 10.0) and "P-wave" in why
     assert time_step(0.01, 10.0, 0.0, 0.5, 1e-4)[0] == 1e-4
@@ -35,7 +35,7 @@ SHORT = ["run.end_time_s=0.05", "numerics.mpm.cell_size_m=0.01", "output.snapsho
 
 
 def test_short_chute_run_writes_valid_file(tmp_path):
-    from mpm.solver import run
+    from granbench.mpm.solver import run
     case = load_case("chute_40:small", SHORT)
     p = run(case, tmp_path / "r.h5")
     r = read_result(p)
@@ -68,7 +68,7 @@ def test_short_chute_run_writes_valid_file(tmp_path):
 
 
 def test_blow_up_stops_run_and_marks_file_incomplete(tmp_path):
-    from mpm.solver import MpmBlowUp, run
+    from granbench.mpm.solver import MpmBlowUp, run
     case = load_case("chute_40:small", SHORT + ["numerics.mpm.max_speed_m_s=0.05"])
     with pytest.raises(MpmBlowUp, match="exceeds numerics.mpm.max_speed_m_s"):
         run(case, tmp_path / "b.h5")
@@ -79,14 +79,14 @@ def test_blow_up_stops_run_and_marks_file_incomplete(tmp_path):
 
 
 def test_explicit_dt_above_bound_is_an_error(tmp_path):
-    from mpm.solver import run
+    from granbench.mpm.solver import run
     case = load_case("chute_40:small", SHORT + ["numerics.mpm.dt_s=0.001"])   # < the output interval, > the CFL bound
     with pytest.raises(ValueError, match="exceeds the CFL bound"):
         run(case, tmp_path / "d.h5")
 
 
 def test_state_export_import_round_trip(tmp_path):
-    from mpm.solver import build, load_state, save_state
+    from granbench.mpm.solver import build, load_state, save_state
     case = load_case("chute_40:small", SHORT)
     sim, info = build(case)
     sim.set_dt(1e-4)
@@ -108,7 +108,7 @@ def test_state_export_import_round_trip(tmp_path):
 def test_short_3d_slice_run(tmp_path, lateral):
     """3-D slice: smooth lateral walls carry normal but no tangential force, frictional
     ones drag against the flow (force on the wall along +x) with |F_t| <= mu_l |F_n|."""
-    from mpm.solver import run
+    from granbench.mpm.solver import run
     case = load_case("chute_40:small", ["run.end_time_s=0.02", "numerics.mpm.cell_size_m=0.0125",
                                         "numerics.mpm.dim=3", "output.snapshot_interval_s=0.02",
                                         f"numerics.mpm.lateral_boundary={lateral}"])
@@ -134,7 +134,7 @@ def test_short_3d_slice_run(tmp_path, lateral):
 def test_velocity_release_starts_with_uniform_v0(tmp_path):
     """release = velocity (the impact-block variant): every point starts at +x v0, so the
     t = 0 kinetic energy is M v0^2 / 2 exactly."""
-    from mpm.solver import run
+    from granbench.mpm.solver import run
     v0 = 1.5
     case = load_case("chute_40:small", ["numerics.mpm.cell_size_m=0.01", "run.end_time_s=0.01",
                                         "output.snapshot_interval_s=0.01", "preparation.release=velocity",
@@ -152,8 +152,8 @@ def test_settle_preparation_reaches_gravity_stress(tmp_path):
     points are at rest and the mean vertical stress of the bulk (above two cells) matches
     -rho g (H - z0) within 5 %, and sigma_xx/sigma_zz = nu/(1-nu) (elastic: the sample
     stays inside the phi = 53 deg yield surface) within 5 %."""
-    from cases.derived import k0_elastic
-    from mpm.solver import run
+    from granbench.cases.derived import k0_elastic
+    from granbench.mpm.solver import run
     case = load_case("chute_40:small", ["numerics.mpm.cell_size_m=0.01", "run.end_time_s=0.01",
                                         "output.snapshot_interval_s=0.01", "preparation.mpm_stress=settle"])
     r = read_result(run(case, tmp_path / "s.h5"))
@@ -196,8 +196,8 @@ def test_sigkill_mid_run_then_resume_is_bitwise_equal(tmp_path):
     wall-impulse sums, is what makes this possible on several threads)."""
     import os
     import signal
-    from cases.runner import Target, run_target, run_targets
-    from cases.checkpoint import Checkpoints
+    from granbench.cases.runner import Target, run_target, run_targets
+    from granbench.cases.checkpoint import Checkpoints
     from tests.fakes.util import popen_cli, wait_for
     spec, sets = "impact_block:small", ["run.end_time_s=0.3"]
     ref = Target(spec, "mpm", overrides=sets, results_dir=tmp_path / "ref")
@@ -244,8 +244,8 @@ def test_impact_block_does_not_blow_up(tmp_path):
     impact peak is the elastic (water-hammer) load rho c_p v h within a factor 2 (a
     plastic block with c_p = 6.6 m/s hit at 2.1 m/s: strain v/c_p ~ 0.3); the block
     comes to rest (KE < 5 % of the launch value)."""
-    from cases import derived
-    from mpm.solver import run
+    from granbench.cases import derived
+    from granbench.mpm.solver import run
     case = load_case("impact_block:small", ["run.end_time_s=0.25", "output.snapshot_interval_s=0.125"])
     r = read_result(run(case, tmp_path / "i.h5"))
     ts = r.timeseries
@@ -267,7 +267,7 @@ def test_dilute_point_carries_no_stress_until_recompacted():
     """The disconnection rule itself (mpm.kernels._g2p): a cohesionless point with zero
     stress and V > m / rho stays stress-free under compression; a packed one (V = m / rho)
     builds compressive stress from the same motion."""
-    from mpm.sim import MpmSim, SimConfig
+    from granbench.mpm.sim import MpmSim, SimConfig
     cfg = SimConfig(dim=2, dx=0.01, lo=(0.0, 0.0), hi=(0.2, 0.2), gravity=(0.0, 0.0), density=1000.0,
                     E=1e5, nu=0.25, phi=math.radians(30), psi=0.0, cohesion=0.0, mu_base=None)
     for J, stressed in ((8.0, False), (1.0, True)):
@@ -288,8 +288,8 @@ def test_parallel_slab_binning_keeps_the_serial_stable_order():
     leave the points of each x-slab in ascending index order, as a serial stable sort
     does: the P2G sums are taken in that order. Points in shuffled order, some inactive,
     more points than blocks and some blocks empty of active points."""
-    from mpm import kernels as K
-    from mpm.sim import MpmSim, SimConfig
+    from granbench.mpm import kernels as K
+    from granbench.mpm.sim import MpmSim, SimConfig
     rng = np.random.default_rng(3)
     cfg = SimConfig(dim=2, dx=0.01, lo=(0.0, 0.0), hi=(0.6, 0.2), gravity=(0.0, -9.81),
                     density=1500.0, E=1e5, nu=0.3, phi=math.radians(30), psi=0.0, cohesion=0.0,

@@ -20,18 +20,18 @@ from pathlib import Path
 
 import pytest
 
-from cases import outputs
-from cases.cli.main import main
-from cases.loader import CaseError
-from cases.outputs import OutputError, output_problem, replacing, write_output
-from cases.runner import Target, execute, run_target, run_targets
-from cases.runner.targets import default_results
+from granbench.cases import outputs
+from granbench.cli.main import main
+from granbench.cases.loader import CaseError
+from granbench.cases.outputs import OutputError, output_problem, replacing, write_output
+from granbench.cases.runner import Target, execute, run_target, run_targets
+from granbench.cases.runner.targets import default_results
 from tests.fakes.util import case_copy, use_fake
 
 
 @pytest.fixture(scope="module")
 def result_file(tmp_path_factory):
-    from compare.synthetic import write_synthetic
+    from granbench.compare.synthetic import write_synthetic
     p, _ = write_synthetic(tmp_path_factory.mktemp("res") / "dem-k.h5", "dem", end_time_s=0.2)
     return p
 
@@ -139,7 +139,7 @@ def test_export_csv_replaces_a_regular_file_through_a_rename(tmp_path, result_fi
 
 def test_export_that_fails_midway_leaves_the_old_file_and_no_temporary_file(tmp_path, result_file, monkeypatch,
                                                                               capsys):
-    import cases.external as external
+    import granbench.cases.external as external
     out = tmp_path / "o.csv"
     out.write_text("old\n")
 
@@ -270,7 +270,7 @@ def test_tidy_keeps_the_manifest_generation_and_removes_what_a_cut_save_left(tmp
     use_fake(monkeypatch, step_s=0.02)
     t = Target(f"{case_copy(tmp_path, end_time=1.0)}:small", "dem", results_dir=tmp_path / "res")
     assert run_target(t, timeout=3.0, checkpoint_interval=0.1)["status"] == "failed"
-    from cases.checkpoint import Checkpoints
+    from granbench.cases.checkpoint import Checkpoints
     m = Checkpoints(t.checkpoint_path, key=t.key).meta()
     assert m is not None
     kept = sorted(p.name for p in t.folder.iterdir())
@@ -293,7 +293,7 @@ def test_disk_full_during_a_checkpoint_leaves_no_part_files(tmp_path, monkeypatc
         assert "No space left on device" in rec["why"] and "(disk full?)" in rec["why"], rec["why"]
         names = listing(t.folder)
         assert not [n for n in names if n.endswith((".part", ".tmp"))], names
-        m = __import__("cases.checkpoint", fromlist=["Checkpoints"]).Checkpoints(t.checkpoint_path, key=t.key).meta()
+        m = __import__("granbench.cases.checkpoint", fromlist=["Checkpoints"]).Checkpoints(t.checkpoint_path, key=t.key).meta()
         ck = [n for n in names if ".ckpt." in n]
         if m is None:
             assert ck == [], names

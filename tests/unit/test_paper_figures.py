@@ -13,12 +13,12 @@ import matplotlib.pyplot as plt
 import numpy as np
 import pytest
 
-from cases import load_case
-from cases.results import ResultWriter, Snapshot, read_result
-from cases.walls import REPORTED
-from compare import paper_figures as PF
-from compare.metrics import analyse_run
-from compare.synthetic import pulse, write_synthetic
+from granbench.cases import load_case
+from granbench.cases.results import ResultWriter, Snapshot, read_result
+from granbench.cases.walls import REPORTED
+from granbench.compare import paper_figures as PF
+from granbench.compare.metrics import analyse_run
+from granbench.compare.synthetic import pulse, write_synthetic
 
 KEYS = ["fig2_initial", "fig3_deformed", "fig4_velocity", "fig5_bands", "fig6_force"]
 VERDICT = re.compile(r"\b(holds|does not hold|partly holds|cannot be checked)\b")

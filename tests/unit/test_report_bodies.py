@@ -10,10 +10,10 @@ import pandas as pd
 import pytest
 from PIL import Image
 
-from cases.cli import report as cli_report
-from cases.runner import Target
-from compare import report, report_bodies as RB
-from compare import synthetic_bodies as S
+from granbench.cli import report as cli_report
+from granbench.cases.runner import Target
+from granbench.compare import report, report_bodies as RB
+from granbench.compare import synthetic_bodies as S
 
 
 @pytest.fixture(scope="module")
@@ -136,7 +136,7 @@ def test_sphere_pair_report_restitution(tmp_path, results, key, spec):
 
 
 def test_index_mixes_chute_and_bodies_rows(tmp_path, results):
-    from compare.synthetic import write_synthetic
+    from granbench.compare.synthetic import write_synthetic
     pc, _ = write_synthetic(tmp_path / "dem-chute.h5", "dem", seed=1)
     chute = report.case_report_from_paths("chute_40:small", {"dem": pc, "mpm": None},
                                           {"mpm": ("missing", "no result")})
@@ -204,7 +204,7 @@ def test_cli_report_on_bodies_cases(tmp_path, monkeypatch, capsys):
 def test_bodies_figures_have_no_text_under_the_minimum(tmp_path, results, monkeypatch):
     """Every bodies figure (drum, mixer) keeps its text ≥ compare.report.MIN_FONT_PT (legible at
     100 % zoom at compare.report.DPI), as the chute figures do."""
-    from compare import report
+    from granbench.compare import report
     small, seen = {}, []
     real = RB._png
 

@@ -10,9 +10,9 @@ import h5py
 import numpy as np
 import pytest
 
-from cases import load_case
-from cases import results as R
-from cases.runner import Target, run_targets
+from granbench.cases import load_case
+from granbench.cases import results as R
+from granbench.cases.runner import Target, run_targets
 from tests.fakes.util import case_copy, cli, use_fake
 
 

@@ -11,8 +11,8 @@ import h5py
 import numpy as np
 import pytest
 
-from cases import Case, load_case
-from cases import results as R
+from granbench.cases import Case, load_case
+from granbench.cases import results as R
 
 
 def _writer(path, case=None, **kw):
@@ -172,7 +172,7 @@ def test_stored_case_that_does_not_validate_is_refused(tmp_path, edit, parts):
 
 def test_wall_columns_come_from_the_wall_registry():
     """WALLS / WALL_FRAME are the registry's reported walls and frames; the column names are pinned."""
-    from cases import walls
+    from granbench.cases import walls
     assert R.WALLS == walls.REPORTED
     for w in R.WALLS:
         assert R.WALL_FRAME[w] == (walls.wall(w).normal_out, walls.wall(w).tangent)
@@ -198,7 +198,7 @@ def test_schema_constants_pinned():
 
 
 def test_package_source_hash_follows_the_python_sources(tmp_path):
-    from cases.results import package_source_hash
+    from granbench.cases.results import package_source_hash
     (tmp_path / "a.py").write_text("x = 1\n")
     (tmp_path / "notes.txt").write_text("ignored")
     h = package_source_hash(tmp_path, 16)

@@ -14,8 +14,8 @@ import time
 
 import pytest
 
-from cases.results import read_result
-from cases.runner import Interrupted, Lock, Locked, Target, run_target, run_targets, source_version
+from granbench.cases.results import read_result
+from granbench.cases.runner import Interrupted, Lock, Locked, Target, run_target, run_targets, source_version
 from tests.fakes.util import ROOT, case_copy, cli, copy_fake_package, edit, popen_cli, use_fake, wait_for
 
 
@@ -75,7 +75,7 @@ def test_solver_source_edit_stales_only_that_solvers_targets(tmp_path, monkeypat
 
 def test_runner_modules_do_not_count_in_the_key(monkeypatch):
     use_fake(monkeypatch)
-    from cases.runner import solver_source_files
+    from granbench.cases.runner import solver_source_files
     names = {p.name for p in solver_source_files("dem")}
     assert "fake_solver.py" in names and "results.py" in names and "worker.py" in names
     assert not names & {"runner.py", "cli.py", "sweep.py", "distributed.py", "progress.py"}
@@ -172,7 +172,7 @@ def test_held_lock_makes_the_second_runner_report_locked(tmp_path, monkeypatch):
 
 def test_lock_of_a_killed_runner_does_not_block(tmp_path):
     lock = tmp_path / "x.lock"
-    code = f"from cases.runner import Lock; import time; Lock({str(lock)!r}).__enter__(); print('held', flush=True); time.sleep(60)"
+    code = f"from granbench.cases.runner import Lock; import time; Lock({str(lock)!r}).__enter__(); print('held', flush=True); time.sleep(60)"
     p = subprocess.Popen([sys.executable, "-c", code], stdout=subprocess.PIPE, text=True, cwd=ROOT,
                          env=dict(os.environ, PYTHONPATH=str(ROOT)))
     assert p.stdout.readline().strip() == "held"

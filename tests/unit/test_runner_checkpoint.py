@@ -9,9 +9,9 @@ import signal
 
 import pytest
 
-from cases.results import read_result
-from cases.runner import Target, run_target, run_targets
-from cases.checkpoint import Checkpoints
+from granbench.cases.results import read_result
+from granbench.cases.runner import Target, run_target, run_targets
+from granbench.cases.checkpoint import Checkpoints
 from tests.fakes.util import assert_results_equal, case_copy, popen_cli, use_fake, wait_for
 
 

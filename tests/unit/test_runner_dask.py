@@ -4,8 +4,8 @@ import json
 
 import pytest
 
-from cases.results import read_result
-from cases.runner import Lock, Target, run_targets
+from granbench.cases.results import read_result
+from granbench.cases.runner import Lock, Target, run_targets
 from tests.fakes.util import case_copy, use_fake
 
 distributed = pytest.importorskip("distributed")
@@ -51,7 +51,7 @@ def test_targets_run_on_a_local_cluster(tmp_path, monkeypatch, cluster):
 
 def test_a_worker_with_other_sources_refuses(tmp_path, monkeypatch, cluster):
     """The task carries the client's key; a dask worker computing another one does not run it."""
-    from cases.runner import distributed as gd
+    from granbench.cases.runner import distributed as gd
     use_fake(monkeypatch)
     t = Target(f"{case_copy(tmp_path)}:small", "dem", results_dir=tmp_path / "res")
     task = gd.payload(t)

@@ -12,9 +12,9 @@ import sys
 
 import pytest
 
-from cases.results import read_result
-from cases.runner import Target, execute, run_targets
-from cases.runner import distributed as gd
+from granbench.cases.results import read_result
+from granbench.cases.runner import Target, execute, run_targets
+from granbench.cases.runner import distributed as gd
 from tests.fakes.util import ROOT, case_copy, cli, edit, popen_cli, use_fake, wait_for
 
 
@@ -41,10 +41,10 @@ def test_worker_simulates_the_validated_case_whatever_its_cwd(tmp_path, monkeypa
 
 def test_worker_refuses_a_case_of_another_hash(tmp_path):
     case = case_copy(tmp_path)
-    from cases.loader import load_case
+    from granbench.cases.loader import load_case
     c = load_case(f"{case}:small")
     out = tmp_path / "res" / "dem-0000000000000000.h5"
-    p = subprocess.run([sys.executable, "-m", "cases.runner.worker", "--case", f"{case}:small", "--solver", "dem",
+    p = subprocess.run([sys.executable, "-m", "granbench.cases.runner.worker", "--case", f"{case}:small", "--solver", "dem",
                         "--case-json", "-", "--solver-hash", "f" * 16, "--out", str(out)],
                        input=c.to_json(), capture_output=True, text=True, cwd=ROOT, timeout=60,
                        env=dict(os.environ, PYTHONPATH=str(ROOT)))

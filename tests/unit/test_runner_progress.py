@@ -3,7 +3,7 @@
 import io
 import re
 
-from cases.runner.progress import Progress, bar, describe, parse_progress
+from granbench.cases.runner.progress import Progress, bar, describe, parse_progress
 
 STAMP = r"\d\d:\d\d:\d\d"
 

@@ -7,8 +7,8 @@ import math
 import numpy as np
 import pytest
 
-from cases.runner import sweep
-from cases.runner import Target
+from granbench.cases.runner import sweep
+from granbench.cases.runner import Target
 from tests.fakes.util import case_copy, cli, use_fake
 
 
@@ -71,7 +71,7 @@ def test_dry_run_lists_targets_with_state_and_runs_nothing(tmp_path, monkeypatch
     case, res = case_copy(tmp_path), tmp_path / "res"
     done = Target(f"{case}:small", "dem", ("geometry.inclination_deg=35", "contact.damping_ratio=0.1"),
                   results_dir=res)
-    from cases.runner import run_target
+    from granbench.cases.runner import run_target
     assert run_target(done)["status"] == "done"
     p = cli("sweep", f"{case}:small", "--grid", "geometry.inclination_deg=30,35", "--grid",
             "contact.damping_ratio=0.1,0.3", "--dry-run", "--results", res)

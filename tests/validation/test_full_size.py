@@ -17,10 +17,10 @@ peak exceeds the 30° one for each solver.
 
 import pytest
 
-from cases import load_case
-from cases.results import read_result
-from cases.runner import Target, run_targets
-from compare.metrics import run_metrics
+from granbench.cases import load_case
+from granbench.cases.results import read_result
+from granbench.cases.runner import Target, run_targets
+from granbench.compare.metrics import run_metrics
 
 pytestmark = pytest.mark.validation
 

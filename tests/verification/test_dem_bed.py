@@ -5,9 +5,9 @@ import math
 import numpy as np
 import pytest
 
-from cases.derived import G, contact_duration
-from dem import packing
-from dem.system import System, box_walls
+from granbench.cases.derived import G, contact_duration
+from granbench.dem import packing
+from granbench.dem.system import System, box_walls
 
 RHO, KN, KS, BETA = 2650.0, 4.0e5, 1.0e5, 0.3
 D_MIN, D_MAX = 0.0094, 0.0188

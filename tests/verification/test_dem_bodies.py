@@ -18,12 +18,12 @@ import math
 import numpy as np
 import pytest
 
-from cases import bodies as B
-from cases.derived import G, contact_parameters, viscoelastic_normal
-from cases.loader import load_case
-from dem import reference
-from dem.solver import body_walls
-from dem.system import System, Wall
+from granbench.cases import bodies as B
+from granbench.cases.derived import G, contact_parameters, viscoelastic_normal
+from granbench.cases.loader import load_case
+from granbench.dem import reference
+from granbench.dem.solver import body_walls
+from granbench.dem.system import System, Wall
 
 RHO = 2400.0
 
@@ -207,8 +207,8 @@ def test_blade_hit_restitutes_the_relative_normal_speed():
 
 @pytest.fixture(scope="module")
 def drum_small(tmp_path_factory):
-    from dem.solver import run
-    from cases.results import read_result
+    from granbench.dem.solver import run
+    from granbench.cases.results import read_result
     out = tmp_path_factory.mktemp("drum") / "dem.h5"
     return read_result(run(load_case("drum:small"), out))
 

@@ -13,10 +13,10 @@ import math
 import numpy as np
 import pytest
 
-from cases import load_case
-from cases.derived import G, contact_duration_clamped, restitution_clamped
-from cases.results import read_result
-from dem.solver import run
+from granbench.cases import load_case
+from granbench.cases.derived import G, contact_duration_clamped, restitution_clamped
+from granbench.cases.results import read_result
+from granbench.dem.solver import run
 
 
 def _bounce_impulses(res):

@@ -11,9 +11,9 @@ import math
 import numpy as np
 import pytest
 
-from cases.derived import (contact_duration_clamped, dashpot_coefficient, effective_mass,
+from granbench.cases.derived import (contact_duration_clamped, dashpot_coefficient, effective_mass,
                            restitution_clamped, restitution_overlap)
-from dem.system import System, Wall, box_walls
+from granbench.dem.system import System, Wall, box_walls
 
 RHO = 2650.0
 KN = 4.0e5

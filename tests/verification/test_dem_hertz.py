@@ -17,11 +17,11 @@ import math
 import numpy as np
 import pytest
 
-from cases.derived import (HERTZ_TC_FACTOR, contact_parameters, dem_time_step, hertz_clamped_restitution,
+from granbench.cases.derived import (HERTZ_TC_FACTOR, contact_parameters, dem_time_step, hertz_clamped_restitution,
                            hertz_contact_duration, hertz_effective_moduli, hertz_normal_damping, rayleigh_time_step,
                            tsuji_beta)
-from cases.loader import CaseError, load_case
-from dem.system import System, Wall
+from granbench.cases.loader import CaseError, load_case
+from granbench.dem.system import System, Wall
 from tests.fakes.util import LIB
 
 E, NU, RHO, R = 1.0e8, 0.3, 2650.0, 0.005
@@ -259,7 +259,7 @@ def _case_with_contact(tmp_path, block):
 
 
 def test_hertz_case_loads_and_sets_the_solver(tmp_path):
-    from dem import solver
+    from granbench.dem import solver
     p = _case_with_contact(tmp_path, HERTZ)
     case = load_case(str(p))
     assert case.contact.model == "hertz_mindlin" and case.contact.form == "hertz_mindlin"

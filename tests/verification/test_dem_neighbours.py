@@ -3,8 +3,8 @@
 import numpy as np
 import pytest
 
-from dem.neighbours import brute_force_pairs, build_pairs
-from dem.system import System, box_walls
+from granbench.dem.neighbours import brute_force_pairs, build_pairs
+from granbench.dem.system import System, box_walls
 
 
 def _packing(n, seed, dmin=0.0094, dmax=0.0188, box=0.12):

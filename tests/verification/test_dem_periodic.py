@@ -10,8 +10,8 @@ import math
 import numpy as np
 import pytest
 
-from dem.neighbours import brute_force_pairs, build_pairs
-from dem.system import System, Wall
+from granbench.dem.neighbours import brute_force_pairs, build_pairs
+from granbench.dem.system import System, Wall
 
 RHO, KN, KS = 2650.0, 4e5, 1e5
 R = 0.005
@@ -226,9 +226,9 @@ def test_a_periodic_bodies_case_carries_its_grains_across_the_seam(tmp_path, wri
     """The belt drags the grains along +x by friction: they travel more than the period (so they
     cross the seam), none is lost at the x ends of the domain box, every snapshot position lies
     within skin/2 of [x0, x0 + L), and the bottom layer reaches the belt's speed."""
-    from cases import load_case
-    from cases.results import read_result
-    from dem import solver
+    from granbench.cases import load_case
+    from granbench.cases.results import read_result
+    from granbench.dem import solver
     case = load_case(str(write_case(BELT, "belt.toml")))
     r = read_result(solver.run(case, tmp_path / "belt.h5"))
     L, skin = 0.04, case.numerics.dem.skin_fraction * case.material.d_max_m
@@ -254,8 +254,8 @@ def test_a_periodic_bodies_case_carries_its_grains_across_the_seam(tmp_path, wri
      "must hold 3 neighbour cells"),
 ])
 def test_periodic_case_errors_name_the_key(write_case, edit, key, words):
-    from cases import load_case
-    from cases.loader import CaseError
+    from granbench.cases import load_case
+    from granbench.cases.loader import CaseError
     text = BELT.replace(*edit)
     if "mpm" in edit[1]:           # a case that MPM runs has its continuum physics and initial stress
         text = text.replace('release = "gate"', 'release = "gate"\nmpm_stress = "geostatic"')
@@ -269,8 +269,8 @@ def test_periodic_case_errors_name_the_key(write_case, edit, key, words):
 
 
 def test_a_chute_cannot_be_periodic():
-    from cases import load_case
-    from cases.loader import CaseError
+    from granbench.cases import load_case
+    from granbench.cases.loader import CaseError
     with pytest.raises(CaseError, match="geometry.periodic_x.*bodies"):
         load_case("chute_40:small", ["geometry.periodic_x=true"])
 
@@ -283,10 +283,10 @@ def test_a_sphere_rolls_down_a_periodic_incline_at_five_sevenths_g_sin_theta(tmp
     carries the steady friction force F = (2/7) m g sin θ the motion is exactly this uniform
     acceleration (measured: 3e-13 relative); 1e-6 allows for the settling transient's tail in the
     fit window (t ≥ 0.2 s, snapshot velocities every 0.02 s)."""
-    from cases import load_case
-    from cases.derived import G
-    from cases.results import read_result
-    from dem import solver
+    from granbench.cases import load_case
+    from granbench.cases.derived import G
+    from granbench.cases.results import read_result
+    from granbench.dem import solver
     theta = 20.0
     text = (BELT.replace("periodic_x = true", f"periodic_x = true\ninclination_deg = {theta}")
             .replace('motion = "translation"\nvelocity_m_s = [0.5, 0.0, 0.0]\nstart_time_s = 0.05\nramp_time_s = 0.05\n', "")
@@ -309,8 +309,8 @@ def test_a_sphere_rolls_down_a_periodic_incline_at_five_sevenths_g_sin_theta(tmp
 
 
 def test_inclination_in_a_bodies_case_needs_periodic_x(write_case):
-    from cases import load_case
-    from cases.loader import CaseError
+    from granbench.cases import load_case
+    from granbench.cases.loader import CaseError
     text = BELT.replace("periodic_x = true", "inclination_deg = 20.0")
     with pytest.raises(CaseError, match="geometry.inclination_deg.*needs geometry.periodic_x = true"):
         load_case(str(write_case(text, "tilt.toml")))

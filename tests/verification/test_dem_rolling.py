@@ -29,10 +29,10 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-from cases.derived import G, contact_duration_clamped
-from cases.loader import CaseError, load_case
-from dem import solver
-from dem.system import System, Wall, box_walls
+from granbench.cases.derived import G, contact_duration_clamped
+from granbench.cases.loader import CaseError, load_case
+from granbench.dem import solver
+from granbench.dem.system import System, Wall, box_walls
 from tests.fakes.util import LIB
 
 RHO, KN, KS = 2650.0, 4.0e5, 1.0e5
@@ -386,8 +386,8 @@ def _reference_system(**kw):
 def write_reference(path=REFERENCE):
     """Store the reference run's state with the environment and commit that made it (a deliberate change
     of the DEM's physics regenerates it; say why in the commit)."""
-    from cases.environment import describe
-    from cases.results import git_commit
+    from granbench.cases.environment import describe
+    from granbench.cases.results import git_commit
     s = _reference_system()
     s.step(REFERENCE_STEPS)
     prov = dict(describe(), steps=REFERENCE_STEPS, git_commit=git_commit())

@@ -15,10 +15,10 @@ import math
 import numpy as np
 import pytest
 
-from cases.derived import G, viscoelastic_normal
-from cases.loader import load_case
-from cases.results import read_result
-from dem.solver import run
+from granbench.cases.derived import G, viscoelastic_normal
+from granbench.cases.loader import load_case
+from granbench.cases.results import read_result
+from granbench.dem.solver import run
 from tests.fakes.util import LIB
 
 

@@ -5,9 +5,9 @@ import math
 import numpy as np
 import pytest
 
-from cases.derived import (G, contact_duration_clamped, rolling_acceleration, sliding_acceleration,
+from granbench.cases.derived import (G, contact_duration_clamped, rolling_acceleration, sliding_acceleration,
                            slip_time_on_flat)
-from dem.system import System, Wall
+from granbench.dem.system import System, Wall
 
 RHO = 2650.0
 KN = 4.0e5

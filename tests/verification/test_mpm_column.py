@@ -16,9 +16,9 @@ import math
 import numpy as np
 import pytest
 
-from cases.derived import constrained_modulus, k0_elastic, p_wave_speed
-from mpm import runtime
-from mpm.boundary import BASE
+from granbench.cases.derived import constrained_modulus, k0_elastic, p_wave_speed
+from granbench.mpm import runtime
+from granbench.mpm.boundary import BASE
 
 G_ = 9.81
 
@@ -29,7 +29,7 @@ def _ti():
 
 
 def test_elastic_column_settles_to_geostatic():
-    from mpm.sim import MpmSim, SimConfig, fill_box
+    from granbench.mpm.sim import MpmSim, SimConfig, fill_box
     dx, H, Wd, rho, E, nu = 0.01, 0.2, 0.05, 1000.0, 1e5, 0.25
     cfg = SimConfig(dim=2, dx=dx, lo=(-dx, -dx), hi=(Wd + dx, 0.3), gravity=(0.0, -G_),
                     density=rho, E=E, nu=nu, phi=math.radians(30.0), psi=0.0, cohesion=0.0,

@@ -23,9 +23,9 @@ import math
 import numpy as np
 import pytest
 
-from cases.loader import load_case
-from cases.results import body_column, read_result
-from mpm import runtime
+from granbench.cases.loader import load_case
+from granbench.cases.results import body_column, read_result
+from granbench.mpm import runtime
 
 G = 9.81
 DRUM = ('name="drum", kind="cylinder", point_m=[0.0,0.0,0.0], axis=[0.0,1.0,0.0], radius_m=0.05, '
@@ -39,7 +39,7 @@ def _ti():
 
 
 def _run(tmp_path, name, overrides=(), spec="drum:small"):
-    from mpm.solver import run
+    from granbench.mpm.solver import run
     case = load_case(spec, list(overrides))
     return case, read_result(run(case, tmp_path / f"{name}.h5"))
 
@@ -202,7 +202,7 @@ def test_fixed_plane_shares_the_load(tmp_path):
      r"bodies\[1\] 'pusher': the MPM model has no contact with a translating body"),
 ])
 def test_refusals_name_the_body(spec, overrides, match):
-    from mpm.solver import make_model
+    from granbench.mpm.solver import make_model
     case = load_case(spec, overrides)
     with pytest.raises(ValueError, match=match):
         make_model(case)

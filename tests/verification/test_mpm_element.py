@@ -15,9 +15,9 @@ import numpy as np
 import pytest
 from scipy.optimize import brentq
 
-from cases.derived import mc_triaxial_stress_ratio
-from mpm import runtime
-from mpm import constitutive_ref as ref
+from granbench.cases.derived import mc_triaxial_stress_ratio
+from granbench.mpm import runtime
+from granbench.mpm import constitutive_ref as ref
 
 E, NU, P0 = 5.0e4, 0.25, 2.0e3
 
@@ -54,7 +54,7 @@ def _triaxial(phi, psi, sign, steps=60):
 
 @pytest.mark.parametrize("phi_deg,psi_deg", [(30.0, 0.0), (53.0, 0.0), (35.0, 10.0)])
 def test_triaxial_compression_and_extension_ratio(phi_deg, psi_deg):
-    from mpm.constitutive import drive_3d
+    from granbench.mpm.constitutive import drive_3d
     phi, psi = math.radians(phi_deg), math.radians(psi_deg)
     for sign, expect in ((+1, mc_triaxial_stress_ratio(phi)),
                          (-1, 6 * math.sin(phi) / (3 + math.sin(phi)))):

@@ -19,9 +19,9 @@ import math
 import numpy as np
 import pytest
 
-from cases.derived import sliding_acceleration
-from mpm import runtime
-from mpm.boundary import BASE
+from granbench.cases.derived import sliding_acceleration
+from granbench.mpm import runtime
+from granbench.mpm.boundary import BASE
 
 G_ = 9.81
 
@@ -32,7 +32,7 @@ def _ti():
 
 
 def _run(mu, theta=math.radians(30.0), settle=0.0):
-    from mpm.sim import MpmSim, SimConfig, fill_box
+    from granbench.mpm.sim import MpmSim, SimConfig, fill_box
     dx, rho, E, nu, h = 0.01, 1000.0, 1e6, 0.3, 0.05
     g = (G_ * math.sin(theta), -G_ * math.cos(theta))
     cfg = SimConfig(dim=2, dx=dx, lo=(-dx, -dx), hi=(0.5, 0.2), gravity=g, density=rho,

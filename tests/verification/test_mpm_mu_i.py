@@ -21,9 +21,9 @@ import math
 import numpy as np
 import pytest
 
-from mpm import runtime
-from mpm.constitutive import APEX, ELASTIC, MU_I_FLOW
-from mpm.constitutive_ref import mu_i_friction, mu_i_return
+from granbench.mpm import runtime
+from granbench.mpm.constitutive import APEX, ELASTIC, MU_I_FLOW
+from granbench.mpm.constitutive_ref import mu_i_friction, mu_i_return
 
 G_ = 9.81
 # glass-bead-like μ(I) parameters (Jop, Forterre & Pouliquen 2006: μs = tan 20.9°, μ2 = tan 32.76°, I0 = 0.279)
@@ -45,7 +45,7 @@ def _trial_stresses(n, seed=1):
 
 
 def _taichi_return(sig, **k):
-    from mpm.constitutive import batch_mu_i_return
+    from granbench.mpm.constitutive import batch_mu_i_return
     n = len(sig)
     out, kind, gd = np.zeros_like(sig), np.zeros(n, np.int32), np.zeros(n)
     batch_mu_i_return(sig, out, kind, gd, k["G"], k["dt"], k["mu_s"], k["mu_2"], k["I0"], k["d"], k["rho_s"])
@@ -110,7 +110,7 @@ def test_steady_simple_shear_reaches_mu_of_I():
     under its pressure: its stress ratio settles at τ̄/p = μ(I) with I = γ̇ d / √(p/ρs), for
     three rates across the μ(I) curve. The objective (Hughes-Winget) rotation adds normal-stress
     differences of order τ̄²/G, i.e. a relative error ~ p/G = 1e-4 here: tolerance 1e-3."""
-    from mpm.constitutive import drive_mu_i_ps
+    from granbench.mpm.constitutive import drive_mu_i_ps
     K, G, p0, dt, d = 1e7, 1e7, 1e3, 1e-5, 0.01
     for gdot in (0.5, 5.0, 50.0):
         n_steps = int(20 * max(1.0, p0 / (G * gdot * dt)))   # many times the elastic loading time
@@ -133,7 +133,7 @@ def _make_layer(theta_deg, nz, d, h=0.1):
     """A periodic MPM layer (8 cells along x) of depth h on a no-slip base (μ = 1e6) with
     gravity tilted by θ, at rest in its elastic equilibrium (σ_xz = ρ g sin θ (h − z),
     isotropic normal stresses ρ g cos θ (h − z), so τ̄/p = tan θ). Returns (sim, z0, dx)."""
-    from mpm.sim import MpmSim, SimConfig, fill_box
+    from granbench.mpm.sim import MpmSim, SimConfig, fill_box
     th = math.radians(theta_deg)
     rho, dx = RHOS * PHI, h / nz
     E, nu = 1e6, 0.3          # p/K ≈ 1.4 kPa / 0.83 MPa: the layer compresses by < 0.2 %

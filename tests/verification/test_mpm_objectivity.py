@@ -15,7 +15,7 @@ import math
 import numpy as np
 import pytest
 
-from mpm import runtime
+from granbench.mpm import runtime
 
 
 @pytest.fixture(scope="module", autouse=True)
@@ -28,7 +28,7 @@ def _inv(s3):
 
 
 def test_rigid_rotation_keeps_stress_2d():
-    from mpm.sim import MpmSim, SimConfig, fill_box
+    from granbench.mpm.sim import MpmSim, SimConfig, fill_box
     w, dt = 2.0, 1.0e-3
     n = int(round((math.pi / 2) / (2 * math.atan(w * dt / 2))))
     cfg = SimConfig(dim=2, dx=0.02, lo=(0.0, 0.0), hi=(1.0, 1.0), gravity=(0.0, 0.0),
@@ -61,8 +61,8 @@ def test_rigid_rotation_keeps_stress_2d():
 
 
 def test_rigid_rotation_keeps_stress_3d_constitutive():
-    from mpm.constitutive import drive_3d
-    from mpm.constitutive_ref import elastic_moduli, stress_update
+    from granbench.mpm.constitutive import drive_3d
+    from granbench.mpm.constitutive_ref import elastic_moduli, stress_update
     rng = np.random.default_rng(5)
     axis = rng.normal(size=3)
     axis /= np.linalg.norm(axis)

@@ -12,8 +12,8 @@ import math
 import numpy as np
 import pytest
 
-from mpm import runtime
-from mpm import constitutive_ref as ref
+from granbench.mpm import runtime
+from granbench.mpm import constitutive_ref as ref
 
 
 @pytest.fixture(scope="module", autouse=True)
@@ -69,7 +69,7 @@ def _numpy_all(sig, phi, psi, c):
 
 @pytest.mark.parametrize("phi_deg,psi_deg,c", PARAMS)
 def test_return_mapping_numpy_and_taichi(phi_deg, psi_deg, c):
-    from mpm.constitutive import drive_3d
+    from granbench.mpm.constitutive import drive_3d
     rng = np.random.default_rng(int(phi_deg * 10 + psi_deg + c))
     phi, psi = math.radians(phi_deg), math.radians(psi_deg)
     sig = _trials(rng, 2000)
@@ -130,7 +130,7 @@ def test_return_mapping_numpy_and_taichi(phi_deg, psi_deg, c):
 
 def test_plane_strain_return_matches_3d():
     """The 2-D (x-z plane + s_yy) return equals the 3-D one on plane-strain states."""
-    from mpm.constitutive import batch_return_mapping_ps
+    from granbench.mpm.constitutive import batch_return_mapping_ps
     rng = np.random.default_rng(7)
     phi, psi, c = math.radians(35.0), math.radians(5.0), 500.0
     n = 3000

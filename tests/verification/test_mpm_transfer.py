@@ -13,7 +13,7 @@ import math
 import numpy as np
 import pytest
 
-from mpm import runtime
+from granbench.mpm import runtime
 
 
 @pytest.fixture(scope="module", autouse=True)
@@ -22,7 +22,7 @@ def _ti():
 
 
 def _sim(transfer, n, rng, dim=2):
-    from mpm.sim import MpmSim, SimConfig
+    from granbench.mpm.sim import MpmSim, SimConfig
     cfg = SimConfig(dim=dim, dx=0.05, lo=(0.0,) * dim, hi=(1.0,) * dim, gravity=(0.0,) * dim,
                     density=1000.0, E=1e5, nu=0.25, phi=math.radians(30.0), psi=0.0, cohesion=0.0,
                     mu_base=None, transfer=transfer, plastic=False)
@@ -64,7 +64,7 @@ def test_p2g_g2p_conserve_mass_and_momentum(transfer):
 def test_apic_reproduces_affine_field(dim):
     """v(x) = a + B x on the particles -> after P2G, grid solve, G2P: v_p and C_p = B
     exactly (APIC with quadratic B-splines preserves affine motion), to 1e-12."""
-    from mpm.sim import MpmSim, SimConfig
+    from granbench.mpm.sim import MpmSim, SimConfig
     rng = np.random.default_rng(2)
     n = 4000 if dim == 2 else 3000
     cfg = SimConfig(dim=dim, dx=0.05, lo=(0.0,) * dim, hi=(1.0,) * dim, gravity=(0.0,) * dim,

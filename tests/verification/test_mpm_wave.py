@@ -12,7 +12,7 @@ import math
 import numpy as np
 import pytest
 
-from mpm import runtime
+from granbench.mpm import runtime
 
 
 @pytest.fixture(scope="module", autouse=True)
@@ -22,7 +22,7 @@ def _ti():
 
 def measure_period():
     """(measured period, exact 2L/c, first zero crossing) of the free-free bar."""
-    from mpm.sim import MpmSim, SimConfig, fill_box
+    from granbench.mpm.sim import MpmSim, SimConfig, fill_box
     L, dx, rho, E = 1.0, 0.02, 1000.0, 1e5
     c = math.sqrt(E / rho)
     T = 2 * L / c

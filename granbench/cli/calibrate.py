@@ -5,7 +5,7 @@
                         [--force] [-q]
 
 For each inclination θ a periodic bodies case of the chute's grains (same material and contact block;
-a layer of about ``--depth-d50`` d50 over a rough base of glued grains; cases/cli/calibration_cases.py) is run
+a layer of about ``--depth-d50`` d50 over a rough base of glued grains; granbench/cli/calibration_cases.py) is run
 by DEM through the runner: one target per angle, cached by its key, so a second call reruns nothing.
 Each result is coarse-grained into depth profiles φ(z), u(z), γ̇(z), p(z), I(z) with μ = τ/p = tan θ
 from the momentum balance of a steady uniform flow (compare/calibration.py states every choice); a
@@ -30,9 +30,9 @@ from dataclasses import asdict, replace
 from pathlib import Path
 
 from .calibration_cases import FlowGeometry, angle_override, write_flow_case, write_variants
-from ..loader import CaseError, load_case
-from ..runner import Interrupted, Target, default_results, run_targets
-from ..runner.sources import ROOT
+from granbench.cases.loader import CaseError, load_case
+from granbench.cases.runner import Interrupted, Target, default_results, run_targets
+from granbench.cases.runner.sources import ROOT
 from .options import RESULTS_HELP, folder_arg, folder_error, job_count, positive_float
 
 # measured (12 s flows of chute_40's grains): 21° stops, 23–29° flow steadily at I ≈ 0.07–0.29
@@ -92,11 +92,11 @@ def flow_error(case, geo, a) -> str | None:
     time-step and wall-time limits (the runner's, cases.runner.Target.check_memory)."""
     import tomllib
 
-    from .. import limits
-    from ..bodies import lattice_count
-    from ..derived import dem_time_step
-    from ..loader import build_case
-    from ..runner.targets import memory_error
+    from granbench.cases import limits
+    from granbench.cases.bodies import lattice_count
+    from granbench.cases.derived import dem_time_step
+    from granbench.cases.loader import build_case
+    from granbench.cases.runner.targets import memory_error
     from .calibration_cases import flow_case_text, flow_tables
 
     m, nd = case.material, case.numerics.dem
@@ -163,7 +163,7 @@ def build_parser() -> argparse.ArgumentParser:
 
 
 def main(argv=None) -> int:
-    from compare import calibration as C
+    from granbench.compare import calibration as C
 
     a = build_parser().parse_args(argv)
     try:
@@ -208,7 +208,7 @@ def main(argv=None) -> int:
     except CaseError as e:
         print(f"error: {e}", file=sys.stderr)
         return 2
-    n = len(__import__("cases.bodies", fromlist=["sample"]).sample(targets[0].case).pos)
+    n = len(__import__("granbench.cases.bodies", fromlist=["sample"]).sample(targets[0].case).pos)
     print(f"calibrate {case.label}: {len(targets)} periodic flows of {n} grains ({geo.length_d50:g} × {geo.width_d50:g} "
           f"d50, depth ≈ {geo.depth_d50:g} d50), {geo.end_time_s:g} s each, θ = "
           f"{', '.join(f'{x:g}' for x in a.angles)}°; flow case {flow_file}")

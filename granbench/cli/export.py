@@ -29,7 +29,7 @@ import stat
 import sys
 from pathlib import Path
 
-from ..outputs import OutputError, check_output, kind, os_reason, replacing
+from granbench.cases.outputs import OutputError, check_output, kind, os_reason, replacing
 from .options import RESULTS_HELP, folder_arg, folder_error, one_line
 
 
@@ -84,14 +84,14 @@ def input_problem(path) -> str | None:
 def export_csv_main(a) -> int:
     """``--csv``: one result in the import format (cases.external.export_csv), written by the
     output rule (cases.outputs): checked first, then through temporary files and renames."""
-    from ..external import export_csv
-    from ..loader import CaseError
-    from ..results import ResultFormatError
+    from granbench.cases.external import export_csv
+    from granbench.cases.loader import CaseError
+    from granbench.cases.results import ResultFormatError
     if a.case:
         if a.results_given:
             print("error: give RESULT.h5 or --case, not both", file=sys.stderr)
             return 2
-        from ..runner import Target, default_results
+        from granbench.cases.runner import Target, default_results
         try:
             folder = a.results_dir if a.results_dir is not None else default_results()
             bad = folder_error("--results", folder, write=False)
@@ -159,9 +159,9 @@ def main(argv=None) -> int:
         ap.error("--snapshots, --who, --case, --set and --results go with --csv")
     if not a.results:
         ap.error("the following arguments are required: RESULT.h5")
-    from compare.xdmf import write_xdmf
+    from granbench.compare.xdmf import write_xdmf
 
-    from ..results import ResultFormatError, read_result, verify_result
+    from granbench.cases.results import ResultFormatError, read_result, verify_result
     status = 0
     for p in map(Path, a.results):
         why = input_problem(p)

@@ -16,7 +16,7 @@ import argparse
 import sys
 from pathlib import Path
 
-from ..loader import CaseError
+from granbench.cases.loader import CaseError
 from .options import RESULTS_HELP, folder_arg, folder_error
 
 EPILOG = """examples:
@@ -59,8 +59,8 @@ def build_parser() -> argparse.ArgumentParser:
 
 def main(argv=None) -> int:
     a = build_parser().parse_args(argv)
-    from ..external import import_external
-    from ..runner import default_results
+    from granbench.cases.external import import_external
+    from granbench.cases.runner import default_results
     results = Path(a.results) if a.results else default_results()
     bad = folder_error("--results", results)
     if bad:

@@ -6,20 +6,21 @@ out only after it started, and die with a traceback; here the front ends ask the
 
 The hook: a solver's package registers a *capability check* under the entry-point group
 ``granbench.solver_checks`` (``pyproject.toml``; read like the solver registry
-:mod:`cases.runner.solvers`: the installed entry points, else the repository's pyproject.toml)::
+:mod:`granbench.cases.runner.solvers`: the installed entry points, else the repository's pyproject.toml)::
 
     [project.entry-points."granbench.solver_checks"]
-    mpm = "mpm.capability:check"
+    mpm = "granbench.mpm.capability:check"
 
-``check(case)`` returns None when the model can run the validated :class:`cases.schema.Case`, and
+``check(case)`` returns None when the model can run the validated :class:`granbench.cases.schema.Case`, and
 raises ValueError naming what it cannot run (``bodies[1] 'shelf': …``) otherwise. It must be
 pure Python of the contract (no compiled kernels, no Taichi, nothing started): it is called at
 validation time, in the front end's process. A solver that registers none can run every valid
 case. The test seam ``$GRANBENCH_SOLVER_MODULE_<SOLVER>`` does not change the check: the check
 describes the registered solver's model.
 
-This module lives in cases/cli (the composition root, which may import a solver package): the
-runner never imports dem/ or mpm/.
+This module lives in the runner, beside the solver registry it reads: it imports the check module
+that an entry point names at run time (as the worker imports the solver module), never dem/ or
+mpm/ by name, so the runner and everything above it (the command line, the Python API) may ask.
 """
 
 from __future__ import annotations
@@ -29,7 +30,7 @@ import importlib
 import tomllib
 from importlib import metadata
 
-from ..runner.solvers import ROOT
+from granbench.cases.runner.solvers import ROOT
 
 GROUP = "granbench.solver_checks"
 

@@ -16,7 +16,7 @@ an empty or blank name is refused at parse time (issue 24 item 12), whatever the
 :func:`one_line` refuses control characters in a text that goes into a file's line.
 
 (The benchmark workloads in ``benchmarks/`` have their own two types in
-``benchmarks/_args.py``: by the layer rules nothing outside cases.cli imports it.)
+``benchmarks/_args.py``: by the layer rules nothing outside granbench.cli imports it.)
 """
 
 from __future__ import annotations
@@ -28,7 +28,7 @@ import tempfile
 import unicodedata
 from pathlib import Path
 
-from ..outputs import folder_name_problem, os_reason, symlink_on_path
+from granbench.cases.outputs import folder_name_problem, os_reason, symlink_on_path
 
 
 def _refuse(text: str, rule: str):

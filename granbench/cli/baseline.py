@@ -19,13 +19,13 @@ import json
 import sys
 from pathlib import Path
 
-from ..loader import CaseError, load_case
-from ..runner import Target, default_results, run_targets, source_version
+from granbench.cases.loader import CaseError, load_case
+from granbench.cases.runner import Target, default_results, run_targets, source_version
 from .options import RESULTS_HELP, folder_arg, folder_error, job_count
 
 
 def _baseline():
-    from compare import baseline
+    from granbench.compare import baseline
     return baseline
 
 
@@ -64,7 +64,7 @@ def check(spec: str, solver: str, results_dir, run: bool = False, quiet: bool = 
     outside its tolerance (and of a case edited since the baseline), empty if all agree.
     Nothing runs unless ``run``: a result that is not up to date (missing, stale, failed,
     damaged) raises :class:`CheckError` naming the file and why."""
-    from ..results import ResultFormatError
+    from granbench.cases.results import ResultFormatError
     B = _baseline()
     base = B.load_baseline(spec, solver)
     t = Target(spec, solver, (), results_dir)
@@ -90,7 +90,7 @@ def check_external(spec: str, name: str, solvers, results_dir, out=None) -> int:
     """Print where the import ``external:<name>`` of ``spec`` falls against our baselines of
     ``solvers``; 0 if every metric it gives is inside, 1 if some is outside. Raises
     :class:`CheckError` when there is no current import (none, or only a stale one: why)."""
-    from ..external import check_name, imported_results
+    from granbench.cases.external import check_name, imported_results
     B = _baseline()
     out = out or sys.stdout
     check_name(name)
@@ -168,7 +168,7 @@ def main(argv=None) -> int:
         if a.action == "update":
             B.require_reason(a.reason)
         if getattr(a, "external", None):
-            from ..external import check_name
+            from granbench.cases.external import check_name
             for name in a.external:
                 check_name(name)
             if a.run:

@@ -46,15 +46,15 @@ import sys
 import textwrap
 from pathlib import Path
 
-from ..limits import MAX_SWEEP_POINTS
-from ..loader import CaseError, load_case
-from ..runner import Interrupted, Target, default_results, run_targets, slug, sweep
+from granbench.cases.limits import MAX_SWEEP_POINTS
+from granbench.cases.loader import CaseError, load_case
+from granbench.cases.runner import Interrupted, Target, default_results, run_targets, slug, sweep
 from .options import RESULTS_HELP, SET_HELP, SOLVER_HELP, folder_arg, folder_error, job_count, positive_float
 
 
 def sweep_metrics(path) -> dict:
     """The sweep table's columns (:data:`cases.runner.sweep.METRICS`) from compare's definitions."""
-    from compare.metrics import run_metrics
+    from granbench.compare.metrics import run_metrics
 
     m = run_metrics(path)
     return {"peak_force_kN_m": m["peak_kN_m"], "t_peak_s": m["t_peak_s"], "static_force_kN_m": m["static_kN_m"],
@@ -70,7 +70,7 @@ def external_rows(spec: str, points, names, results_dir, metrics_fn) -> list[lis
     the measures (NaN where there is none) and the result path or why there is none."""
     import math
 
-    from ..external import imported_results
+    from granbench.cases.external import imported_results
     out = []
     for p in points:
         found = imported_results(results_dir, load_case(spec, p.overrides))
@@ -109,7 +109,7 @@ FAMILY_KEYS = ("geometry.sample_height_m", "geometry.gate_x_m")   # what a = H0/
 
 def family_error(case, grid) -> str | None:
     """Why ``--family column`` cannot be built for ``case`` and ``grid`` (None: it can)."""
-    from compare.column_family import column_case_error
+    from granbench.compare.column_family import column_case_error
 
     why = column_case_error(case)
     if why:
@@ -122,7 +122,7 @@ def family_error(case, grid) -> str | None:
 
 def build_family(rows, out: Path) -> Path | None:
     """The column-collapse family report of the sweep's finished rows, into ``out``."""
-    from compare.column_family import build_family_report
+    from granbench.compare.column_family import build_family_report
 
     paths = [r["result"] for r in rows if str(r.get("state", "")).startswith("done")
              and r.get("solver") in ("dem", "mpm")]
@@ -195,7 +195,7 @@ def main(argv=None, metrics_fn=None) -> int:
             print(f"  {e}", file=sys.stderr)
         return 2
     try:
-        from ..external import check_name
+        from granbench.cases.external import check_name
         for name in a.external:
             check_name(name)
     except CaseError as e:
@@ -250,7 +250,7 @@ def main(argv=None, metrics_fn=None) -> int:
               f"{todo} would run)")
         return 0
 
-    from .capability import unrunnable   # a solver's model that cannot run a point: before any worker
+    from granbench.cases.runner.capability import unrunnable   # a solver's model that cannot run a point: before any worker
     unable = unrunnable(targets)
     for why in unable:
         print(f"error: {why}", file=sys.stderr)

@@ -15,8 +15,8 @@ import argparse
 import sys
 from pathlib import Path
 
-from ..environment import COMPARED, differences
-from ..results import read_root_attrs
+from granbench.cases.environment import COMPARED, differences
+from granbench.cases.results import read_root_attrs
 
 ROWS = (("case", "case_label"), ("solver", "solver"), ("solver version", "solver_version"),
         ("target key", "target_key"), ("completed", "completed"), ("failure", "failure"),

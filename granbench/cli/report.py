@@ -27,10 +27,10 @@ import json
 import sys
 from pathlib import Path
 
-from ..external import imported_results
-from ..loader import NO_VALUE, CaseError
-from ..results import verify_result
-from ..runner import Target, default_results, run_targets
+from granbench.cases.external import imported_results
+from granbench.cases.loader import NO_VALUE, CaseError
+from granbench.cases.results import verify_result
+from granbench.cases.runner import Target, default_results, run_targets
 from .options import (RESULTS_HELP, SET_HELP, SOLVER_HELP, folder_arg, folder_error, job_count, nonneg_float,
                       positive_float, seed_count)
 
@@ -86,8 +86,8 @@ def main(argv=None) -> int:
     if bad:
         print(bad, file=sys.stderr)
         return 2
-    from compare import metrics, report, report_bodies
-    from compare.signals import DEFAULT_CUTOFF_HZ, FilterSpec
+    from granbench.compare import metrics, report, report_bodies
+    from granbench.compare.signals import DEFAULT_CUTOFF_HZ, FilterSpec
 
     solvers = ("dem", "mpm") if a.solver == "both" else (a.solver,)
     rdir = _results_dir(a)
@@ -111,7 +111,7 @@ def main(argv=None) -> int:
         # ensemble members (--seeds N): per (case, solver) [(label, Target)], the nominal first
         members = {}
         if a.seeds > 1:
-            from compare.baseline import ensemble_overrides, nominal_label
+            from granbench.compare.baseline import ensemble_overrides, nominal_label
             for (spec, s), t in targets.items():
                 if cases[spec].geometry.kind != "chute":
                     continue
@@ -122,7 +122,7 @@ def main(argv=None) -> int:
             if skipped:
                 print(f"note: --seeds applies to chute cases; no ensemble for {', '.join(skipped)}", flush=True)
         # the report holds every result it analyses: their outputs together must fit (before anything runs)
-        from ..runner.targets import results_memory_error
+        from granbench.cases.runner.targets import results_memory_error
         every = [*targets.values(), *(t for ms in members.values() for _, t in ms[1:]),
                  *(t for vt in variant_targets.values() for t in vt.values())]
         why = results_memory_error(every, f"granbench report --seeds {a.seeds}")
@@ -137,7 +137,7 @@ def main(argv=None) -> int:
         extra = [t for ms in members.values() for _, t in ms[1:]]
         extra += [t for vt in variant_targets.values() for t in vt.values()]
         todo = [t for t in (*targets.values(), *extra) if t.state()[0] != "done"]
-        from .capability import unrunnable   # a solver's model that cannot run a case: before any worker
+        from granbench.cases.runner.capability import unrunnable   # a solver's model that cannot run a case: before any worker
         unable = unrunnable(todo)
         for why in unable:
             print(f"error: {why}", file=sys.stderr)

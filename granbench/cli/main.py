@@ -32,7 +32,7 @@ import os
 import sys
 import textwrap
 
-from ..loader import CaseError, library_names, list_variants, load_case
+from granbench.cases.loader import CaseError, library_names, list_variants, load_case
 from .options import (RESULTS_HELP, SET_HELP, SOLVER_HELP, folder_arg, folder_error, folder_problem, positive_float,
                       job_count)
 
@@ -60,7 +60,7 @@ def cmd_cases(a) -> int:
 
 
 def _print_schema():
-    from ..schema import schema_rows
+    from granbench.cases.schema import schema_rows
     print(f"{'key':<42} {'type':<8} {'unit':<7} {'required':<9} default / meaning")
     for key, t, unit, req, default, doc in schema_rows():
         d = "" if req else f"[{_fmt(default)}] "
@@ -90,8 +90,8 @@ def _wrap(text: str, width: int = 100, indent: str = "  ") -> str:
 
 
 def _print_memory(case):
-    from ..derived import describe_memory, memory_estimate
-    from ..runner.targets import memory_limit
+    from granbench.cases.derived import describe_memory, memory_estimate
+    from granbench.cases.runner.targets import memory_limit
     print("\nmemory (estimate; granbench run refuses a solver above its limit)")
     for solver in case.run.solvers:
         est = memory_estimate(case, solver)
@@ -111,13 +111,13 @@ def cmd_show(a) -> int:
         return 2
     import dataclasses
 
-    from ..derived import summary
+    from granbench.cases.derived import summary
     case = load_case(a.case, a.overrides)
     print(f"case {case.label}  (hash {case.content_hash}, file {case.source})")
     print(_wrap(case.description, 100, "  "))
     if case.overrides:
         print(f"  overrides: {', '.join(case.overrides)}")
-    from ..schema import BLOCKS
+    from granbench.cases.schema import BLOCKS
     blocks = [(b, getattr(case, b)) for b in BLOCKS if getattr(case, b) is not None]
     blocks += [(f"bodies[{i}]", b) for i, b in enumerate(case.bodies)]
     blocks += [(f"grain_materials[{i}]", gm) for i, gm in enumerate(case.grain_materials)]
@@ -134,18 +134,18 @@ def cmd_show(a) -> int:
     for k, (v, unit) in summary(case).items():
         print(f"  {k:<52} {_fmt(v):<24} {'' if unit == '1' else unit}")
     _print_memory(case)
-    from .capability import solver_refusal
+    from granbench.cases.runner.capability import solver_refusal
     for s in case.run.solvers:   # valid, but beyond what a solver's model can run: said before any run
         why = solver_refusal(s, case)
         if why:
             print(f"warning: {why}", file=sys.stderr)
-    from ..limits import print_run_estimate
+    from granbench.cases.limits import print_run_estimate
     print_run_estimate(case)     # time steps and wall time against numerics.<solver>.max_steps / max_hours
     return 0
 
 
 def _targets(a, solvers):
-    from ..runner import Target
+    from granbench.cases.runner import Target
     kw = {"results_dir": a.results} if a.results is not None else {}
     return [Target(spec, s, tuple(a.overrides), **kw) for spec in a.case for s in solvers]
 
@@ -156,7 +156,7 @@ def _solvers(name):
 
 # ---- run / status / clean (the runner: cases.runner) ----
 def cmd_run(a) -> int:
-    from ..runner import Interrupted, run_targets
+    from granbench.cases.runner import Interrupted, run_targets
     from .options import scheduler_error
     bad = scheduler_error(a.scheduler)   # before anything: "nothing to do" then a traceback otherwise
     if bad:
@@ -173,7 +173,7 @@ def cmd_run(a) -> int:
     for why in refusals:
         print(f"not run: {why}", file=sys.stderr)
     targets = [t for t in targets if not t.refusal()]
-    from .capability import unrunnable   # what each solver's model can run (a panel in MPM: no)
+    from granbench.cases.runner.capability import unrunnable   # what each solver's model can run (a panel in MPM: no)
     unable = unrunnable(targets)
     for why in unable:
         print(f"error: {why}", file=sys.stderr)
@@ -207,7 +207,7 @@ def cmd_run(a) -> int:
 
 
 def cmd_status(a) -> int:
-    from ..runner import discover
+    from granbench.cases.runner import discover
     explicit = bool(a.case)
     specs = a.case or [f"{n}{':' + v if v else ''}" for n in library_names() for v in [None, *list_variants(n)]]
     a.case = specs
@@ -230,8 +230,8 @@ def cmd_clean(a) -> int:
     """Remove exactly the files each target owns (Target.owned_files); a symlinked file is removed
     itself, never followed; a target whose folder is reached through a symlink is refused (exit 2)
     and nothing is removed there; a file that cannot be removed (read-only folder) is said (exit 1)."""
-    from ..outputs import os_reason, symlink_on_path
-    from ..runner import Lock
+    from granbench.cases.outputs import os_reason, symlink_on_path
+    from granbench.cases.runner import Lock
     busy = refused = failed = 0
     for t in _targets(a, _solvers(a.solver)):
         link = symlink_on_path(t.folder)
@@ -258,7 +258,7 @@ def cmd_clean(a) -> int:
                 except OSError as e:
                     kept.append(f"{p.name} ({os_reason(e)})")
         try:  # the case folder's preparation cache (DEM packings, .packings/: cases.driver.remove_cache)
-            from ..driver import remove_cache
+            from granbench.cases.driver import remove_cache
             removed += remove_cache(t.folder)
         except OSError as e:
             kept.append(f".packings ({os_reason(e)})")
@@ -276,18 +276,18 @@ BENCHES = ("dem-bed", "dem-chute", "mpm-collapse")
 def cmd_bench(a, rest) -> int:
     try:
         if a.name == "dem-bed":
-            from benchmarks import dem_bed as bench
+            from granbench.benchmarks import dem_bed as bench
         elif a.name == "dem-chute":
-            from benchmarks import dem_chute as bench
+            from granbench.benchmarks import dem_chute as bench
         else:
-            from benchmarks import mpm_collapse as bench
+            from granbench.benchmarks import mpm_collapse as bench
     except ModuleNotFoundError as e:
         print(f"error: benchmark {a.name} is not available ({e})", file=sys.stderr)
         return 2
     return int(bench.main(rest) or 0)
 
 
-# ---- commands with their own parser (cases/cli/<command>.py) ----
+# ---- commands with their own parser (granbench/cli/<command>.py) ----
 def cmd_sweep(rest) -> int:
     from . import sweep
     return sweep.main(rest)
@@ -328,11 +328,11 @@ OWN_PARSER = {"sweep": cmd_sweep, "report": cmd_report, "export": cmd_export, "b
 
 
 def _option_errors(a) -> str | None:
-    """Checks of parsed options beyond their argparse types (see cases/cli/options.py), made
+    """Checks of parsed options beyond their argparse types (see granbench/cli/options.py), made
     before any case is loaded or any run starts: the folder a run writes into must be writable;
     the one status and clean read must not be a file (or lie under one)."""
     if a.cmd in ("run", "status", "clean"):
-        from ..runner import default_results
+        from granbench.cases.runner import default_results
         try:
             folder = a.results if a.results is not None else default_results()
         except CaseError as e:    # $GRANBENCH_RESULTS set but empty
@@ -351,9 +351,9 @@ class _Version(argparse.Action):
         super().__init__(option_strings, dest, nargs=0, default=argparse.SUPPRESS, **kw)
 
     def __call__(self, parser, namespace, values, option_string=None):
-        from .. import __version__
-        from ..results import git_commit
-        from ..runner.sources import SOLVERS, source_version
+        from granbench.cases import __version__
+        from granbench.cases.results import git_commit
+        from granbench.cases.runner.sources import SOLVERS, source_version
         solvers = ", ".join(f"{s} source {source_version(s)}" for s in SOLVERS)
         print(f"granbench {__version__} (commit {git_commit()}; {solvers}; Python {sys.version.split()[0]})")
         parser.exit()
