@@ -60,9 +60,14 @@ def _files(root: Path) -> set:
 
 def _outside_snapshot(*more) -> dict:
     """(path → size, mtime) of what lies where a run used to write outside its results folder (the
-    repository's .cache/dem_packings and results/) and in ``more`` folders (a test's "outside")."""
+    repository's .cache/dem_packings) and in ``more`` folders (a test's "outside").
+
+    Not the repository's results/: the suite must pass beside a user's own runs (issue 23), which
+    write there. Every test's default results folder is redirected by conftest's
+    ``$GRANBENCH_RESULTS`` to ``tmp_path/results``, which the tests watch through ``_files(tmp_path)``;
+    that the default follows the variable is tested in test_outputs."""
     out = {}
-    for d in (ROOT / ".cache" / "dem_packings", ROOT / "results", *more):
+    for d in (ROOT / ".cache" / "dem_packings", *more):
         if Path(d).is_dir():
             out.update({p: (p.lstat().st_size, p.lstat().st_mtime_ns) for p in Path(d).rglob("*")})
     return out

@@ -227,6 +227,8 @@ def test_an_empty_results_folder_is_refused_by_the_api_the_environment_and_targe
     with pytest.raises(CaseError, match=r"\$GRANBENCH_RESULTS"):
         granbench.run("chute_40:small")
     assert listing(tmp_path) == []                           # nothing written in the working folder
+    monkeypatch.setenv("GRANBENCH_RESULTS", str(tmp_path / "elsewhere"))   # the variable is the default
+    assert Path(default_results()).resolve() == (tmp_path / "elsewhere").resolve()
     monkeypatch.delenv("GRANBENCH_RESULTS")
     assert default_results().name == "results"
 
