@@ -1,5 +1,6 @@
 """DEM kernels against their slow twins; determinism; history across rebuilds."""
 
+import io
 import math
 import subprocess
 import sys
@@ -75,7 +76,8 @@ rad = rng.uniform(0.0047, 0.0094, n)
 s = System(pos, rad, density=2650.0, kn=4e5, ks=1e5, beta=0.3, mu=1.3, walls=box_walls((0,0,0),(0.15,0.15,1),0.466,0.268),
            gravity=(0,0,-9.81), dt=6e-6, skin=0.0038, nchunk=16)
 s.step(3000)
-np.save('/dev/stdout', np.concatenate([s.state['pos'].ravel(), s.state['omega'].ravel(), s.take_wall_impulse()[0].ravel()]))
+import sys
+np.save(sys.stdout.buffer, np.concatenate([s.state['pos'].ravel(), s.state['omega'].ravel(), s.take_wall_impulse()[0].ravel()]))
 """
     out = subprocess.run([sys.executable, "-c", code], capture_output=True, check=True).stdout
     return out
@@ -85,6 +87,10 @@ def test_deterministic_across_runs_and_thread_counts():
     a = _run_bed(1)
     b = _run_bed(2)
     c = _run_bed(2)
+    # the state really came back (it once went to a file /dev/stdout.npy, and b"" == b"" passed):
+    # 300 positions and spins (3 each) and the wall impulses, finite, the grains moved
+    arr = np.load(io.BytesIO(a))
+    assert arr.size >= 2 * 300 * 3 and np.isfinite(arr).all() and np.abs(arr[:900]).max() > 0.01
     assert a == b == c                                   # bitwise
 
 
