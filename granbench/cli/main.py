@@ -33,8 +33,8 @@ import sys
 import textwrap
 
 from granbench.cases.loader import CaseError, library_names, list_variants, load_case
-from .options import (RESULTS_HELP, SET_HELP, SOLVER_HELP, folder_arg, folder_error, folder_problem, positive_float,
-                      job_count)
+from .options import (CLEAN_SOLVER_HELP, RESULTS_HELP, SET_HELP, SOLVER_HELP, STATUS_SOLVER_HELP, folder_arg,
+                      folder_error, folder_problem, positive_float, job_count)
 
 EXIT_HELP = ("exit status: 0 success, 1 a run failed (or a target was locked or could not be removed), "
              "2 bad input (nothing run), 130 interrupted (Ctrl-C or SIGTERM: finished results and "
@@ -270,7 +270,9 @@ def cmd_clean(a) -> int:
     return 2 if refused else 1 if busy or failed else 0
 
 
-BENCHES = ("dem-bed", "dem-chute", "mpm-collapse")
+BENCHES = {"dem-bed": "DEM: stepping a settled bed of N polydisperse spheres",
+           "dem-chute": "DEM: the flow phase of a library chute case, neighbour rebuilds included",
+           "mpm-collapse": "MPM: granular column collapse"}
 
 
 def cmd_bench(a, rest) -> int:
@@ -323,6 +325,27 @@ def cmd_show_result(rest) -> int:
     return show_result.main(rest)
 
 
+def _own_parser_builders() -> dict:
+    """{command: build_parser} of the commands with their own parser (imported only when asked)."""
+    from . import baseline, calibrate, export, imports, report, show_result, sweep
+    return {"sweep": sweep.build_parser, "report": report.build_parser, "export": export.build_parser,
+            "baseline": baseline.build_parser, "import": imports.build_parser,
+            "calibrate": calibrate.build_parser, "show-result": show_result.build_parser}
+
+
+def command_parser(name: str) -> argparse.ArgumentParser:
+    """The parser that really parses the arguments of the subcommand ``name``: the command's own
+    (granbench/cli/<command>.py) for those in OWN_PARSER, else its subparser in :func:`build_parser`.
+    Its subcommands (``baseline check``, ``bench dem-bed``) are its subparsers' choices; the help
+    test walks them all."""
+    if name in OWN_PARSER:
+        return _own_parser_builders()[name]()
+    for act in build_parser()._actions:
+        if isinstance(act, argparse._SubParsersAction) and name in act.choices:
+            return act.choices[name]
+    raise KeyError(f"no granbench command {name!r}")
+
+
 OWN_PARSER = {"sweep": cmd_sweep, "report": cmd_report, "export": cmd_export, "baseline": cmd_baseline,
               "import": cmd_import, "calibrate": cmd_calibrate, "show-result": cmd_show_result}
 
@@ -372,9 +395,9 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--set", action="append", default=[], dest="overrides", metavar="KEY=VALUE", help=SET_HELP)
     p.add_argument("--schema", action="store_true", help="print every case key with type, unit and meaning")
 
-    def runlike(p, solver_default="both"):
+    def runlike(p, solver_default="both", solver_help=SOLVER_HELP):
         p.add_argument("case", nargs="+", help="library name or path to a .toml, optionally :variant")
-        p.add_argument("--solver", choices=("dem", "mpm", "both"), default=solver_default, help=SOLVER_HELP)
+        p.add_argument("--solver", choices=("dem", "mpm", "both"), default=solver_default, help=solver_help)
         p.add_argument("--set", action="append", default=[], dest="overrides", metavar="KEY=VALUE", help=SET_HELP)
         p.add_argument("--results", default=None, type=folder_arg, metavar="DIR", help=RESULTS_HELP)
 
@@ -394,7 +417,7 @@ def build_parser() -> argparse.ArgumentParser:
 
     p = sub.add_parser("status", help="list done / stale / missing / failed / running targets")
     p.add_argument("case", nargs="*", help="default: every library case and variant + what the results folder holds")
-    p.add_argument("--solver", choices=("dem", "mpm", "both"), default="both", help=SOLVER_HELP)
+    p.add_argument("--solver", choices=("dem", "mpm", "both"), default="both", help=STATUS_SOLVER_HELP)
     p.add_argument("--set", action="append", default=[], dest="overrides", metavar="KEY=VALUE", help=SET_HELP)
     p.add_argument("--results", default=None, type=folder_arg, metavar="DIR", help=RESULTS_HELP)
     p.add_argument("--state", action="append", choices=("done", "stale", "missing", "failed", "running", "excluded"),
@@ -403,11 +426,17 @@ def build_parser() -> argparse.ArgumentParser:
     p = sub.add_parser("clean", help="remove a target's outputs (result, log, failure record, checkpoints)",
                        epilog="exit status: 0 removed (or nothing to remove), 1 a target was busy or a file could "
                               "not be removed, 2 bad input (a symlinked folder: nothing removed through it)")
-    runlike(p)
+    runlike(p, solver_help=CLEAN_SOLVER_HELP)
     p.add_argument("--all-keys", action="store_true", help="also remove the target's stale results of other keys")
 
-    p = sub.add_parser("bench", help="performance benchmarks (particle-steps per second)", add_help=False)
-    p.add_argument("name", choices=BENCHES)
+    # bench has a help of its own (the workloads); each workload's options are its module's parser
+    # (benchmarks/<workload>.py), which gets the rest of argv: granbench bench dem-bed --help
+    p = sub.add_parser("bench", help="performance benchmarks (particle-steps per second)",
+                       description="Performance benchmarks: particle-steps per second of one workload. "
+                                   "granbench bench WORKLOAD --help lists a workload's options.")
+    work = p.add_subparsers(dest="name", required=True, metavar="WORKLOAD")
+    for name, hlp in BENCHES.items():
+        work.add_parser(name, help=hlp, add_help=False)
 
     p = sub.add_parser("report", help="run missing targets and build the comparison report", add_help=False)
     p = sub.add_parser("export", help="write an XDMF description for ParaView", add_help=False)

@@ -172,6 +172,8 @@ def folder_error(option: str, path, write: bool = True) -> str | None:
 # help texts of the options every run-like command shares
 SOLVER_HELP = ("which solver(s) to run: dem, mpm or both (default both; a solver the case leaves out of "
                "run.solvers is skipped with the case's reason, and refused when named alone)")
+CLEAN_SOLVER_HELP = "whose outputs to remove: dem, mpm or both (default both)"
+STATUS_SOLVER_HELP = "whose targets to list: dem, mpm or both (default both)"
 SET_HELP = ("override a case key, validated like the file; repeatable, e.g. --set geometry.inclination_deg=35 "
             "--set run.end_time_s=1.0 (a bare word is a string: --set preparation.release=velocity)")
 RESULTS_HELP = ("results folder (default: $GRANBENCH_RESULTS if set, else results/ in the repository — "

@@ -49,12 +49,17 @@ def describe(path: Path, flags: bool = False, out=sys.stdout) -> bool:
     return True
 
 
-def main(argv=None) -> int:
+def build_parser() -> argparse.ArgumentParser:
+    """The parser of ``granbench show-result`` (also asked by ``granbench.cli.main.command_parser``)."""
     ap = argparse.ArgumentParser(prog="granbench show-result", description=__doc__,
                                  formatter_class=argparse.RawDescriptionHelpFormatter)
     ap.add_argument("file", nargs="+", type=Path, help="result file(s) (.h5)")
     ap.add_argument("--flags", action="store_true", help="also list the CPU's flags")
-    a = ap.parse_args(argv)
+    return ap
+
+
+def main(argv=None) -> int:
+    a = build_parser().parse_args(argv)
     ok = True
     for p in a.file:
         if not p.is_file():
