@@ -28,8 +28,10 @@ Every DataItem points into the HDF5 file by a relative path
 (``name.h5:/snapshots/00000/velocity_m_s``), so the .xdmf must stay beside its
 .h5. The only data not in the result file is the Polyvertex connectivity
 (0…N−1), which XDMF readers need explicitly: it goes to a small, compressed
-sidecar ``name.xdmf.h5`` (one int32 index array per distinct point count,
-``/polyvertex_N``, shape (N, 1)).
+sidecar ``name.xdmf-connectivity.hdf5`` (one int32 index array per distinct point count,
+``/polyvertex_N``, shape (N, 1)). Its name ends in ``.hdf5``, not ``.h5``, so no result
+glob (``dem-*.h5``) matches it; an export removes the sidecar an earlier version left
+under the old name ``name.xdmf.h5`` (docs/DECISIONS.md).
 
 Open the .xdmf in ParaView with the reader "Xdmf3 Reader" (``Xdmf3ReaderT`` in
 ``paraview.simple``); "Xdmf3 Reader (Top Level Partition)" (``Xdmf3ReaderS``)
@@ -71,8 +73,49 @@ def _attribute_type(shape) -> str:
     return "Matrix"
 
 
+SIDECAR_SUFFIX = ".xdmf-connectivity.hdf5"   # not .h5: no result glob (dem-*.h5, *.h5) matches it
+OLD_SIDECAR_SUFFIX = ".xdmf.h5"              # the name before issue 30: matched dem-*.h5
+
+
 def sidecar_path(h5_path) -> Path:
-    return Path(h5_path).with_suffix(".xdmf.h5")
+    """The connectivity sidecar of a result's XDMF: ``NAME.xdmf-connectivity.hdf5`` beside
+    ``NAME.h5``. It ends in ``.hdf5``, not ``.h5``, so that no result glob (``dem-*.h5``,
+    ``*-<key>.h5``, ``*.h5`` in a case folder) takes it for a result (docs/DECISIONS.md)."""
+    return Path(h5_path).with_suffix(SIDECAR_SUFFIX)
+
+
+def old_sidecar_path(h5_path) -> Path:
+    """Where an export before issue 30 put the sidecar: ``NAME.xdmf.h5``."""
+    return Path(h5_path).with_suffix(OLD_SIDECAR_SUFFIX)
+
+
+def is_sidecar(path) -> bool:
+    """Whether ``path`` is an XDMF connectivity sidecar (this name or the old one) rather than a
+    result: a regular file whose HDF5 root says it holds Polyvertex connectivity. Reads only its
+    root attribute; a file that is not HDF5 is not a sidecar."""
+    p = Path(path)
+    if not (p.name.endswith(SIDECAR_SUFFIX) or p.name.endswith(OLD_SIDECAR_SUFFIX)):
+        return False
+    try:
+        if not p.is_file() or p.is_symlink():
+            return False
+        with h5py.File(p, "r") as f:
+            doc = f.attrs.get("doc", "")
+    except (OSError, ValueError):
+        return False
+    return (doc.decode() if isinstance(doc, bytes) else str(doc)).startswith("Polyvertex connectivity")
+
+
+def remove_old_sidecar(h5_path) -> Path | None:
+    """Remove the sidecar an earlier export left under the old name (``NAME.xdmf.h5``), so that a
+    re-export leaves no stray file a result glob would match; only a regular file that
+    :func:`is_sidecar` recognises is removed (anything else of that name is left alone). Returns
+    the removed path, or None."""
+    old = old_sidecar_path(h5_path)
+    if is_sidecar(old):
+        old.unlink()
+        return old
+    return None
 
 
 def _connectivity_dtype(n: int):
@@ -142,17 +185,19 @@ def xdmf_path(h5_path) -> Path:
 
 def tmp_name(path) -> Path:
     """The fixed temporary name an output of the pair is written under before its rename
-    (``NAME.xdmf.tmp``, ``NAME.xdmf.h5.tmp``: files a target owns, so ``clean`` knows them)."""
+    (``NAME.xdmf.tmp``, ``NAME.xdmf-connectivity.hdf5.tmp``: files a target owns, so ``clean``
+    knows them)."""
     p = Path(path)
     return p.with_name(p.name + ".tmp")
 
 
 def write_xdmf(h5_path, out: Path | None = None) -> Path:
-    """Write the XDMF file (and its connectivity sidecar) beside ``h5_path``
+    """Write the XDMF file (and its connectivity sidecar, :func:`sidecar_path`) beside ``h5_path``
     (or at ``out``, which must be in the same folder). Both are written by the output rule of
     :mod:`cases.outputs` (regular files, no symlink, never the input itself; a temporary name
     and a rename, removed on any error): a path that breaks it raises
-    :class:`cases.outputs.OutputError` (an OSError) naming it."""
+    :class:`cases.outputs.OutputError` (an OSError) naming it. A sidecar of the old name
+    (``NAME.xdmf.h5``) is removed once the new pair is in place."""
     h5_path = Path(h5_path)
     out = Path(out) if out else xdmf_path(h5_path)
     side = sidecar_path(h5_path)
@@ -174,4 +219,5 @@ def write_xdmf(h5_path, out: Path | None = None) -> Path:
     buf.write(b'<?xml version="1.0" encoding="utf-8"?>\n<!DOCTYPE Xdmf SYSTEM "Xdmf.dtd" []>\n')
     tree.write(buf, encoding="utf-8", xml_declaration=False)
     write_output(out, buf.getvalue(), inputs=(h5_path,), tmp=tmp_name(out))
+    remove_old_sidecar(h5_path)   # the .xdmf now names the new sidecar: the old one is stray
     return out

@@ -311,7 +311,9 @@ class Target:
             ".partial.h5", ".partial.h5.tmp", ".partial.incomplete.h5",           # the worker's unstamped file
             ".log", *(f".log.{i}" for i in range(1, LOG_KEEP + 1)),               # this run's log, earlier runs'
             ".failed.json", ".failed.json.tmp", ".lock",
-            ".xdmf", ".xdmf.h5", ".xdmf.tmp", ".xdmf.h5.tmp")]                    # granbench export's, beside it
+            ".xdmf", ".xdmf.tmp",                                                 # granbench export's, beside it
+            ".xdmf-connectivity.hdf5", ".xdmf-connectivity.hdf5.tmp",             # (compare.xdmf.sidecar_path)
+            ".xdmf.h5", ".xdmf.h5.tmp")]                                          # its sidecar before issue 30
 
     def owned_files(self, key: str | None = None) -> list[Path]:
         """The files (symlinks included, never followed) this target has for ``key``

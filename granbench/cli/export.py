@@ -4,8 +4,10 @@ time series of moving points with their fields: one grid per snapshot, with its
 own Time, Polyvertex topology, Geometry (that snapshot's position_m) and point
 attributes (position_m, velocity_m_s, mass_kg, volume_m3 and, where present,
 radius_m, angular_velocity_rad_s, stress_Pa, id, colour). No copy of the data: DataItems point into the .h5; only the
-Polyvertex connectivity 0…N−1 goes to a small sidecar RESULT.xdmf.h5 (see
-compare/xdmf.py). Exit status: 0 written, 2 a file missing or unreadable, or an output refused.
+Polyvertex connectivity 0…N−1 goes to a small sidecar RESULT.xdmf-connectivity.hdf5 (see
+compare/xdmf.py; not .h5, so that a glob such as dem-*.h5 never takes it for a result; the
+sidecar an earlier version wrote as RESULT.xdmf.h5 is removed, and skipped with a note when
+named). Exit status: 0 written, 2 a file missing or unreadable, or an output refused.
 
 With ``--csv OUT.csv`` it writes instead the one result (RESULT.h5, or the current result of
 ``--case SPEC --solver dem|mpm``) in the import format of ``granbench import`` (cases/external.py,
@@ -43,7 +45,8 @@ def build_parser() -> argparse.ArgumentParser:
                "speed = mag(velocity_m_s) via the Calculator.\n"
                "meshio: meshio.xdmf.TimeSeriesReader (meshio.read reads a single mesh, not a time\n"
                "series); per step, read_data(k) gives the moving positions as point data \"position_m\".\n"
-               "Keep RESULT.xdmf and RESULT.xdmf.h5 in the folder of RESULT.h5 (relative references).\n\n"
+               "Keep RESULT.xdmf and RESULT.xdmf-connectivity.hdf5 in the folder of RESULT.h5 (relative\n"
+               "references).\n\n"
                "examples:\n"
                "  granbench export results/chute_40__small/dem-<key>.h5                      # XDMF\n"
                "  granbench export results/chute_40__small/dem-<key>.h5 --csv dem.csv --snapshots dem.npz\n"
@@ -159,11 +162,16 @@ def main(argv=None) -> int:
         ap.error("--snapshots, --who, --case, --set and --results go with --csv")
     if not a.results:
         ap.error("the following arguments are required: RESULT.h5")
-    from granbench.compare.xdmf import write_xdmf
+    from granbench.compare.xdmf import is_sidecar, sidecar_path, write_xdmf
 
     from granbench.cases.results import ResultFormatError, read_result, verify_result
     status = 0
+    written = set()
     for p in map(Path, a.results):
+        if os.path.abspath(p) in written or is_sidecar(p):
+            # a glob expanded before the export (old sidecar name RESULT.xdmf.h5, removed by now)
+            print(f"skipped {p}: an XDMF connectivity sidecar, not a result")
+            continue
         why = input_problem(p)
         if why:
             print(f"error: {p}: {why}", file=sys.stderr)
@@ -194,10 +202,11 @@ def main(argv=None) -> int:
             print(f"error: {p}: could not write its XDMF: {e}", file=sys.stderr)
             status = 2
             continue
+        written.add(os.path.abspath(p.with_suffix(".xdmf.h5")))   # the old sidecar this export removed
         note = "" if r.completed else " (run did not complete: partial snapshots)"
         if verdict:  # an older writer's file: readable, its data unverifiable
             note += f" (note: {verdict}, not verified)"
-        print(f"wrote {out} ({len(r.snapshots)} snapshots; connectivity in {out.with_suffix('.xdmf.h5').name}){note}")
+        print(f"wrote {out} ({len(r.snapshots)} snapshots; connectivity in {sidecar_path(p).name}){note}")
     return status
 
 

@@ -226,10 +226,12 @@ TABLE = [
         ("character device",)),
     Out("xdmf-symlink-in-the-way", ex("export", S, setup=lambda t: {"l": link(t / "in", "res.xdmf", t / "victim")}),
         ("res.xdmf", "symbolic link")),
-    Out("xdmf-sidecar-symlink", ex("export", S, setup=lambda t: {"l": link(t / "in", "res.xdmf.h5", t / "victim")}),
-        ("res.xdmf.h5", "symbolic link")),
-    Out("xdmf-sidecar-directory", ex("export", S, setup=lambda t: ((t / "in" / "res.xdmf.h5").mkdir(), {})[1]),
-        ("res.xdmf.h5", "it is a folder")),
+    Out("xdmf-sidecar-symlink",
+        ex("export", S, setup=lambda t: {"l": link(t / "in", "res.xdmf-connectivity.hdf5", t / "victim")}),
+        ("res.xdmf-connectivity.hdf5", "symbolic link")),
+    Out("xdmf-sidecar-directory",
+        ex("export", S, setup=lambda t: ((t / "in" / "res.xdmf-connectivity.hdf5").mkdir(), {})[1]),
+        ("res.xdmf-connectivity.hdf5", "it is a folder")),
     Out("xdmf-would-be-the-input", ex("export", "{tmp}/in/r.xdmf",
                                       setup=lambda t: (shutil.copyfile(RESULT, t / "in" / "r.xdmf"), {})[1]),
         ("r.xdmf", "the input", "itself")),
@@ -345,7 +347,7 @@ def _npz_device(tmp: Path) -> Path:
 
 
 def _sidecar_device(tmp: Path) -> Path:
-    p = tmp / "in" / "res.xdmf.h5"
+    p = tmp / "in" / "res.xdmf-connectivity.hdf5"
     if os.geteuid() == 0:
         os.mknod(p, 0o666 | stat.S_IFCHR, os.makedev(1, 7))
     else:

@@ -1,6 +1,6 @@
 """The XDMF written by `granbench export` is valid XDMF 3 and references the HDF5
 datasets (no copy; the Polyvertex connectivity 0..N−1 sits in a small sidecar
-name.xdmf.h5): parsed with xml.etree, every DataItem path exists in the file with
+name.xdmf-connectivity.hdf5, never matched by a result glob): parsed with xml.etree, every DataItem path exists in the file with
 the declared dimensions and number type, every Information has Name and Value,
 the time collection matches the snapshots and every step has its own Geometry.
 Read back with meshio's TimeSeriesReader (a test dependency), the steps, times,
@@ -22,7 +22,7 @@ from granbench.cases import load_case
 from granbench.cli.export import main as export_main
 from granbench.cases.results import ResultWriter
 from granbench.compare.synthetic import write_synthetic
-from granbench.compare.xdmf import write_xdmf
+from granbench.compare.xdmf import sidecar_path, write_xdmf
 
 
 def check_xdmf(xdmf_path, h5_path):
@@ -36,7 +36,7 @@ def check_xdmf(xdmf_path, h5_path):
     assert coll.get("GridType") == "Collection" and coll.get("CollectionType") == "Temporal"
     grids = coll.findall("Grid")
     assert len(list(coll)) == len(grids)   # nothing but the step grids (meshio counts the children as steps)
-    with h5py.File(h5_path, "r") as f, h5py.File(h5_path.with_suffix(".xdmf.h5"), "r") as side:
+    with h5py.File(h5_path, "r") as f, h5py.File(sidecar_path(h5_path), "r") as side:
         snaps = sorted(f["snapshots"])
         assert len(grids) == len(snaps)
         times = []
@@ -62,7 +62,7 @@ def check_xdmf(xdmf_path, h5_path):
                 assert it.get("Format") == "HDF"
                 fname, dpath = it.text.strip().split(":", 1)
                 # relative: the XDMF sits beside the file; connectivity lives in the small sidecar
-                assert fname in (h5_path.name, h5_path.with_suffix(".xdmf.h5").name)
+                assert fname in (h5_path.name, sidecar_path(h5_path).name)
                 src = f if fname == h5_path.name else side
                 assert dpath in src, dpath
                 d = src[dpath]
@@ -103,7 +103,7 @@ def test_xdmf_references_every_snapshot_dataset(tmp_path, solver):
     if solver == "mpm":
         assert types["stress_Pa"] == "Tensor"
     # no data copied: the XDMF and its connectivity sidecar are small next to the HDF5 file
-    assert out.stat().st_size + p.with_suffix(".xdmf.h5").stat().st_size < p.stat().st_size / 2
+    assert out.stat().st_size + sidecar_path(p).stat().st_size < p.stat().st_size / 2
 
 
 def test_xdmf_of_a_changing_point_count(tmp_path):
@@ -112,7 +112,7 @@ def test_xdmf_of_a_changing_point_count(tmp_path):
     types = {a.get("Name"): a.get("AttributeType") for a in grids[0].findall("Attribute")}
     assert types["colour"] == types["id"] == types["radius_m"] == "Scalar"
     assert types["angular_velocity_rad_s"] == "Vector"
-    with h5py.File(p.with_suffix(".xdmf.h5"), "r") as side:
+    with h5py.File(sidecar_path(p), "r") as side:
         assert sorted(side) == ["polyvertex_4", "polyvertex_6"]
 
 
@@ -238,3 +238,75 @@ def test_paraview_xdmf3_reader_sees_moving_points(tmp_path, solver):
                                                  pos[:, 1].max(), pos[:, 2].min(), pos[:, 2].max()]), reader
             assert s["arrays"] == fields, reader
         assert s1["bounds"][1] > s0["bounds"][1] + 0.01, reader     # the front moved down the chute
+
+
+# ---- the sidecar is never taken for a result (issue 30 item 2) ----
+def _exported_case_folder(tmp_path, capsys):
+    """A case folder with a runner-named DEM result and an MPM one, each exported twice."""
+    folder = tmp_path / "chute_40__small"
+    folder.mkdir()
+    dem, _ = write_synthetic(folder / f"dem-{'0123456789abcdef'}.h5", "dem", seed=1, end_time_s=0.2)
+    mpm, _ = write_synthetic(folder / f"mpm-{'fedcba9876543210'}.h5", "mpm", seed=1, end_time_s=0.2)
+    for _ in range(2):                                   # a re-export replaces the pair in place
+        assert export_main([str(dem), str(mpm)]) == 0
+    capsys.readouterr()
+    return folder, dem, mpm
+
+
+def test_result_globs_match_only_results_after_an_export(tmp_path, capsys):
+    folder, dem, mpm = _exported_case_folder(tmp_path, capsys)
+    key = dem.stem.split("-", 1)[1]
+    assert sorted(folder.glob("dem-*.h5")) == [dem]
+    assert sorted(folder.glob("mpm-*.h5")) == [mpm]
+    assert sorted(folder.glob(f"*-{key}.h5")) == [dem]
+    assert sorted(folder.glob("*.h5")) == [dem, mpm]
+    assert sorted(p.name for p in folder.iterdir()) == sorted(
+        [dem.name, mpm.name, dem.with_suffix(".xdmf").name, mpm.with_suffix(".xdmf").name,
+         sidecar_path(dem).name, sidecar_path(mpm).name])          # nothing stray, no .tmp
+    import granbench
+    for p in folder.glob("*-*.h5"):                       # the README's glob, through the Python API
+        granbench.load(p)
+    # the README's shell line: granbench export results/chute_40__small/dem-*.h5 (its expansion)
+    assert export_main(sorted(map(str, folder.glob("dem-*.h5")))) == 0
+    assert export_main(sorted(map(str, folder.glob("*.h5")))) == 0
+    assert "error" not in capsys.readouterr().err
+
+
+def test_meshio_reads_the_renamed_sidecar(tmp_path, capsys):
+    meshio = pytest.importorskip("meshio")
+    folder, dem, _ = _exported_case_folder(tmp_path, capsys)
+    assert sidecar_path(dem).suffix != ".h5"
+    (points, cells), num_steps, _ = meshio_steps(meshio, dem.with_suffix(".xdmf"))
+    assert num_steps >= 2 and cells[0].data.shape == (len(points), 1)
+
+
+def test_reexport_removes_the_old_sidecar_name(tmp_path, capsys):
+    """An export by an earlier version left ``NAME.xdmf.h5``: the next export removes it, and an
+    argument list that still names it (a glob expanded before) skips it instead of failing."""
+    p, _ = write_synthetic(tmp_path / "dem-0123456789abcdef.h5", "dem", seed=1, end_time_s=0.2)
+    old = p.with_suffix(".xdmf.h5")
+    with h5py.File(old, "w") as f:                       # the old sidecar's form
+        f.attrs["doc"] = f"Polyvertex connectivity for {p.with_suffix('.xdmf').name} (vertex k = point k of {p.name})"
+        f.create_dataset("polyvertex_3", data=np.arange(3, dtype=np.int32).reshape(3, 1))
+    assert export_main([str(p), str(old)]) == 0
+    out = capsys.readouterr()
+    assert not old.exists() and "not a result" in out.out + out.err
+    assert sorted(tmp_path.glob("*.h5")) == [p]
+
+
+def test_runner_owns_and_cleans_the_sidecar(tmp_path, capsys, monkeypatch):
+    """clean removes the export's pair (the new sidecar name and the old one), and the runner's
+    result discovery never lists a sidecar."""
+    from granbench.cases.runner import Target
+    from granbench.cases.runner.targets import INDEX
+    t = Target("chute_40:small", "dem", results_dir=tmp_path / "res")
+    t.folder.mkdir(parents=True)
+    write_synthetic(t.path, "dem", seed=1, end_time_s=0.2)
+    assert export_main([str(t.path)]) == 0
+    old = t.path.with_suffix(".xdmf.h5")
+    old.write_bytes(b"")
+    assert {sidecar_path(t.path).name, old.name} <= set(t.owned_names())
+    assert [p for p, _, _ in INDEX.completed(t.folder, "dem")] == [t.path]
+    from granbench.cli.main import main
+    assert main(["clean", "chute_40:small", "--solver", "dem", "--results", str(tmp_path / "res")]) == 0
+    assert list(t.folder.iterdir()) == []

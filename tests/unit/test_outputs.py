@@ -183,7 +183,7 @@ def test_xdmf_pair_is_written_by_the_rule_and_rewritten_cleanly(tmp_path, result
     r = tmp_path / "r.h5"
     shutil.copyfile(result_file, r)
     assert main(["export", str(r)]) == 0 and main(["export", str(r)]) == 0     # the second replaces both
-    assert listing(tmp_path) == ["r.h5", "r.xdmf", "r.xdmf.h5"]
+    assert listing(tmp_path) == ["r.h5", "r.xdmf", "r.xdmf-connectivity.hdf5"]
     (tmp_path / "r.xdmf").unlink()
     (tmp_path / "r.xdmf").symlink_to(tmp_path / "victim")
     assert main(["export", str(r)]) == 2
