@@ -26,9 +26,12 @@ record says when that failed too), and the other targets go on; a worker that di
 of an exception has its last traceback line in the record's ``why``.
 
 After the worker exits, with the lock still held, :func:`tidy` removes what it
-cannot have finished (a killed worker's ``.partial.h5.tmp``, checkpoint files the
-manifest does not name, e.g. a save cut short by a full disk) and, when the run
-completed, the ``.incomplete.h5`` of an earlier failed run.
+cannot have finished (a killed or timed-out worker's ``.partial.h5.tmp``, checkpoint
+files the manifest does not name, e.g. a save cut short by a full disk) and, when the
+run completed, the ``.incomplete.h5`` of an earlier failed run; an incomplete result
+of a failed run (``NAME.incomplete.h5``) is kept. It also runs once the lock is taken,
+before the worker starts, for what a runner killed from outside (``timeout -s KILL``)
+could not tidy. ``--timeout`` kills the worker's whole process group.
 """
 
 from __future__ import annotations
@@ -327,6 +330,9 @@ def _run(target: Target, key: str, path: Path, rec: dict, why: str, t0: float, *
             return {**rec, "status": "skipped", "why": why2}
         if force:
             Checkpoints(ck_path).remove()
+        # a runner killed from outside (timeout -s KILL, a CI job's limit) tidied nothing: its worker
+        # died by PDEATHSIG, leaving .partial.h5.tmp; with the lock ours, no worker writes them now
+        tidy(path, key, completed=False)
         fail_path.unlink(missing_ok=True)
         cmd += [sys.executable, "-u", "-m", "granbench.cases.runner.worker", "--case", target.spec, "--solver", target.solver,
                 "--case-json", "-", "--solver-hash", target.case_hash,
@@ -357,9 +363,12 @@ def _run(target: Target, key: str, path: Path, rec: dict, why: str, t0: float, *
                 pass
             timer = None
             if timeout:
-                def _kill():
-                    timed_out.set()
-                    proc.kill()
+                def _kill():   # the worker's whole process group (start_new_session): nothing of
+                    timed_out.set()   # it outlives the kill and writes after tidy()
+                    try:
+                        os.killpg(proc.pid, signal.SIGKILL)
+                    except OSError:
+                        proc.kill()
                 timer = threading.Timer(timeout, _kill)
                 timer.daemon = True
                 timer.start()
@@ -386,9 +395,11 @@ def _run(target: Target, key: str, path: Path, rec: dict, why: str, t0: float, *
                     timer.cancel()
         finally:
             control.discard(proc)
-            log.close()
-            if proc.poll() is not None:   # never under a live worker
-                tidy(path, key, completed=proc.returncode == 0 and path.exists())
+            try:
+                log.close()
+            finally:   # tidied even when closing the log fails (disk full)
+                if proc.poll() is not None:   # never under a live worker
+                    tidy(path, key, completed=proc.returncode == 0 and path.exists())
     finally:
         lock.__exit__(None, None, None)
     seconds = time.time() - t0

@@ -210,3 +210,47 @@ def test_dask_execute_applies_forwarded_variables_only_while_it_runs(tmp_path, m
 def test_insecure_scheduler_warning():
     assert gd.insecure("tcp://10.0.0.5:8786") and "tls://" in gd.insecure("tcp://10.0.0.5:8786")
     assert gd.insecure("tcp://127.0.0.1:8786") is None and gd.insecure("tls://10.0.0.5:8786") is None
+
+
+# ---- a timed-out run leaves no .partial.h5.tmp (issue 30 item 3) ----
+def test_a_timed_out_run_leaves_no_partial_tmp_and_keeps_the_incomplete_result(tmp_path, monkeypatch):
+    """--timeout kills the worker mid-run (its .partial.h5.tmp is open); the runner removes the
+    unstamped file, and the NAME.incomplete.h5 an earlier failed run left (kept by the rules)
+    stays."""
+    use_fake(monkeypatch, mode="hang")
+    t = Target(f"{case_copy(tmp_path)}:small", "dem", results_dir=tmp_path / "res")
+    t.folder.mkdir(parents=True)
+    kept = t.path.with_suffix(".incomplete.h5")
+    kept.write_bytes(b"an earlier failed run's partial result")
+    seen = []
+    rec = execute.run_target(t, timeout=2.0, on_line=lambda tt, line: seen.append(
+        os.path.exists(t.path.with_name(t.path.stem + ".partial.h5.tmp"))))
+    assert rec["status"] == "failed" and "timed out" in rec["why"]
+    assert any(seen), "the worker had its .partial.h5.tmp open when it was killed"
+    names = sorted(p.name for p in t.folder.iterdir())
+    assert not [n for n in names if ".partial" in n], names
+    assert kept.read_bytes() == b"an earlier failed run's partial result"
+    assert not t.lock_path.exists()
+
+
+def test_a_killed_runner_s_leftovers_go_before_the_next_worker_starts(tmp_path, monkeypatch):
+    """A runner killed from outside (timeout -s KILL, a CI job's limit) tidies nothing: its
+    worker dies by PDEATHSIG and leaves .partial.h5.tmp and a dead lock. The next run removes
+    them under the lock before its worker starts, keeping NAME.incomplete.h5."""
+    use_fake(monkeypatch)
+    t = Target(f"{case_copy(tmp_path)}:small", "dem", results_dir=tmp_path / "res")
+    t.folder.mkdir(parents=True)
+    stem = t.path.stem
+    left = [t.folder / f"{stem}.partial.h5.tmp", t.folder / f"{stem}.partial.h5"]
+    for p in left:
+        p.write_bytes(b"a killed worker's unstamped file")
+    kept = t.folder / f"{stem}.incomplete.h5"
+    kept.write_bytes(b"kept")
+    first = []
+
+    def on_line(tt, line):
+        if not first:
+            first.append([p.name for p in left if p.exists()])
+    assert execute.run_target(t, on_line=on_line)["status"] == "done"
+    assert first == [[]], f"still there while the new worker ran: {first}"
+    assert not any(p.exists() for p in left)
