@@ -4,7 +4,7 @@ No dependency (tqdm is not installed in the project's environment and ``rich``
 is not a declared dependency): on a terminal the block of live lines is
 redrawn in place with ANSI cursor movement; elsewhere (CI, a log file, a pipe)
 progress comes out as plain, rate-limited lines without carriage returns, each
-starting with the wall-clock time (HH:MM:SS);
+starting with the wall-clock time (HH:MM:SS), the end of each phase once;
 ``quiet`` prints only failures and the final summary.
 
 Workers report ``progress sim_t=… end_t=… steps=… steps_per_s=… eta_s=…``
@@ -106,6 +106,7 @@ class Progress:
         self._live: dict[str, str] = {}       # name → last progress text
         self._frac: dict[str, float] = {}     # name → run fraction of a running target
         self._last_plain: dict[str, float] = {}
+        self._ended: set = set()              # (name, phase) whose end line was printed (plain lines)
         self._drawn = 0
         self._last_draw = 0.0
         self.counts: dict[str, int] = {}
@@ -152,6 +153,7 @@ class Progress:
     def start(self, name: str, why: str = ""):
         with self._lock:
             self._live[name] = "starting"
+            self._ended = {k for k in self._ended if k[0] != name}
             if not self.quiet:
                 self._emit(f"run  {name}: {why}" if why else f"run  {name}")
 
@@ -170,10 +172,17 @@ class Progress:
                 if now - self._last_draw >= 0.1:
                     self._clear()
                     self._draw()
-            elif now - self._last_plain.get(name, 0.0) >= self.interval_s or p["sim_t"] >= p["end_t"]:
-                self._last_plain[name] = now
-                self.stream.write(f"{stamp()}  {name}: {text}   {self._bar()}\n")
-                self.stream.flush()
+            else:
+                at_end = p["sim_t"] >= p["end_t"]
+                end_key = (name, p.get("phase", "run"))
+                if end_key in self._ended:   # the driver reports the end twice: the line comes out once
+                    return
+                if at_end or now - self._last_plain.get(name, 0.0) >= self.interval_s:
+                    self._last_plain[name] = now
+                    if at_end:
+                        self._ended.add(end_key)
+                    self.stream.write(f"{stamp()}  {name}: {text}   {self._bar()}\n")
+                    self.stream.flush()
 
     def finish(self, name: str, status: str, msg: str = ""):
         with self._lock:

@@ -80,3 +80,20 @@ def test_quiet_prints_failures_and_the_summary_only():
     lines = out.getvalue().splitlines()
     assert re.match(STAMP + " FAIL b / dem: boom", lines[0]) and lines[1].startswith("2 target(s): 1 done, 1 failed")
     assert len(lines) == 2
+
+
+def test_the_end_line_is_printed_once_off_a_terminal():
+    """The driver reports the end twice (the loop's last report and the whole-loop rate): the
+    100 % line comes out once, whatever the rate limit (issue 30 item 3)."""
+    end = "progress phase=run sim_t=1.5 end_t=1.5 steps=750 steps_per_s=1000 eta_s=0"
+    for interval in (0, 3600):
+        out = io.StringIO()
+        pr = Progress(1, stream=out, interval_s=interval)
+        pr.start("a / dem")
+        pr.update("a / dem", LINE)
+        pr.update("a / dem", end)
+        pr.update("a / dem", end.replace("steps_per_s=1000", "steps_per_s=990"))
+        pr.finish("a / dem", "done")
+        pr.close()
+        text = out.getvalue()
+        assert text.count("(100 %)") == 1, text
