@@ -860,13 +860,17 @@ def provenance_rows(cr, keys) -> pd.DataFrame:
     return pd.DataFrame(rows)
 
 
-def render_figures(cr, folder: Path, figures) -> list:
+def render_figures(cr, folder: Path, figures, progress=None) -> list:
     """Draw ``figures`` (``(name, fn, caption)``, ``fn(cr)`` → PNG bytes or None when it does not
     apply) into ``folder/fig_<name>.png`` and, where the figure has one (:class:`FigureBytes`), its
     vector twin ``folder/fig_<name>.svg``; returns ``[(name, png or None, caption)]``, a figure that
-    fails becoming a caption that says why (one broken figure must not lose the report)."""
+    fails becoming a caption that says why (one broken figure must not lose the report).
+    ``progress(text)``, when given, is told ``figure i/n NAME`` before each figure is drawn."""
     figs = []
-    for name, fn, caption in figures:
+    figures = list(figures)
+    for i, (name, fn, caption) in enumerate(figures, 1):
+        if progress is not None:
+            progress(f"figure {i}/{len(figures)} {name}")
         try:
             png = fn(cr)
         except Exception as e:  # noqa: BLE001 — one broken figure must not lose the report
@@ -1105,14 +1109,17 @@ def metrics_csv_frame(cr: CaseReport, units: dict) -> pd.DataFrame:
     return pd.DataFrame(rows, columns=list(METRICS_CSV_COLUMNS)).astype({"value": "float64"})
 
 
-def build_case_report(cr: CaseReport, out_dir: Path) -> Path:
-    """Render figures and write report.html / report.md / fig_*.png / metrics.csv."""
+def build_case_report(cr: CaseReport, out_dir: Path, progress=None) -> Path:
+    """Render figures and write report.html / report.md / fig_*.png / metrics.csv; ``progress(text)``,
+    when given, is told each figure (:func:`render_figures`) and then ``tables and pages``."""
     folder = Path(out_dir) / folder_name(cr.label)
     folder.mkdir(parents=True, exist_ok=True)
     for old in (*folder.glob("fig_*.png"), *folder.glob("fig_*.svg")):
         old.unlink()
     cr.folder = folder
-    figs = render_figures(cr, folder, (*FIGURES, *paper_figure_specs(cr))) if cr.available else []
+    figs = render_figures(cr, folder, (*FIGURES, *paper_figure_specs(cr)), progress) if cr.available else []
+    if progress is not None:
+        progress("tables and pages")
     title = f"granbench report — {cr.label}"
     status = _status_lines(cr)
     notes = _notes(cr)

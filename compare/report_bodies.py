@@ -955,9 +955,10 @@ def _tables(cr: BodiesCaseReport) -> list[tuple[str, pd.DataFrame]]:
     return tables
 
 
-def build_bodies_report(cr: BodiesCaseReport, out_dir: Path) -> Path:
+def build_bodies_report(cr: BodiesCaseReport, out_dir: Path, progress=None) -> Path:
     """Render figures and write report.html / report.md / fig_*.png / metrics.csv of a bodies case
-    into ``out_dir/<folder>/``; returns the report.html path."""
+    into ``out_dir/<folder>/``; returns the report.html path. ``progress(text)``, when given, is
+    told each figure (``figure i/n NAME``) and then ``tables and pages``."""
     folder = Path(out_dir) / folder_name(cr.label)
     folder.mkdir(parents=True, exist_ok=True)
     for old in folder.glob("fig_*.png"):
@@ -972,7 +973,9 @@ def build_bodies_report(cr: BodiesCaseReport, out_dir: Path) -> Path:
                 w = cr.available[0].analysis.window
                 caption += f" Filter: {cr.settings.filter.describe()}. Steady window: {w.rule}."
             todo.append((name, fn, caption))
-        figs = render_figures(cr, folder, todo)
+        figs = render_figures(cr, folder, todo, progress)
+    if progress is not None:
+        progress("tables and pages")
     title = f"granbench report — {cr.label}"
     status = _status_lines(cr)
     notes = _notes(cr)

@@ -12,6 +12,10 @@ With ``--mpm-variant NAME`` the MPM run of the case file's variant NAME (e.g. th
 calibrated μ(I) continuum, ``small_mu_i``) is a further column and curve, "MPM (NAME)";
 ``--dem-variant NAME`` likewise for DEM (e.g. rolling resistance, "DEM (NAME)").
 
+While it builds, each case says what it is doing on stdout (``report LABEL: reading and
+analysing 2 result(s)``, ``report LABEL: figure 3/9 snapshots``, ``report LABEL: tables and
+pages``), one plain line a step; ``-q`` leaves these out.
+
 Layout: OUT/index.html, OUT/index.md, OUT/<case>/report.html (self-contained),
 OUT/<case>/report.md + fig_*.png, OUT/<case>/metrics.csv (tidy metrics).
 
@@ -64,7 +68,8 @@ def build_parser() -> argparse.ArgumentParser:
                     help="the same for DEM: the DEM run of the case file's variant NAME as a column \"DEM (NAME)\" "
                          "(e.g. --dem-variant small_rolling: rolling resistance beside free rotation)")
     ap.add_argument("--timeout", type=positive_float, default=None, help="seconds before a run is killed")
-    ap.add_argument("-q", "--quiet", action="store_true", help="no progress lines from the runs")
+    ap.add_argument("-q", "--quiet", action="store_true",
+                    help="no progress lines (from the runs, and while the report is built)")
     return ap
 
 
@@ -154,6 +159,13 @@ def main(argv=None) -> int:
             for t, rec in zip(todo, recs):
                 if id(t) in nominal:      # a member's record never stands for the nominal run
                     records[(t.spec, t.solver)] = rec
+    def say(label):
+        """The progress printer of one case's build: ``report LABEL: TEXT`` lines (none with -q)."""
+        def progress(text):
+            if not a.quiet:
+                print(f"report {label}: {text}", flush=True)
+        return progress
+
     cutoff = DEFAULT_CUTOFF_HZ if a.cutoff_hz is None else (None if a.cutoff_hz == 0 else a.cutoff_hz)
     settings = metrics.Settings(filter=FilterSpec(cutoff))
     out = Path(a.out)
@@ -210,6 +222,8 @@ def main(argv=None) -> int:
             for s, (p, why) in imported.stale.items():
                 paths[s] = p
                 warnings[s] = f"STALE import shown: {why}"
+        progress = say(labels[spec])
+        progress(f"reading and analysing {sum(p is not None for p in paths.values())} result(s)")
         if cases[spec].geometry.kind == "bodies":     # drum, mixer, sphere pairs: compare/report_bodies.py
             cr = report_bodies.bodies_case_report(labels[spec], paths, notes, settings, case=cases[spec])
         else:
@@ -218,13 +232,16 @@ def main(argv=None) -> int:
             cr.entries[s].warning = w
         for s in solvers:
             if (spec, s) in members:
+                progress(f"ensemble of {len(members[(spec, s)])} {report.NAMES[s]} runs")
                 report.attach_members(cr, s, [(lab, t.path if t.state()[0] == "done" else None)
                                               for lab, t in members[(spec, s)]], settings)
-        page = (report_bodies.build_bodies_report(cr, out) if cases[spec].geometry.kind == "bodies"
-                else report.build_case_report(cr, out))
+        page = (report_bodies.build_bodies_report(cr, out, progress) if cases[spec].geometry.kind == "bodies"
+                else report.build_case_report(cr, out, progress))
         missing = [f"{report.NAMES[s]} {e.status}" for s, e in cr.entries.items() if e.analysis is None]
         print(f"report {labels[spec]}: {page}" + (f"  (without: {', '.join(missing)})" if missing else ""))
         crs.append(cr)
+    if not a.quiet:
+        print(f"index of {len(crs)} case(s)", flush=True)
     idx = report.build_index(crs, out)
     print(f"index: {idx.resolve()}")
     return 0

@@ -416,3 +416,27 @@ def test_cli_report_shows_an_imported_result_beside_dem(tmp_path, monkeypatch, c
     # --no-external leaves it out
     assert cli_report.main(args + ["--no-external"]) == 0
     assert "copy (imported)" not in (folder / "report.html").read_text()
+
+
+def test_cli_report_says_what_it_builds_in_order(tmp_path, capsys):
+    """No silence while the report builds (issue 30 item 3): per case a line before the results
+    are read, one per figure (i/n, in order), one for the tables and pages, then the page; -q
+    leaves these out and keeps the page lines."""
+    rdir, out = tmp_path / "results", tmp_path / "reports"
+    for s in ("dem", "mpm"):
+        _place(Target("chute_40:small", s, results_dir=rdir), s, seed=4)
+    args = ["chute_40:small", "--results", str(rdir), "--out", str(out), "--no-run"]
+    assert cli_report.main(args) == 0
+    lines = capsys.readouterr().out.splitlines()
+    mine = [ln for ln in lines if ln.startswith("report chute_40:small: ")]
+    assert mine[0] == "report chute_40:small: reading and analysing 2 result(s)", lines
+    figs = [ln for ln in mine if re.match(r"report chute_40:small: figure \d+/\d+ \w+$", ln)]
+    n = int(figs[0].split("/")[1].split()[0])
+    assert n >= 3 and [ln.split("figure ")[1].split("/")[0] for ln in figs] == [str(i) for i in range(1, n + 1)]
+    after = mine[mine.index(figs[-1]) + 1:]
+    assert after[0] == "report chute_40:small: tables and pages" and after[1].endswith("report.html"), mine
+    assert lines.index(mine[-1]) < lines.index("index of 1 case(s)") < len(lines) - 1
+    assert lines[-1].startswith("index: ")
+    assert cli_report.main([*args, "-q"]) == 0
+    quiet = capsys.readouterr().out.splitlines()
+    assert [ln for ln in quiet if ln.startswith("report ")] == [mine[-1]] and quiet[-1].startswith("index: ")
