@@ -73,12 +73,13 @@ def _wrap(text: str, width: int = 100, indent: str = "  ") -> str:
     room = max(width - len(indent), 1)
     lines, line, n = [], [], 0
     for word in text.split():
-        while len(word) > room:  # a long word: flush the line, cut the word
-            if line:
+        if len(word) > room:  # a long word: flush the line, cut the word (each piece sliced once:
+            if line:          # cutting the head off again and again copied the rest, n²/room bytes)
                 lines.append(" ".join(line))
                 line, n = [], 0
-            lines.append(word[:room])
-            word = word[room:]
+            cut = (len(word) - 1) // room * room
+            lines.extend(word[i:i + room] for i in range(0, cut, room))
+            word = word[cut:]
         if line and n + 1 + len(word) > room:
             lines.append(" ".join(line))
             line, n = [], 0

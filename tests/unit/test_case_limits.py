@@ -11,7 +11,7 @@ except the MPM thread-count check at the end.
 from __future__ import annotations
 
 import re
-import time
+import tracemalloc
 from pathlib import Path
 
 import h5py
@@ -103,12 +103,14 @@ def test_library_names_are_valid():
 def test_huge_case_refused_fast_at_run_time(capsys, tmp_path, monkeypatch):
     use_fake(monkeypatch)
     res = tmp_path / "results"
-    t0 = time.monotonic()
+    tracemalloc.start()   # refused before allocating: 1.6e9 grains would need ~100 GB (no timing asserted)
     err = _refused(capsys, ["run", "chute_40", *_sets(HUGE), "--results", res, "-q"],
                    str(LIB / "chute_40.toml"), "--set material.d_min_m=1.38e-4", "dem: estimated memory",
                    "1,574,549,145 grains", "exceeds the limit", "physical memory",
                    "numerics.dem.max_memory_GB", "granbench run --max-memory")
-    assert time.monotonic() - t0 < 10
+    peak = tracemalloc.get_traced_memory()[1]
+    tracemalloc.stop()
+    assert peak < 500e6, f"{peak / 1e6:.0f} MB allocated before the refusal"   # 67 MB measured
     assert re.search(r"estimated memory [0-9.e+]+ GB", err)
     _nothing_written(tmp_path)
 
@@ -254,10 +256,12 @@ def test_unreadable_case_file_in_a_subprocess(tmp_path):
 def test_50_MB_description_refused_fast(capsys, tmp_path):
     p = _case_file(tmp_path, re.sub(r'^description = ".*"$', 'description = "' + "x" * 50_000_000 + '"', BASE,
                                     count=1, flags=re.M))
-    t0 = time.monotonic()
+    tracemalloc.start()   # read once, refused: a few copies of the 50 MB text at most (no timing asserted)
     err = _refused(capsys, ["show", p], f"{p}: key 'description' = 'xxx", "(50000000 characters)",
                    f"too long: a string may have at most {MAX_DESCRIPTION_CHARS:,} characters")
-    assert time.monotonic() - t0 < 20
+    peak = tracemalloc.get_traced_memory()[1]
+    tracemalloc.stop()
+    assert peak < 1e9, f"{peak / 1e6:.0f} MB allocated before the refusal"   # 200 MB measured
     assert len(err) < 500  # the value is shown cut
 
 
@@ -283,15 +287,22 @@ def test_longest_allowed_description_shows(capsys):
     assert " ".join(ln.strip() for ln in body) == d.strip()
 
 
-def test_wrap_is_linear_and_keeps_the_text():
+def test_wrap_keeps_the_text_and_cuts_long_words_into_line_pieces():
+    """No timing here (a test asserts no timings): the wrap is linear by construction (each piece of a
+    long word is sliced once); a 2-million-character word must come back as whole 98-character
+    pieces and its rest, in order."""
     for text in ("x" * 2_000_000, "ab " * 700_000, "a  b\n\tc " * 100_000):
-        t0 = time.monotonic()
         w = _wrap(text, 100, "  ")
-        assert time.monotonic() - t0 < 2.0
         lines = w.split("\n")
         assert all(len(ln) <= 100 and ln.startswith("  ") for ln in lines)
         assert "".join(w.split()) == "".join(text.split())
     assert _wrap("one two three", 9, "  ") == "  one two\n  three"
+    word = "".join(chr(97 + i % 26) for i in range(1000))
+    pieces = _wrap("head " + word + " tail", 12, "  ").split("\n")
+    assert pieces[0] == "  head" and pieces[-1] == "  tail"       # 10 + 1 + 4 > 10: tail on its own line
+    assert [p.strip() for p in pieces[1:-1]] == [word[i:i + 10] for i in range(0, 1000, 10)]
+    assert _wrap("head " + word[:15] + " t", 12, "  ") == "  head\n  abcdefghij\n  klmno t"
+    assert _wrap("x" * 20, 12, "  ") == "  xxxxxxxxxx\n  xxxxxxxxxx"      # an exact multiple: no empty piece
     assert _wrap("", 100) == ""
 
 
