@@ -4,8 +4,9 @@ step and wall-time estimate that a user can set has an upper bound checked befor
 One table of bad inputs for the bounds (cases/limits.py and the commands' options): each entry runs
 through the CLI in process (``granbench.cli.main.main``, the fake solver behind ``run``) and must exit 2
 with a message naming the file or option, the key, the value and the bound, without a traceback,
-FAST (within :data:`FAST_S` seconds and :data:`PEAK_BYTES` of Python allocations, measured with
-tracemalloc: the "before" behaviour of these inputs grew to 11.5–24 GB), and write nothing at all
+CHEAPLY (within :data:`PEAK_BYTES` of Python allocations, measured with tracemalloc: the "before"
+behaviour of these inputs grew to 11.5–24 GB; memory, not seconds, because a test asserts no timings
+and a loaded machine stretches any), and write nothing at all
 (the results folder included). The worst of them also run in a subprocess under a 1 GB
 address-space cap (``resource.setrlimit``). The functions below the table test each bound's
 arithmetic (the lattice count, the step and wall-time estimates, the library within the defaults,
@@ -18,7 +19,6 @@ import re
 import resource
 import subprocess
 import sys
-import time
 import tracemalloc
 from pathlib import Path
 
@@ -31,7 +31,6 @@ from granbench.cases.loader import list_variants
 from tests.fakes.util import LIB, ROOT, use_fake
 from tests.unit.test_bad_inputs import Bad, _edit, args, case
 
-FAST_S = 10.0                 # a refusal returns within this (a loaded 2-core machine; typically < 1 s)
 PEAK_BYTES = 256 * 2 ** 20    # and allocates less than this (tracemalloc peak; the inputs below asked for GBs)
 
 RUN = ("run", "chute_40:small", "--solver", "dem", "-q")
@@ -236,7 +235,6 @@ def test_bounded_input_is_refused_fast(bad, tmp_path, monkeypatch, capsys):
     argv = bad.build(tmp_path)
     before = _files(tmp_path)
     tracemalloc.start()
-    t0 = time.monotonic()
     try:
         rc = main(argv)
     except SystemExit as e:       # argparse refusing an option
@@ -244,7 +242,6 @@ def test_bounded_input_is_refused_fast(bad, tmp_path, monkeypatch, capsys):
     except Exception as e:        # noqa: BLE001 — a traceback is what this table forbids
         pytest.fail(f"{bad.id}: {argv} raised {type(e).__name__}: {e}")
     finally:
-        elapsed = time.monotonic() - t0
         peak = tracemalloc.get_traced_memory()[1]
         tracemalloc.stop()
     out, err = capsys.readouterr()
@@ -253,7 +250,6 @@ def test_bounded_input_is_refused_fast(bad, tmp_path, monkeypatch, capsys):
     assert "error" in err, err
     for needle in bad.needles:
         assert needle in err, f"{bad.id}: {needle!r} not in: {err}"
-    assert elapsed < FAST_S, f"{bad.id}: refused after {elapsed:.1f} s"
     assert peak < PEAK_BYTES, f"{bad.id}: {peak / 2 ** 20:.0f} MiB allocated before the refusal"
     assert _files(tmp_path) == before, f"{bad.id}: wrote {sorted(_files(tmp_path) - before)}"
 

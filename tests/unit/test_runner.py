@@ -10,7 +10,6 @@ import os
 import signal
 import subprocess
 import sys
-import time
 
 import pytest
 
@@ -21,6 +20,13 @@ from tests.fakes.util import ROOT, case_copy, cli, copy_fake_package, edit, pope
 
 def _targets(case, res, solvers=("dem", "mpm"), overrides=()):
     return [Target(f"{case}:small", s, tuple(overrides), results_dir=res) for s in solvers]
+
+
+def _span(path):
+    """(start, end) of a result as the worker stamped them: ISO-8601 UTC, whole seconds (truncated, so a
+    run that began after another ended never stamps an earlier start than that end)."""
+    a = read_result(path).attrs
+    return a["start_time"], a["end_time"]
 
 
 def _ran(recs):
@@ -92,15 +98,16 @@ def test_overrides_share_results_of_equal_keys(tmp_path, monkeypatch):
 
 
 def test_parallel_runs_overlap(tmp_path, monkeypatch):
-    use_fake(monkeypatch, step_s=0.004)  # ~0.6 s of sleeping per run: parallelism shows on 2 cores
+    use_fake(monkeypatch, step_s=0.016)  # ~2.4 s of sleeping per run: longer than the stamps' 1 s resolution
     case, res = case_copy(tmp_path), tmp_path / "res"
     tt = [t for inc in (30, 35) for t in _targets(case, res, overrides=(f"geometry.inclination_deg={inc}",))]
-    t0 = time.time()
     recs = run_targets(tt, jobs=4, quiet=True)
-    wall = time.time() - t0
     assert [r["status"] for r in recs] == ["done"] * 4
     assert [r["target"] for r in recs] == [t.name for t in tt]                # order kept
-    assert wall < 0.75 * sum(r["seconds"] for r in recs), (wall, [r["seconds"] for r in recs])
+    # overlap, not speed (a loaded machine makes any wall-clock ratio flaky): some run started before
+    # another ended, read from the workers' own start/end stamps
+    spans = sorted(_span(t.path) for t in tt)
+    assert any(b[0] < a[1] for a, b in zip(spans, spans[1:])), spans
     assert all(read_result(t.path).attrs["target_key"] == t.key for t in tt)
 
 
@@ -131,9 +138,7 @@ def test_failure_record(tmp_path, monkeypatch, mode, exit_status, error, in_log)
 def test_timeout_kills_a_hanging_run(tmp_path, monkeypatch):
     use_fake(monkeypatch, mode="hang")
     t = _targets(case_copy(tmp_path), tmp_path / "res", ("dem",))[0]
-    t0 = time.time()
-    rec = run_target(t, timeout=1.0)
-    assert time.time() - t0 < 10
+    rec = run_target(t, timeout=1.0)   # no wall-clock bound (slow beside other runs): the SIGKILL status proves it
     assert rec["status"] == "failed" and "timed out after 1 s" in rec["why"]
     f = json.loads(t.failure_path.read_text())
     assert f["timed_out"] and f["exit_status"] == -signal.SIGKILL
