@@ -360,7 +360,10 @@ def git_commit(repo: Path | None = None) -> str:
                               text=True, timeout=10).stdout.strip()
         if not head:
             return "unknown"
-        dirty = subprocess.run(["git", "status", "--porcelain", "--untracked-files=no"], cwd=repo,
+        # --no-optional-locks: a plain status refreshes the index and takes .git/index.lock, which made
+        # a user's `git commit` beside a run fail ("index.lock exists"); this read writes nothing
+        dirty = subprocess.run(["git", "--no-optional-locks", "status", "--porcelain", "--untracked-files=no"],
+                               cwd=repo,
                                capture_output=True, text=True, timeout=10).stdout.strip()
         return head + ("+dirty" if dirty else "")
     except (OSError, subprocess.SubprocessError):

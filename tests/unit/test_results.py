@@ -207,3 +207,30 @@ def test_package_source_hash_follows_the_python_sources(tmp_path):
     assert package_source_hash(tmp_path, 16) == h
     (tmp_path / "a.py").write_text("x = 2\n")
     assert package_source_hash(tmp_path, 16) != h
+
+
+def test_git_commit_reads_without_writing_the_index(tmp_path):
+    """The provenance stamp runs in every worker beside a user's checkout: a plain ``git status``
+    refreshes a stale index (a file touched, content unchanged) by writing .git/index through
+    .git/index.lock, which made the user's own ``git commit`` fail; the stamp must leave the index as
+    it was (same inode: git replaces the file by renaming the lock over it)."""
+    import subprocess
+    import time
+
+    def git(*a):
+        subprocess.run(["git", "-c", "user.email=t@t", "-c", "user.name=t", *a], cwd=tmp_path, check=True,
+                       capture_output=True)
+    git("init", "-q")
+    (tmp_path / "f").write_text("a\n")
+    git("add", "f")
+    git("commit", "-qm", "x")
+    index = tmp_path / ".git" / "index"
+    later = time.time() + 5                       # the file looks changed to git's stat check
+    os.utime(tmp_path / "f", (later, later))
+    before = index.stat()
+    head = R.git_commit(tmp_path)
+    assert len(head) == 40 and "+dirty" not in head   # content unchanged: clean
+    after = index.stat()
+    assert (after.st_ino, after.st_mtime_ns) == (before.st_ino, before.st_mtime_ns)
+    (tmp_path / "f").write_text("b\n")
+    assert R.git_commit(tmp_path).endswith("+dirty")
