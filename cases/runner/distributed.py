@@ -137,6 +137,13 @@ def _execute(task: dict) -> dict:
     return rec
 
 
+CONNECT_TIMEOUT_S = 30.0   # dask's Client retries a refused address until then
+
+
+class SchedulerUnreachable(RuntimeError):
+    """No dask scheduler at the ``--scheduler`` address: nothing was handed over (the CLI exits 2)."""
+
+
 def insecure(scheduler: str) -> str | None:
     """A warning when ``scheduler`` is a plain ``tcp://`` address off this machine (see the docstring)."""
     u = urlparse(scheduler if "://" in scheduler else f"tcp://{scheduler}")
@@ -172,7 +179,15 @@ def run_on_cluster(targets, scheduler: str, *, force=False, timeout=None, progre
     warn = insecure(scheduler)
     if warn and progress is not None:
         progress.log(warn, important=True)
-    client = Client(scheduler, timeout=30)
+    if progress is not None:
+        progress.log(f"connecting to {scheduler} (gives up after {CONNECT_TIMEOUT_S:.0f} s)")
+    try:
+        client = Client(scheduler, timeout=CONNECT_TIMEOUT_S)
+    except (OSError, TimeoutError) as e:   # refused, unresolvable, or no answer in time
+        raise SchedulerUnreachable(
+            f"--scheduler {scheduler}: no dask scheduler answered within {CONNECT_TIMEOUT_S:.0f} s "
+            f"({type(e).__name__}: {str(e).splitlines()[0] if str(e) else 'no detail'}); nothing was run. "
+            "Start one (dask scheduler) and its workers, or run without --scheduler on this machine") from None
     try:
         if progress is not None:
             def handler(event):

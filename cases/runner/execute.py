@@ -194,10 +194,21 @@ def _cause(tail: str) -> str:
             continue
         if not _EXC_LINE.match(line):
             return ""
-        hint = " (disk full?)" if ("[Errno 28]" in line or "No space left" in line
-                                   or "[Errno 122]" in line) else ""
-        return (line if len(line) <= 300 else line[:300] + "…") + hint
+        return line if len(line) <= 300 else line[:300] + "…"
     return ""
+
+
+_DISK_FULL = ("[Errno 28]", "No space left on device", "[Errno 122]", "Disk quota exceeded")
+
+
+def _disk_full_why(cause: str, folder: Path, resumable: bool, kept: Path | None) -> str:
+    """The plain message of a worker stopped by a full disk (or quota): what happened, what to do,
+    what is kept. ``cause`` is the worker's exception line (its traceback stays in the log)."""
+    then = ("it resumes from the last checkpoint, which is kept" if resumable
+            else "no checkpoint had been saved, so it starts again")
+    part = f"; the part written so far is kept as {kept.name}" if kept is not None else ""
+    return (f"the disk is full: the worker could not write ({cause}); free space in {folder} "
+            f"and rerun the same command: {then}{part}")
 
 
 def _describe_exit(rc: int, timed_out: bool, timeout, tail: str = "") -> str:
@@ -411,6 +422,12 @@ def _run(target: Target, key: str, path: Path, rec: dict, why: str, t0: float, *
         return {**rec, "status": "interrupted", "exit_status": rc,
                 "why": _stopped_why(path, key, ck_path, control.reason)}
     error = _describe_exit(rc, timed_out.is_set(), timeout, log.tail)
+    cause = _cause(log.tail) if rc == 1 and not timed_out.is_set() else ""
+    disk_full = any(m in cause for m in _DISK_FULL)
+    if disk_full:
+        kept = incomplete_path(path)
+        error = _disk_full_why(cause, path.parent, Checkpoints(ck_path, key=key).exists(),
+                               kept if kept.exists() else None)
     if rc == 0:
         error = "worker exited 0 but wrote no result"
     error += log_note
@@ -421,8 +438,10 @@ def _run(target: Target, key: str, path: Path, rec: dict, why: str, t0: float, *
             "finished": time.strftime("%Y-%m-%dT%H:%M:%S%z"), "log": str(log_path), "log_tail": tail,
             "checkpoint": str(ck_path) if Checkpoints(ck_path, key=key).exists() else None,
             "command": cmd}
-    return _recorded_failure({**rec, "status": "failed", "why": error, "exit_status": rc, "log_tail": tail},
-                             fail_path, fail)
+    out = {**rec, "status": "failed", "why": error, "exit_status": rc, "log_tail": tail, "log": str(log_path)}
+    if disk_full:
+        out["disk_full"] = fail["disk_full"] = True   # the CLI names the log instead of quoting its traceback
+    return _recorded_failure(out, fail_path, fail)
 
 
 def _recorded_failure(out: dict, fail_path: Path, fail: dict) -> dict:

@@ -19,7 +19,7 @@ import sys
 import threading
 from concurrent.futures import FIRST_COMPLETED, ThreadPoolExecutor, wait
 
-from .distributed import run_on_cluster
+from .distributed import SchedulerUnreachable, run_on_cluster
 from .execute import RunControl, run_target
 from .progress import Progress
 from .records import Interrupted, not_started, report
@@ -73,6 +73,7 @@ def run_targets(targets, *, jobs: int = 1, force: bool = False, timeout: float |
         return out
 
     if scheduler:
+        unreachable = False
         try:
             recs = run_on_cluster(targets, scheduler, force=force, timeout=timeout, progress=prog,
                                   checkpoint_interval=checkpoint_interval)
@@ -80,8 +81,11 @@ def run_targets(targets, *, jobs: int = 1, force: bool = False, timeout: float |
             prog.log("interrupted: tasks not started were cancelled; running ones finish on the cluster",
                      important=True)
             raise Interrupted(_expand(e.records)) from None
+        except SchedulerUnreachable:
+            unreachable = True   # no summary ("N targets: nothing to do" read as if all were done)
+            raise
         finally:
-            if progress is None:
+            if progress is None and not unreachable:
                 prog.close()
         return _expand(recs)
 

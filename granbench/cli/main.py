@@ -158,6 +158,7 @@ def _solvers(name):
 # ---- run / status / clean (the runner: cases.runner) ----
 def cmd_run(a) -> int:
     from granbench.cases.runner import Interrupted, run_targets
+    from granbench.cases.runner.distributed import SchedulerUnreachable
     from .options import scheduler_error
     bad = scheduler_error(a.scheduler)   # before anything: "nothing to do" then a traceback otherwise
     if bad:
@@ -194,11 +195,18 @@ def cmd_run(a) -> int:
                            scheduler=a.scheduler, checkpoint_interval=a.checkpoint_interval)
     except Interrupted:
         return 130
+    except SchedulerUnreachable as e:
+        print(f"error: {e}", file=sys.stderr)
+        return 2
     refused = [r for r in recs if r.get("refused")]
     for r in refused:  # a symlink among the target's files: bad input, nothing was written
         print(f"error: {r['target']}: {r['why']}", file=sys.stderr)
     failed = [r for r in recs if r["status"] == "failed" and not r.get("refused")]
     for r in failed:
+        if r.get("disk_full"):   # a traceback says nothing more than the why; the log keeps it
+            print(f"failed: {r['target']}: {r['why']}\n    (the worker's traceback is in {r['log']})",
+                  file=sys.stderr)
+            continue
         print(f"failed: {r['target']}: {r['why']}\n{textwrap.indent(r.get('log_tail', ''), '    | ')}",
               file=sys.stderr)
     locked = [r for r in recs if r["status"] == "locked"]

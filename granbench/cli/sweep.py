@@ -49,6 +49,7 @@ from pathlib import Path
 from granbench.cases.limits import MAX_SWEEP_POINTS
 from granbench.cases.loader import CaseError, load_case
 from granbench.cases.runner import Interrupted, Target, default_results, run_targets, slug, sweep
+from granbench.cases.runner.distributed import SchedulerUnreachable
 from .options import RESULTS_HELP, SET_HELP, SOLVER_HELP, folder_arg, folder_error, job_count, positive_float
 
 
@@ -262,6 +263,9 @@ def main(argv=None, metrics_fn=None) -> int:
     except Interrupted:
         print("sweep interrupted: no table written; rerun the same command to continue", file=sys.stderr)
         return 130
+    except SchedulerUnreachable as e:
+        print(f"error: {e}", file=sys.stderr)
+        return 2
 
     rows = sweep.table_rows(points, solvers, targets, recs, metrics_fn)
     if a.external:

@@ -20,6 +20,7 @@ Misbehaviour, for failure tests — ``$GRANBENCH_FAKE_MODE``: comma-separated
     segv    SIGSEGV itself half-way (worker killed by a signal)
     hang    sleep forever half-way (needs the runner's --timeout)
     nan     raise FakeBlowUp half-way (worker exit 3, "blow-up")
+    diskfull  raise OSError ENOSPC half-way, as a write to a full disk does (worker exit 1)
 
 ``$GRANBENCH_FAKE_STEP_S``: wall seconds slept per step (default 0), to make a
 run slow enough to interrupt. ``$GRANBENCH_FAKE_DT`` (default 2e-3 s) and
@@ -28,6 +29,7 @@ run slow enough to interrupt. ``$GRANBENCH_FAKE_DT`` (default 2e-3 s) and
 
 from __future__ import annotations
 
+import errno
 import json
 import math
 import os
@@ -176,6 +178,8 @@ class FakeModel:
                     os.kill(os.getpid(), signal.SIGSEGV)
                 if self.mode == "hang":
                     time.sleep(1e6)
+                if self.mode == "diskfull":
+                    raise OSError(errno.ENOSPC, "No space left on device", "fake.partial.h5.tmp")
                 if self.mode == "nan":
                     raise FakeBlowUp(f"non-finite velocity at step {toy.step} (requested)")
             toy.advance()

@@ -124,6 +124,34 @@ def test_log_writes_failing_mid_run_do_not_stop_it(tmp_path, monkeypatch):
     assert t.state()[0] == "done"
 
 
+@pytest.mark.parametrize("interval,then", [(None, "no checkpoint had been saved, so it starts again"),
+                                            (0.05, "it resumes from the last checkpoint, which is kept")])
+def test_a_worker_stopped_by_a_full_disk_says_so_plainly(tmp_path, monkeypatch, capsys, interval, then):
+    """The worker's own write fails with ENOSPC half-way: before, "worker crashed, exit status 1" and
+    the worker's traceback quoted; now what happened, what to do and what is kept, and the log's path
+    instead of the traceback; the rerun after space was freed completes (from the checkpoint when
+    one was saved)."""
+    from granbench.cli.main import main
+    case, res = case_copy(tmp_path), tmp_path / "res"
+    use_fake(monkeypatch, mode="diskfull", step_s=0.01 if interval else 0)
+    argv = ["run", f"{case}:small", "--solver", "dem", "--results", str(res), "-q"]
+    if interval:
+        argv += ["--checkpoint-interval", str(interval)]
+    assert main(argv) == 1
+    err = capsys.readouterr().err
+    t = Target(f"{case}:small", "dem", results_dir=res)
+    assert f"the disk is full: the worker could not write (OSError: [Errno 28] No space left on device" in err
+    assert f"free space in {t.folder} and rerun the same command: {then}" in err, err
+    assert "kept as " + t.path.stem + ".incomplete.h5" in err
+    assert f"(the worker's traceback is in {t.log_path})" in err
+    assert "Traceback" not in err and "| " not in err                   # the log is named, not quoted
+    assert "Traceback" in t.log_path.read_text()                         # … and it has the traceback
+    assert json.loads(t.failure_path.read_text())["disk_full"] is True
+    use_fake(monkeypatch)
+    assert main(argv) == 0 and t.state()[0] == "done"
+    assert ("resuming from checkpoint" in t.log_path.read_text()) == bool(interval)
+
+
 # ---------------------------------------------------------------- item 12: clean
 def test_clean_removes_exactly_the_owned_files(tmp_path, monkeypatch):
     use_fake(monkeypatch)
@@ -210,6 +238,25 @@ def test_dask_execute_applies_forwarded_variables_only_while_it_runs(tmp_path, m
 def test_insecure_scheduler_warning():
     assert gd.insecure("tcp://10.0.0.5:8786") and "tls://" in gd.insecure("tcp://10.0.0.5:8786")
     assert gd.insecure("tcp://127.0.0.1:8786") is None and gd.insecure("tls://10.0.0.5:8786") is None
+
+
+def test_an_unreachable_scheduler_is_one_error_line_exit_2(tmp_path, monkeypatch, capsys):
+    """Nobody listens on port 1: before, 30 s then a 55-line dask traceback, exit 1 and a summary
+    "1 target(s): nothing to do"; now one error line naming the address, exit 2, nothing written
+    (the connect timeout is shortened to keep the test short; the path is the same)."""
+    pytest.importorskip("distributed")   # in the lock and CI's install; a bare environment lacks it
+    from granbench.cli.main import main
+    use_fake(monkeypatch)
+    monkeypatch.setattr(gd, "CONNECT_TIMEOUT_S", 1.0)
+    res = tmp_path / "res"
+    rc = main(["run", f"{case_copy(tmp_path)}:small", "--solver", "dem", "--scheduler", "tcp://127.0.0.1:1",
+               "--results", str(res)])
+    out, err = capsys.readouterr()
+    assert rc == 2, (out, err)
+    assert "Traceback" not in out + err and "nothing to do" not in out + err
+    assert "error: --scheduler tcp://127.0.0.1:1: no dask scheduler answered within 1 s" in err
+    assert "nothing was run" in err
+    assert not res.exists() or not any(res.rglob("*.h5"))
 
 
 # ---- a timed-out run leaves no .partial.h5.tmp (issue 30 item 3) ----
