@@ -27,6 +27,7 @@ from __future__ import annotations
 import argparse
 import contextlib
 import os
+import shlex
 import stat
 import sys
 from pathlib import Path
@@ -107,8 +108,11 @@ def export_csv_main(a) -> int:
             print(f"error: {e}", file=sys.stderr)
             return 2
         if state != "done":
-            print(f"error: {t.path}: {state} ({why}); run it first: granbench run {a.case} --solver {a.solver}",
-                  file=sys.stderr)
+            # the run command that makes exactly this target: its --set pairs and results folder too
+            run = ["granbench", "run", a.case, "--solver", a.solver,
+                   *[x for kv in a.overrides for x in ("--set", kv)],
+                   *(["--results", str(a.results_dir)] if a.results_dir is not None else [])]
+            print(f"error: {t.path}: {state} ({why}); run it first: {shlex.join(run)}", file=sys.stderr)
             return 2
         src = t.path
     elif a.results_dir is not None or a.overrides:

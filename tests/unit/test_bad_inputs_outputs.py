@@ -255,6 +255,11 @@ TABLE = [
     Out("export-case-honours-results", ex("export", "--case", "chute_40:small", "--results", "{tmp}/other",
                                           "--csv", "{tmp}/o.csv"),
         ("other/chute_40__small/dem-", "run it first")),
+    Out("export-case-hint-makes-this-target", ex("export", "--case", "chute_40:small", "--set",
+                                                 "geometry.inclination_deg=35", "--results", "{tmp}/other",
+                                                 "--csv", "{tmp}/o.csv"),   # the hint once dropped both
+        ("run it first: granbench run chute_40:small --solver dem --set geometry.inclination_deg=35 --results ",
+         "/other\n")),
     Out("export-case-results-symlinked", ex("export", "--case", "chute_40:small", "--results", "{tmp}/res",
                                             "--csv", "{tmp}/o.csv", setup=symlinked_root),
         ("--results", "res is a symbolic link")),
