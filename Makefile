@@ -55,8 +55,10 @@ validation: install
 demo: install
 	$(GB) report chute_30:small chute_40:small --solver both --mpm-variant small_mu_i -j $(JOBS) --out reports/
 
-report: install
-	$(GB) report chute_30:small chute_40:small impact_block:small --solver both -j $(JOBS) --out reports/
+# the demo's reports and the impact block's beside them (one command for all three would be refused:
+# it would replace the demo's chute reports, which show the μ(I) MPM too, with ones that do not)
+report: demo
+	$(GB) report impact_block:small --solver both -j $(JOBS) --out reports/
 
 # The seed's classic DEM systems (bouncing pair, rotating drum with DEM and MPM, bladed mixer), in a
 # folder of their own so that the chute index is left alone (about a minute).
@@ -65,7 +67,7 @@ bodies: install
 
 # Full-size reconstructed cases of the paper (long: see README).
 paper: install
-	$(GB) report chute_30 chute_40 --solver both --mpm-variant mu_i -j $(JOBS) --out reports/
+	$(GB) report chute_30 chute_40 --solver both --mpm-variant mu_i --seeds 5 -j $(JOBS) --out reports/
 
 bench: install
 	$(GB) bench dem-bed --n 20000 --threads 2 --repeat 3

@@ -53,6 +53,7 @@ from matplotlib.collections import EllipseCollection  # noqa: E402
 from matplotlib.patches import Rectangle  # noqa: E402
 
 from . import kinematics, references  # noqa: E402
+from .names import NAMES  # noqa: E402
 from .kinematics import weighted_quantile as _wq  # noqa: E402
 
 PAPER_T_DEFORMED_S = 0.24
@@ -76,7 +77,6 @@ SIMILAR_THICKNESS = 0.25
 """Fig. 4: thicknesses within ±25 % of their mean count as "similar" (the paper's word; the
 free-surface height of a flow a few grains deep is itself uncertain by about one grain, d50)."""
 COLORS = {"dem": "tab:blue", "mpm": "tab:red"}
-NAMES = {"dem": "DEM", "mpm": "MPM"}
 _OTHER_COLORS = ("tab:green", "tab:purple", "tab:orange", "tab:brown", "tab:pink", "tab:olive", "tab:cyan",
                  "tab:gray")
 FS = 9          # legend / tick font size, pt
@@ -101,7 +101,7 @@ def _order(analyses: dict) -> list:
 
 
 def _name(solver: str) -> str:
-    return NAMES.get(solver, solver)
+    return NAMES[solver]   # "MPM (small_mu_i)" for mpm:small_mu_i, as the tables say
 
 
 def _colours(solvers) -> dict:
@@ -131,7 +131,7 @@ def _verdict(checks) -> str:
 
 def _missing_note(solvers) -> str:
     miss = [NAMES[s] for s in ("dem", "mpm") if s not in solvers]
-    return f" (no {' or '.join(miss)} result, so the comparison cannot be checked)" if miss else ""
+    return f" (no {' or '.join(miss)} result)" if miss else ""
 
 
 def _f(v, fmt=".3g") -> str:
@@ -723,8 +723,8 @@ def fig4_velocity(analyses: dict) -> PaperFigure | None:
             if (s, p) in fields:
                 im = ax.pcolormesh(x_edges, z_edges, np.ma.masked_invalid(fields[s, p]), cmap="viridis",
                                    vmin=vmin, vmax=vmax, rasterized=True)
-                ax.set_title(f"{_name(s)}, {pname}: t = {snaps[s, p].time_s:.3g} s, max "
-                             f"{_f(meas[f'{s}_{p}_vx_max_m_s'])} m/s", fontsize=FS)
+                ax.set_title(f"{_name(s)}, {pname}\nt = {snaps[s, p].time_s:.3g} s, max "   # two lines: three
+                             f"{_f(meas[f'{s}_{p}_vx_max_m_s'])} m/s", fontsize=FS)             # columns ran together
             else:
                 why = "no snapshots" if s not in have else f"no {pname} time"
                 ax.text(0.5, 0.5, f"{_name(s)}: {why}", transform=ax.transAxes, ha="center",
@@ -849,10 +849,10 @@ def fig5_bands(analyses: dict, n_strips: int = N_STRIPS) -> PaperFigure | None:
             if i == 0:
                 for e in bd.edges:
                     ax.axvline(e, color="0.6", lw=0.5)
-            title = f"{_name(s)}, {what}: t = {sn.time_s:.3g} s"
+            title = f"{_name(s)}, {what}\nt = {sn.time_s:.3g} s"   # two lines: three columns ran together
             if i > 0:
                 bb = bd if i == 2 else band_deformation(rows[s][0][1], sn, n_strips, x_max)
-                title += f" — median c {_f(bb.median_compression)}, shear {_f(bb.median_shear_deg)}°"
+                title += f", median c {_f(bb.median_compression)}, shear {_f(bb.median_shear_deg)}°"
             ax.set_title(title, fontsize=FS)
             ax.set_aspect("equal")
             ax.set_xlim(x_lo, x_hi)

@@ -35,28 +35,12 @@ from granbench.cases.schema import Case  # noqa: E402
 
 from . import kinematics, metrics, references  # noqa: E402
 from . import formulas as FM  # noqa: E402
+from .names import EXTERNAL_PREFIX, NAMES, OWN_SOLVERS  # noqa: E402,F401 (re-exported: report.NAMES)
 
-OWN_SOLVERS = ("dem", "mpm")
-EXTERNAL_PREFIX = "external:"     # an imported result of another code or an experiment (cases/external.py)
 _EXTRA_COLORS = ("tab:green", "tab:purple", "tab:brown", "tab:olive", "tab:gray")   # imported results
 # runs of another variant of the case file (report --dem-variant / --mpm-variant): their own palettes,
 # near their solver's colour, so that they never take an import's colour or each other's
 _VARIANT_COLORS = {"dem": ("tab:cyan", "teal", "slateblue"), "mpm": ("tab:orange", "tab:pink", "goldenrod")}
-
-
-class _SolverNames(dict):
-    """Display name of a solver: DEM, MPM, "<name> (imported)" for ``external:<name>`` and
-    "MPM (<variant>)" / "DEM (<variant>)" for ``mpm:<variant>`` / ``dem:<variant>`` (the run of
-    another variant of the case file, ``granbench report --mpm-variant / --dem-variant``)."""
-
-    def __missing__(self, key):
-        key = str(key)
-        if key.startswith(EXTERNAL_PREFIX):
-            return f"{key[len(EXTERNAL_PREFIX):]} (imported)"
-        for own in OWN_SOLVERS:
-            if key.startswith(own + ":"):
-                return f"{own.upper()} ({key[len(own) + 1:]})"
-        return key
 
 
 class _SolverColors(dict):
@@ -72,7 +56,6 @@ class _SolverColors(dict):
 
 
 COLORS = _SolverColors({"dem": "tab:blue", "mpm": "tab:red"})
-NAMES = _SolverNames({"dem": "DEM", "mpm": "MPM"})
 DPI = 150              # PNG resolution (issue 13: ≥ 150 dpi for papers); an SVG is written beside each PNG
 MIN_FONT_PT = 9.0      # no text in a report figure is smaller (legible at 100 % zoom at DPI)
 # every report figure is drawn with these sizes (legends and ticks ≥ MIN_FONT_PT)
@@ -149,6 +132,60 @@ def small_texts(fig, min_pt: float = MIN_FONT_PT) -> list:
     return out
 
 
+def layout_problems(fig, slack_px: float = 1.0) -> list[str]:
+    """What a reader would stumble over in ``fig``'s layout, from matplotlib's drawn text extents
+    (display pixels, after a draw): titles (the figure's and every axes'), axis labels and legends
+    that overlap one another; a legend that covers points of a line drawn in its own axes; a title
+    wider than its axes' column. ``[]`` when none. Extents are shrunk by ``slack_px`` so that boxes
+    that only touch do not count. Used by the report tests on every figure of a report."""
+    fig.canvas.draw()
+    r = fig.canvas.get_renderer()
+
+    def box(artist):
+        b = artist.get_window_extent(r)
+        return b.expanded(1, 1).padded(-slack_px) if b.width > 2 * slack_px and b.height > 2 * slack_px else None
+
+    items = []   # (description, bbox)
+    if fig._suptitle is not None and fig._suptitle.get_text().strip():
+        items.append((f"figure title {fig._suptitle.get_text()[:50]!r}", box(fig._suptitle)))
+    for leg in fig.legends:
+        items.append(("figure legend", box(leg)))
+    out = []
+    for i, ax in enumerate(fig.axes):
+        if not ax.get_visible():
+            continue
+        for t in (ax.title, ax._left_title, ax._right_title):
+            if t.get_visible() and t.get_text().strip():
+                items.append((f"axes {i} title {t.get_text()[:50]!r}", box(t)))
+                tb, ab = t.get_window_extent(r), ax.get_window_extent(r)
+                if tb.width > ab.width * 1.15 + 20 and len(fig.axes) > 1:
+                    out.append(f"axes {i} title {t.get_text()[:50]!r} is {tb.width / ab.width:.1f}× its axes' width")
+        for t, what in ((ax.xaxis.label, "x label"), (ax.yaxis.label, "y label")):
+            if t.get_visible() and t.get_text().strip():
+                items.append((f"axes {i} {what} {t.get_text()[:40]!r}", box(t)))
+        leg = ax.get_legend()
+        if leg is not None and leg.get_visible():
+            lb = box(leg)
+            items.append((f"axes {i} legend", lb))
+            inside = lb is not None and ax.bbox.contains((lb.x0 + lb.x1) / 2, (lb.y0 + lb.y1) / 2)
+            if inside:   # a legend drawn over its own axes: the curves it names must stay visible
+                for ln in ax.get_lines():
+                    if not ln.get_visible() or len(ln.get_xydata()) < 2:
+                        continue
+                    xy = ax.transData.transform(ln.get_xydata())
+                    xy = xy[np.isfinite(xy).all(axis=1)]
+                    hit = (xy[:, 0] > lb.x0) & (xy[:, 0] < lb.x1) & (xy[:, 1] > lb.y0) & (xy[:, 1] < lb.y1)
+                    if hit.any() and ln.get_label() and not str(ln.get_label()).startswith("_"):
+                        out.append(f"axes {i} legend covers {int(hit.sum())} point(s) of the line "
+                                   f"{str(ln.get_label())[:40]!r}")
+    items = [(d, b) for d, b in items if b is not None]
+    for a in range(len(items)):
+        for b in range(a + 1, len(items)):
+            if items[a][1].overlaps(items[b][1]):
+                out.append(f"{items[a][0]} overlaps {items[b][0]}")
+    return out
+
+
 def _png(fig) -> FigureBytes:
     """PNG bytes of a figure at :data:`DPI`, reduced to a 256-colour palette (about 3× smaller;
     line plots lose nothing visible), with the SVG of the same figure in ``.svg`` (point clouds
@@ -181,13 +218,15 @@ def fig_force(cr: CaseReport) -> bytes | None:
     """Wall-force figure; None for a case without a retaining wall (nothing measures a force)."""
     if cr.case and not cr.case.geometry.retaining_wall:
         return None
-    fig, axes = plt.subplots(1, 2, figsize=(12, 6.2), gridspec_kw={"width_ratios": [3, 2]})
+    # one legend for both panels below them (figure-wide, three columns): a legend per panel took two
+    # thirds of the width with 17 entries and ran into its neighbour's (issue 30 item 3)
+    fig, axes = plt.subplots(1, 2, figsize=(12, 6.2), gridspec_kw={"width_ratios": [3, 2]}, layout="constrained")
     ax, ax2 = axes
     st = cr.settings
     meas = references.for_case(cr.case) if cr.case else None
     for e in cr.available:
         fa, c, n = e.analysis.force, COLORS[e.solver], NAMES[e.solver]
-        ax.plot(fa.t, fa.raw, color=c, lw=0.6, alpha=0.3, label=f"{n} raw")
+        ax.plot(fa.t, fa.raw, color=c, lw=0.6, alpha=0.3)   # one legend entry for all raw curves (below)
         ax.plot(fa.t, fa.filtered, color=c, lw=2.0, label=f"{n} filtered")
         ax.plot([fa.t_peak], [fa.peak], "v", color=c, ms=8, label=f"{n} peak {fa.peak:.3g} kN/m at {fa.t_peak:.3f} s")
         p = fa.plateau
@@ -195,10 +234,10 @@ def fig_force(cr: CaseReport) -> bytes | None:
                   label=f"{n} static {p.value:.3g} kN/m ({p.t_start:.2f}–{p.t_end:.2f} s)"
                   + ("" if p.found else ", plateau not reached"))
         d = e.analysis.design
-        if d is not None:
-            ax.axhspan(d.band_kN_m[0], d.band_kN_m[1], color=c, alpha=0.08,
-                       label=f"{n} design ½kρgh²cosθ + αρv²h, α {d.alpha_band[0]:g}–{d.alpha_band[1]:g}: "
-                             f"{d.band_kN_m[0]:.2g}–{d.band_kN_m[1]:.2g} kN/m")
+        if d is not None:   # its two bounds as thin dash-dot lines: shaded bands of several solvers hid each other
+            ax.hlines(d.band_kN_m, fa.t[0], fa.t[-1], colors=c, linestyles="-.", lw=0.9, alpha=0.8,
+                      label=f"{n} design ½kρgh²cosθ + αρv²h, α {d.alpha_band[0]:g}–{d.alpha_band[1]:g}: "
+                            f"{d.band_kN_m[0]:.2g}–{d.band_kN_m[1]:.2g} kN/m (both bounds)")
         band = ensemble_force_band(e)
         if band is not None:
             tb, mean, lo_b, hi_b = band
@@ -207,7 +246,7 @@ def fig_force(cr: CaseReport) -> bytes | None:
             ax.plot(tb, mean, color=c, lw=1.2, ls="--", label=f"{n} ensemble mean")
         if math.isfinite(fa.arrival):
             ta = fa.arrival
-            ax2.plot(fa.t - ta, fa.filtered, color=c, lw=2, label=f"{n} (first contact {ta:.3f} s)")
+            ax2.plot(fa.t - ta, fa.filtered, color=c, lw=2, label=f"{n}: {ta:.3f} s")
     tops = [e.analysis.force.peak for e in cr.available]
     tops += [e.analysis.design.band_kN_m[1] for e in cr.available if e.analysis.design is not None]
     tops += [meas.peak_kN_m] if meas is not None else []
@@ -222,18 +261,22 @@ def fig_force(cr: CaseReport) -> bytes | None:
                       label=meas.label() if a is ax else None)
     ax.set_xlabel("time since release t (s)")
     ax.set_ylabel("wall normal force (kN/m)")
-    ax.set_title(f"{cr.label}: wall force per unit width" + (f" (raw clipped; raw max {raw_max:.3g} kN/m)"
+    fig.suptitle(f"{cr.label}: wall force per unit width" + (f" (raw clipped; raw max {raw_max:.3g} kN/m)"
                  if clipped else "") + "\n" + (cr.available[0].analysis.force.settings["filter"]
                                                if cr.available else st.filter.describe()), fontsize=10)
-    # legends below the axes, clear of the tick and axis labels (the pad is in font sizes)
-    ax.legend(fontsize=9, loc="upper center", bbox_to_anchor=(0.5, 0.0), borderaxespad=3.9, ncol=2)
+    ax.set_title("since release", fontsize=10)
     ax.grid(alpha=0.3)
     ax2.set_xlabel("time since first contact t − t_contact (s)")
     ax2.set_ylabel("filtered normal force (kN/m)")
     ax2.set_title(f"aligned at first contact ({st.arrival_fraction:g} × peak)", fontsize=10)
-    ax2.legend(fontsize=9, loc="upper center", bbox_to_anchor=(0.5, 0.0), borderaxespad=3.9, ncol=1)
     ax2.grid(alpha=0.3)
-    fig.tight_layout()
+    if cr.available:
+        ax.plot([], [], color="0.5", lw=0.6, alpha=0.5, label="raw force (pale, in each solver's colour)")
+    handles, labels = ax.get_legend_handles_labels()
+    if handles:
+        fig.legend(handles, labels, fontsize=9, loc="outside lower center", ncol=2)
+    if ax2.get_legend_handles_labels()[0]:   # first-contact times: a few entries, where the curves are not
+        ax2.legend(fontsize=9, loc="upper right", title="first contact at", title_fontsize=9)
     return _png(fig)
 
 
@@ -750,7 +793,7 @@ def _setup_model(r) -> str:
 
 def setup_frame(cr: CaseReport) -> pd.DataFrame | None:
     """The solver set-up beside the headline: model and dimension, points, resolution, dt and why,
-    wall time, version."""
+    flow-phase wall time, version."""
     av = cr.available
     if not av:
         return None
@@ -772,17 +815,23 @@ def setup_frame(cr: CaseReport) -> pd.DataFrame | None:
              ("resolution", lambda r, m: resolution(r)),
              ("time step dt (s)", lambda r, m: r.attrs.get("dt_s")),
              ("dt set by", lambda r, m: r.attrs.get("dt_reason")),
-             ("wall time (s)", lambda r, m: r.attrs.get("wall_seconds")),
+             (WALL_LABEL, lambda r, m: r.attrs.get("wall_seconds")),
              ("solver version", lambda r, m: r.attrs.get("solver_version"))]
     return provenance_rows(cr, items)
 
+
+# the result's wall_seconds (cases.results.ResultWriter): from the result file's opening after the
+# preparation (packing, settling, kernel compilation) to its close, the flow phase's stepping and
+# writing; the runner's own total (worker start, preparation, stamping) is longer and is in the log
+WALL_LABEL = ("wall time of the flow phase (s): stepping and writing, without the preparation (packing, "
+              "settling, compilation) that the runner's total in the log includes")
 
 # provenance rows every report shows (chute and bodies): ``(item, f(result, metrics))``
 RUN_PROVENANCE = [
     ("git commit", lambda r, m: r.attrs.get("git_commit")), ("case hash", lambda r, m: r.attrs.get("case_hash")),
     ("target key", lambda r, m: r.attrs.get("target_key", "—")),
     ("dt (s)", lambda r, m: r.attrs.get("dt_s")), ("dt set by", lambda r, m: r.attrs.get("dt_reason")),
-    ("steps", lambda r, m: r.attrs.get("steps")), ("wall time (s)", lambda r, m: r.attrs.get("wall_seconds")),
+    ("steps", lambda r, m: r.attrs.get("steps")), (WALL_LABEL, lambda r, m: r.attrs.get("wall_seconds")),
     ("throughput (steps/s)", lambda r, m: m.get("steps_per_s"))]
 def _env(r, keys) -> str:
     """Environment attributes of a result (cases.environment), "—" for an import or an older file."""
@@ -926,7 +975,7 @@ def discrepancy_frame(cr: CaseReport, other: str = "mpm") -> pd.DataFrame | None
     rows = []
     for _, r in d.iterrows():
         key = r["metric"]
-        label = LABELS.get(key, key).replace("MPM", n).replace("F_MPM", f"F_{n}")
+        label = LABELS.get(key, key).replace("MPM", n)   # once: F_MPM → F_MPM (variant), never twice
         rows.append({"quantity": label, "unit": r["unit"] if key in LABELS else "%",
                      "DEM": _fmt(r["DEM"]) if key in LABELS else "—",
                      n: _fmt(r["MPM"]) if key in LABELS else "—",
@@ -1146,6 +1195,30 @@ def build_case_report(cr: CaseReport, out_dir: Path, progress=None) -> Path:
     return folder / "report.html"
 
 
+def _index_row_from_metrics(path: Path, folder: str, every: list) -> dict | None:
+    """The index row of a case report already in the folder (not rebuilt now), read from its tidy
+    ``metrics.csv``: peak and static wall force per solver (kN/m), the measured maximum; None when the
+    file is missing or unreadable (the report is then only linked)."""
+    try:
+        m = pd.read_csv(path)
+        vals = m[m["metric"].isin(["peak_kN_m", "static_kN_m", "measured_peak_kN_m"])]
+    except (OSError, ValueError, KeyError, pd.errors.ParserError):
+        return None
+    if vals.empty:      # a bodies case or a case without a wall: linked, no force columns to fill
+        return None
+    case = str(m["case"].iloc[0]) if "case" in m and len(m) else folder
+    row = {"case": f"{case} (not rebuilt by this command)"}
+    got = dict(zip(zip(vals["solver"], vals["metric"]), vals["value"]))
+    for s in dict.fromkeys([*every, *vals["solver"]]):
+        for metric, col in (("peak_kN_m", "peak"), ("static_kN_m", "static")):
+            v = got.get((s, metric))
+            row[f"{NAMES[s]} {col} (kN/m)"] = _fmt(float(v)) if v is not None and v == v else (
+                "not in this report" if s not in set(vals["solver"]) else "—")
+    meas = [v for (s, k), v in got.items() if k == "measured_peak_kN_m" and v == v]
+    row["experiment max (kN/m)"] = _fmt(float(meas[0])) if meas else "—"
+    return row
+
+
 def build_index(reports: list[CaseReport], out_dir: Path) -> Path:
     """index.html + index.md across cases: status and key numbers per solver."""
     out_dir = Path(out_dir)
@@ -1185,14 +1258,19 @@ def build_index(reports: list[CaseReport], out_dir: Path) -> Path:
             for s in ("dem", "mpm"):
                 row[f"{NAMES[s]} key measures (bodies cases)"] = "—"
         rows.append(row)
-    df = pd.DataFrame(rows)
+    # every case report present in the folder is listed: those built now (with their row in the
+    # table) and those already there (e.g. the tracked full-size reports beside a demo's small ones),
+    # whose row comes from their own metrics.csv, marked as not rebuilt
+    built = {folder_name(cr.label) for cr in reports}
+    present = sorted(p.parent.name for p in out_dir.glob("*/report.html") if p.parent.name not in built)
+    for f in present:
+        row = _index_row_from_metrics(out_dir / f / "metrics.csv", f, every)
+        if row is not None:
+            rows.append(row)
+    df = pd.DataFrame(rows).fillna("—")
     note_b = (" Bodies cases (drum, mixer, sphere pairs) show their own key measures instead: steady drive "
               "torque (filtered, steady-window mean) and its moment balance, dynamic angle of repose, Froude "
               "number, Lacey mixing index, rebound ratios against e_n²." if bodies else "")
-    # every case report present in the folder is listed: those built now (with their row in the
-    # table) and those already there (e.g. the tracked full-size reports beside a demo's small ones)
-    built = {folder_name(cr.label) for cr in reports}
-    present = sorted(p.parent.name for p in out_dir.glob("*/report.html") if p.parent.name not in built)
     links_h = "".join(f"<li><a href='{folder_name(cr.label)}/report.html'>{html.escape(cr.label)}</a> "
                       f"(<a href='{folder_name(cr.label)}/report.md'>Markdown</a>)</li>" for cr in reports)
     links_h += "".join(f"<li><a href='{f}/report.html'>{html.escape(f)}</a> (<a href='{f}/report.md'>Markdown"

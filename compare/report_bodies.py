@@ -640,7 +640,8 @@ def fig_bounce(cr: BodiesCaseReport) -> bytes | None:
     axr.set_title("rebound ratio against e_n², per bounce\n(dotted: ± the bound from gravity during the contact)",
                   fontsize=9)
     axr.grid(alpha=0.3)
-    axr.legend(fontsize=9, loc="upper left")
+    # below its panel: inside, it was wider than the panel and hid the gravity bounds (issue 30 item 3)
+    axr.legend(fontsize=9, loc="upper center", bbox_to_anchor=(0.5, -0.1), ncol=1)
     fig.tight_layout()
     return _png(fig)
 

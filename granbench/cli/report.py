@@ -28,6 +28,7 @@ from __future__ import annotations
 
 import argparse
 import json
+import shlex
 import sys
 from pathlib import Path
 
@@ -67,6 +68,10 @@ def build_parser() -> argparse.ArgumentParser:
     ap.add_argument("--dem-variant", action="append", default=[], metavar="NAME",
                     help="the same for DEM: the DEM run of the case file's variant NAME as a column \"DEM (NAME)\" "
                          "(e.g. --dem-variant small_rolling: rolling resistance beside free rotation)")
+    ap.add_argument("--force", action="store_true",
+                    help="replace a case's report in --out that another command made (other solvers, seeds, "
+                         "variants, --set, filter or imports); without it such a report is kept and the command "
+                         "refuses before running anything")
     ap.add_argument("--timeout", type=positive_float, default=None, help="seconds before a run is killed")
     ap.add_argument("-q", "--quiet", action="store_true",
                     help="no progress lines (from the runs, and while the report is built)")
@@ -79,13 +84,57 @@ def _file_part(spec: str) -> str:
     return head if sep and "/" not in tail and not tail.endswith(".toml") else spec
 
 
+MADE_BY = "made_by.json"   # OUT/<case>/made_by.json: the command that built the case's report, and what it shows
+
+
+def _what(a, solvers) -> dict:
+    """What a case's report shows, as the command chose it (the results it reads aside): two commands
+    with equal ``what`` build the same report from the same results, so one may rebuild the other's."""
+    return {"solvers": list(solvers), "seeds": a.seeds, "mpm_variants": sorted(a.mpm_variant),
+            "dem_variants": sorted(a.dem_variant), "overrides": list(a.overrides), "cutoff_hz": a.cutoff_hz,
+            "imports": not a.no_external}
+
+
+def _describe(what: dict) -> str:
+    """``solver dem+mpm, --seeds 5, --mpm-variant mu_i`` (the options that differ from the defaults)."""
+    parts = [f"solver {'+'.join(what.get('solvers', ())) or '?'}"]
+    if what.get("seeds", 1) != 1:
+        parts.append(f"--seeds {what['seeds']}")
+    parts += [f"--mpm-variant {v}" for v in what.get("mpm_variants", ())]
+    parts += [f"--dem-variant {v}" for v in what.get("dem_variants", ())]
+    parts += [f"--set {kv}" for kv in what.get("overrides", ())]
+    if what.get("cutoff_hz") is not None:
+        parts.append(f"--cutoff-hz {what['cutoff_hz']:g}")
+    if not what.get("imports", True):
+        parts.append("--no-external")
+    return ", ".join(parts)
+
+
+def _replaces_another(folder: Path, what: dict) -> str | None:
+    """Why building a report into ``folder`` would replace one that another command made, or None
+    (no report there, or one that this same choice made)."""
+    if not any((folder / n).exists() for n in ("report.md", "report.html")):
+        return None
+    try:
+        made = json.loads((folder / MADE_BY).read_text(encoding="utf-8"))
+        cmd, theirs = made["command"], made["what"]
+    except FileNotFoundError:
+        return f"{folder} holds a report that does not record the command that made it (an earlier version's)"
+    except (OSError, ValueError, KeyError, TypeError) as e:
+        return f"{folder} holds a report whose {MADE_BY} cannot be read ({type(e).__name__})"
+    if theirs == what:
+        return None
+    return f"{folder} holds a report made by `{cmd}` ({_describe(theirs)}); this command shows {_describe(what)}"
+
+
 def _results_dir(a) -> Path:
     return Path(a.results) if a.results else default_results()
 
 
 def main(argv=None) -> int:
     ap = build_parser()
-    a = ap.parse_args(argv)
+    argv_used = list(sys.argv[1:] if argv is None else argv)
+    a = ap.parse_args(argv_used)
     # the folders written (the report; the results when runs may start), before anything runs
     bad = folder_error("--out", a.out) or (None if a.no_run else folder_error("--results", _results_dir(a)))
     if bad:
@@ -137,6 +186,16 @@ def main(argv=None) -> int:
     except CaseError as e:
         print(f"error: {e}", file=sys.stderr)
         return 2
+    what = _what(a, solvers)
+    if not a.force:   # another command's report (e.g. the tracked paper reports) is never replaced unasked
+        from granbench.compare.report import folder_name
+        clash = [w for w in (_replaces_another(Path(a.out) / folder_name(labels[spec]), what) for spec in a.case)
+                 if w]
+        for w in clash:
+            print(f"error: --out {a.out}: {w}; nothing was run or written. Give another --out DIR, or --force "
+                  "to replace it", file=sys.stderr)
+        if clash:
+            return 2
     records = {}
     if not a.no_run:
         extra = [t for ms in members.values() for _, t in ms[1:]]
@@ -237,6 +296,9 @@ def main(argv=None) -> int:
                                               for lab, t in members[(spec, s)]], settings)
         page = (report_bodies.build_bodies_report(cr, out, progress) if cases[spec].geometry.kind == "bodies"
                 else report.build_case_report(cr, out, progress))
+        from granbench.cases.outputs import write_output
+        write_output(page.parent / MADE_BY, json.dumps({"command": shlex.join(["granbench", "report", *argv_used]),
+                                                        "what": what}, indent=1) + "\n", option="--out")
         missing = [f"{report.NAMES[s]} {e.status}" for s, e in cr.entries.items() if e.analysis is None]
         print(f"report {labels[spec]}: {page}" + (f"  (without: {', '.join(missing)})" if missing else ""))
         crs.append(cr)

@@ -413,8 +413,9 @@ def test_cli_report_shows_an_imported_result_beside_dem(tmp_path, monkeypatch, c
     got = csvm.pivot_table(index="metric", columns="solver", values="value", aggfunc="first")
     for m in ("peak_kN_m", "static_kN_m", "arrival_s", "impulse_kNs_m", "runout_m", "deadzone_area_m2"):
         assert got.loc[m, "external:copy"] == got.loc[m, "dem"], m
-    # --no-external leaves it out
-    assert cli_report.main(args + ["--no-external"]) == 0
+    # --no-external leaves it out: another report than the one there, so only with --force (issue 30 item 2)
+    assert cli_report.main(args + ["--no-external"]) == 2
+    assert cli_report.main(args + ["--no-external", "--force"]) == 0
     assert "copy (imported)" not in (folder / "report.html").read_text()
 
 
@@ -440,3 +441,120 @@ def test_cli_report_says_what_it_builds_in_order(tmp_path, capsys):
     assert cli_report.main([*args, "-q"]) == 0
     quiet = capsys.readouterr().out.splitlines()
     assert [ln for ln in quiet if ln.startswith("report ")] == [mine[-1]] and quiet[-1].startswith("index: ")
+
+
+# ---------------------------------------------------------------- issue 30, items 2, 4 and 5
+def test_cli_report_never_replaces_another_commands_report(tmp_path, capsys):
+    """Before: ``report chute_40 --solver dem --no-run`` into the default --out rewrote the tracked
+    paper report and dropped its MPM columns. Each case folder records the command that built it
+    (made_by.json); the same choice rebuilds it, another is refused before anything runs or is
+    written (exit 2, naming both), unless --force; a report without the record counts as another's."""
+    rdir, out = tmp_path / "results", tmp_path / "reports"
+    for s in ("dem", "mpm"):
+        _place(Target("chute_40:small", s, results_dir=rdir), s, seed=4)
+    both = ["chute_40:small", "--results", str(rdir), "--out", str(out), "--no-run", "-q"]
+    assert cli_report.main(both) == 0
+    folder = out / "chute_40__small"
+    made = json.loads((folder / "made_by.json").read_text())
+    assert made["command"] == "granbench report " + " ".join(both)
+    assert made["what"]["solvers"] == ["dem", "mpm"] and made["what"]["seeds"] == 1
+    assert cli_report.main(both) == 0                       # the same choice: rebuilt
+    capsys.readouterr()
+    before = {p: p.read_bytes() for p in folder.iterdir()}
+    assert cli_report.main([*both, "--solver", "dem"]) == 2
+    err = capsys.readouterr().err
+    assert f"error: --out {out}: {folder} holds a report made by `granbench report chute_40:small" in err
+    assert "(solver dem+mpm); this command shows solver dem; nothing was run or written" in err
+    assert "--force" in err
+    assert {p: p.read_bytes() for p in folder.iterdir()} == before      # not a byte touched
+    assert cli_report.main([*both, "--solver", "dem", "--cutoff-hz", "15", "--force"]) == 0
+    assert json.loads((folder / "made_by.json").read_text())["what"]["solvers"] == ["dem"]
+    assert set(pd.read_csv(folder / "metrics.csv")["solver"]) == {"dem"}     # replaced, as asked
+    (folder / "made_by.json").unlink()                      # a report of an earlier version
+    assert cli_report.main([*both, "--solver", "dem", "--cutoff-hz", "15"]) == 2
+    assert "does not record the command that made it" in capsys.readouterr().err
+
+
+def test_index_rows_of_reports_not_rebuilt_come_from_their_metrics(tmp_path, pair):
+    """Before: the index linked the tracked full-size reports but its table had no row for them.
+    Now their peak and static forces per solver come from their own metrics.csv, marked."""
+    pd_, pm_, _, _ = pair
+    full = report.case_report_from_paths("chute_40", {"dem": pd_, "mpm": pm_})
+    report.build_case_report(full, tmp_path)
+    small = report.case_report_from_paths("chute_40:small", {"dem": pd_})
+    report.build_case_report(small, tmp_path)
+    report.build_index([small], tmp_path)
+    md = (tmp_path / "index.md").read_text()
+    rows = [ln for ln in md.splitlines() if ln.startswith("|")]
+    other = [ln for ln in rows if "not rebuilt by this command" in ln]
+    assert len(other) == 1, md
+    m = pd.read_csv(tmp_path / "chute_40" / "metrics.csv")
+    peak = m[(m.solver == "mpm") & (m.metric == "peak_kN_m")]["value"].iloc[0]
+    assert report._fmt(float(peak)) in other[0] and "chute" in other[0]
+    mine = [ln for ln in rows if "small" in ln and "not rebuilt" not in ln]
+    assert len(mine) == 1 and "not requested" in mine[0]     # the small report asked DEM only
+
+
+def test_the_wall_time_label_says_what_it_counts(tmp_path, pair):
+    """Before: "wall time (s)" 73 s beside the runner's 172 s for the same run. The label says it is
+    the flow phase (stepping and writing) without the preparation the runner's total includes."""
+    pd_, pm_, _, _ = pair
+    cr = report.case_report_from_paths("chute_40:small", {"dem": pd_, "mpm": pm_})
+    page = report.build_case_report(cr, tmp_path).read_text()
+    assert "wall time (s)" not in page
+    assert "wall time of the flow phase (s)" in page and "without the preparation" in page
+
+
+def test_every_figure_of_a_three_solver_report_has_a_clear_layout(tmp_path, pair, monkeypatch):
+    """Issue 30 item 3: with DEM, MPM and the μ(I) MPM (``mpm:small_mu_i``, as ``make demo``), no
+    title, axis label or legend of any figure (the report's and the paper's Figs 2–6) overlaps
+    another, no legend covers a curve it names, no panel title is wider than its panel
+    (compare.report.layout_problems, from matplotlib's drawn text extents); before, Figs 4 and 5 ran
+    their column titles together and fig_force's legends collided. The variant is named "MPM
+    (small_mu_i)" everywhere (a figure said "mpm:small_mu_i") and never twice in one label."""
+    pd_, pm_, _, _ = pair
+    pv_, _ = write_synthetic(tmp_path / "mpm-v.h5", "mpm", seed=3, accel_m_s2=2.2, peak_part_kN_m=0.8,
+                             static_kN_m=0.25)
+    seen = {}
+    real = report._png
+
+    def spy(fig):
+        name = (fig.get_suptitle() or fig.axes[0].get_title())[:60]
+        seen[name] = report.layout_problems(fig)
+        texts = " ".join(t.get_text() for t in fig.findobj(matplotlib.text.Text))
+        seen[name] += [f"raw solver key in {t!r}" for t in ("mpm:small_mu_i",) if t in texts]
+        return real(fig)
+
+    import matplotlib.text
+    monkeypatch.setattr(report, "_png", spy)
+    cr = report.case_report_from_paths("chute_40:small", {"dem": pd_, "mpm": pm_, "mpm:small_mu_i": pv_})
+    page = report.build_case_report(cr, tmp_path)
+    assert len(seen) >= 10, sorted(seen)                       # the report's 5 and the paper's 5
+    assert {k: v for k, v in seen.items() if v} == {}
+    h = page.read_text()
+    assert "MPM (small_mu_i) (small_mu_i)" not in h and "MPM (small_mu_i)" in h
+    assert "cannot be checked (no" not in h
+
+
+def test_the_layout_check_sees_what_a_reader_would():
+    """layout_problems is not a test that cannot fail: two panels whose long titles run into each
+    other, a legend over its own curve, are reported; a clean figure is not."""
+    import matplotlib.pyplot as plt
+    fig, (a, b) = plt.subplots(1, 2, figsize=(6, 3))
+    a.set_title("a long title that runs well past the edge of its own panel")
+    b.set_title("and another one just as long beside it, into the first")
+    x = [i / 50 for i in range(51)]
+    a.plot(x, [1 - v for v in x], label="falls from the top left, where the legend goes")
+    a.legend(loc="upper left")
+    got = report.layout_problems(fig)
+    plt.close(fig)
+    assert any("overlaps axes 1 title" in g for g in got), got
+    assert any("wider" in g or "× its axes' width" in g for g in got), got
+    assert any("legend covers" in g for g in got), got
+    fig, ax = plt.subplots(figsize=(6, 3))
+    ax.set_title("short")
+    ax.plot([0, 1], [0, 0.2], label="low")
+    ax.set_ylim(0, 1)
+    ax.legend(loc="upper right")
+    assert report.layout_problems(fig) == []
+    plt.close(fig)

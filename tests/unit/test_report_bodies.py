@@ -220,3 +220,23 @@ def test_bodies_figures_have_no_text_under_the_minimum(tmp_path, results, monkey
         cr = RB.bodies_case_report(spec, {"dem": results[key][0]})
         RB.build_bodies_report(cr, tmp_path)
     assert len(seen) >= 6 and not small, small      # torque, repose, mixing, topview, bounce, …
+
+
+def test_bodies_figures_have_a_clear_layout(tmp_path, results, monkeypatch):
+    """Issue 30 item 3 for the bodies reports (drum with both solvers, mixer, the sphere pairs):
+    no overlapping titles, labels or legends, no legend over a curve it names
+    (compare.report.layout_problems); before, the rebound panel's legend hid the gravity bounds."""
+    from granbench.compare import report
+    seen = {}
+    real = RB._png
+
+    def spy(fig):
+        seen[(fig.get_suptitle() or fig.axes[0].get_title())[:60]] = report.layout_problems(fig)
+        return real(fig)
+
+    monkeypatch.setattr(RB, "_png", spy)
+    for spec, paths in (("drum:small", {"dem": results["drum_dem"][0], "mpm": results["drum_mpm"][0]}),
+                        ("mixer:small", {"dem": results["mixer"][0]}), ("sphere_pair", {"dem": results["pair"][0]}),
+                        ("sphere_pair:double", {"dem": results["double"][0]})):
+        RB.build_bodies_report(RB.bodies_case_report(spec, paths), tmp_path)
+    assert len(seen) >= 7 and {k: v for k, v in seen.items() if v} == {}, seen
