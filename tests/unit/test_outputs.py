@@ -292,7 +292,8 @@ def test_disk_full_during_a_checkpoint_leaves_no_part_files(tmp_path, monkeypatc
         t = Target(f"{case_copy(tmp_path, end_time=1.5)}:small", "dem", results_dir=full)
         rec = run_target(t, checkpoint_interval=0.2)       # the result and its checkpoint copy outgrow 1.2 MB
         assert rec["status"] == "failed", rec
-        assert "No space left on device" in rec["why"] and "(disk full?)" in rec["why"], rec["why"]
+        assert "No space left on device" in rec["why"] and rec["why"].startswith("the disk is full"), rec["why"]
+        assert f"free space in {t.folder} and rerun the same command" in rec["why"] and rec["disk_full"]
         names = listing(t.folder)
         assert not [n for n in names if n.endswith((".part", ".tmp"))], names
         m = __import__("granbench.cases.checkpoint", fromlist=["Checkpoints"]).Checkpoints(t.checkpoint_path, key=t.key).meta()
