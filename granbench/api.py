@@ -273,6 +273,9 @@ class Run:
         if not snaps:
             raise LookupError(f"{self.path}: the file holds no snapshot")
         times = np.array([s.time_s for s in snaps], float)
+        # clamped first: for a huge t (1e300) times − t rounds to one value for every snapshot and the
+        # tie went to the first one (t = 0) instead of the last
+        t = min(max(t, float(times[0])), float(times[-1]))
         s = snaps[int(np.argmin(np.abs(times - t)))]
         return Snapshot(float(s.time_s), dict(s.fields))
 

@@ -201,6 +201,27 @@ def _cause(tail: str) -> str:
 _DISK_FULL = ("[Errno 28]", "No space left on device", "[Errno 122]", "Disk quota exceeded")
 
 
+def disk_full_cause(rc: int, tail: str, log_error: OSError | None = None) -> str:
+    """The evidence that a failed worker (exit status ``rc`` ≠ 0: an exception, or a signal: h5py
+    can segfault after a write failed with ENOSPC) was stopped by a full disk: the last line of its
+    log ``tail`` naming ENOSPC / EDQUOT, else the runner's own failed log write when that was one
+    (the worker's words then never reached the log); "" when nothing says so."""
+    if rc == 0:
+        return ""
+    for line in reversed(tail.splitlines()):
+        if any(m in line for m in _DISK_FULL):
+            line = line.strip()
+            if _EXC_LINE.match(line):   # the worker's exception line
+                return line if len(line) <= 300 else line[:300] + "…"
+            # a fragment of HDF5's diagnostics (", filename = '…', errno = 28, …"): said plainly
+            what = "Disk quota exceeded" if ("122" in line or "quota" in line) else "No space left on device"
+            m = re.search(r"filename = '([^']+)'", line)
+            return f"HDF5: {what}" + (f" writing {m.group(1)}" if m else "")
+    if log_error is not None and getattr(log_error, "errno", None) in (errno.ENOSPC, errno.EDQUOT):
+        return f"the runner's own log write: OSError: {log_error}"
+    return ""
+
+
 def _disk_full_why(cause: str, folder: Path, resumable: bool, kept: Path | None) -> str:
     """The plain message of a worker stopped by a full disk (or quota): what happened, what to do,
     what is kept. ``cause`` is the worker's exception line (its traceback stays in the log)."""
@@ -422,12 +443,14 @@ def _run(target: Target, key: str, path: Path, rec: dict, why: str, t0: float, *
         return {**rec, "status": "interrupted", "exit_status": rc,
                 "why": _stopped_why(path, key, ck_path, control.reason)}
     error = _describe_exit(rc, timed_out.is_set(), timeout, log.tail)
-    cause = _cause(log.tail) if rc == 1 and not timed_out.is_set() else ""
-    disk_full = any(m in cause for m in _DISK_FULL)
+    cause = "" if timed_out.is_set() or control.cancelled else disk_full_cause(rc, log.tail, log.error)
+    disk_full = bool(cause)
     if disk_full:
         kept = incomplete_path(path)
         error = _disk_full_why(cause, path.parent, Checkpoints(ck_path, key=key).exists(),
                                kept if kept.exists() else None)
+        if rc < 0:   # the worker then died of a signal (h5py after a failed write)
+            error += f" (the worker was then {_describe_exit(rc, False, timeout)[7:]})"
     if rc == 0:
         error = "worker exited 0 but wrote no result"
     error += log_note

@@ -92,10 +92,13 @@ _BIDI = set("\u202a\u202b\u202c\u202d\u202e\u2066\u2067\u2068\u2069")   # text-d
 def one_line(text: str, limit: int = 2000) -> str:
     """A text written into one line of a file (``export --who``): non-blank, at most ``limit``
     characters, no control character (a newline would start a line of its own: '# case: …')."""
-    bad = next((c for c in text if unicodedata.category(c) in ("Cc", "Zl", "Zp") or c in _BIDI), None)
+    # Cs: a lone surrogate, how Python hands over a byte of an argument that is not UTF-8 (\x85 in a
+    # Latin-1 shell); it cannot be written as UTF-8 (a traceback at the write before this check)
+    bad = next((c for c in text if unicodedata.category(c) in ("Cc", "Cs", "Zl", "Zp") or c in _BIDI), None)
     if bad is not None:
-        _refuse(text, f"it holds the control character {bad!r} (a text of one line, without control "
-                      "characters)")
+        what = ("a byte that is not UTF-8 text" if unicodedata.category(bad) == "Cs"
+                else f"the control character {bad!r}")
+        _refuse(text, f"it holds {what} (a text of one line, without control characters)")
     if not text.strip():
         _refuse(text, "it is blank")
     if len(text) > limit:

@@ -94,6 +94,10 @@ def test_load_splits_vectors_into_named_scalar_columns(tmp_path):
     t, fields = r.snapshots[1]
     assert isinstance(fields["mass_kg"], np.ndarray) and fields["position_m"].shape == (4, 3)
     assert r.snapshot(0.026).time_s == 0.02 and r.snapshot(1.0).time_s == 0.04 and r.snapshot(0.01).time_s == 0.0
+    # a huge finite t is past the last snapshot, a huge negative one before the first (before: 1e300
+    # rounded every |time − t| to one value and the tie gave t = 0)
+    assert [r.snapshot(t).time_s for t in (1e15, 1e16, 1e300)] == [0.04] * 3
+    assert r.snapshot(-1e300).time_s == 0.0
     np.testing.assert_array_equal(r.snapshot(0.03).fields["position_m"], 0.02)
 
 

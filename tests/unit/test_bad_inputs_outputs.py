@@ -248,6 +248,8 @@ TABLE = [
     Out("who-nul", ex(*OUT_CSV, "{tmp}/o.csv", "--who", "me\x00x"), ("--who", "'\\x00'")),
     Out("who-line-separator", ex(*OUT_CSV, "{tmp}/o.csv", "--who", "me\u2028# case: evil"), ("--who", "\\u2028")),
     Out("who-next-line", ex(*OUT_CSV, "{tmp}/o.csv", "--who", "me\x85x"), ("--who", "\\x85")),
+    Out("who-not-utf8", ex(*OUT_CSV, "{tmp}/o.csv", "--who", "me\udc85x"),   # the byte 0x85 of a Latin-1 shell
+        ("--who", "\\udc85", "a byte that is not UTF-8 text")),
     Out("who-bidi-override", ex(*OUT_CSV, "{tmp}/o.csv", "--who", "\u202eevil"), ("--who", "\\u202e")),
     Out("who-blank", ex(*OUT_CSV, "{tmp}/o.csv", "--who", "   "), ("--who", "blank")),
     Out("who-too-long", ex(*OUT_CSV, "{tmp}/o.csv", "--who", "x" * 5000), ("--who", "5000 characters", "at most 2000")),

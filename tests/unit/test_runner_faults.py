@@ -152,6 +152,27 @@ def test_a_worker_stopped_by_a_full_disk_says_so_plainly(tmp_path, monkeypatch, 
     assert ("resuming from checkpoint" in t.log_path.read_text()) == bool(interval)
 
 
+def test_a_full_disk_is_recognised_when_the_worker_then_segfaults():
+    """A real 2 MB tmpfs (the issue-24 re-probe): h5py segfaulted after its flush failed with ENOSPC,
+    so the worker died of SIGSEGV and the user read "worker killed by SIGSEGV" and 40 quoted lines;
+    the evidence is in the tail or, when the runner's own log write failed too, in that error."""
+    tail = ("progress sim_t=0.71 …\nTraceback (most recent call last):\n  File \"h5py/_objects.pyx\"\n"
+            "OSError: [Errno 28] Can't write data (file write failed: errno = 28, error message = 'No space left "
+            "on device')\nHDF5-DIAG: Error detected in HDF5 (1.14.2): Slist already enabled?\n")
+    got = execute.disk_full_cause(-signal.SIGSEGV, tail)
+    assert got.startswith("OSError: [Errno 28] Can't write data") and "No space left on device" in got
+    full = OSError(errno.ENOSPC, "No space left on device")
+    assert execute.disk_full_cause(-signal.SIGSEGV, "HDF5-DIAG: Slist already enabled?", full) == \
+        "the runner's own log write: OSError: [Errno 28] No space left on device"
+    assert execute.disk_full_cause(-signal.SIGSEGV, "Segmentation fault") == ""        # no evidence: not said
+    diag = (", filename = '/r/c/dem-k.partial.h5.tmp', file descriptor = 3, errno = 28, error message = 'No space "
+            "left on device', buf = 0x557d, total write size = 352")            # the tail of the real tmpfs run
+    assert execute.disk_full_cause(-signal.SIGSEGV, "HDF5-DIAG: …\n" + diag) == \
+        "HDF5: No space left on device writing /r/c/dem-k.partial.h5.tmp"
+    assert execute.disk_full_cause(0, tail) == ""                                        # a finished run
+    assert execute.disk_full_cause(1, "", OSError(errno.EACCES, "Permission denied")) == ""
+
+
 # ---------------------------------------------------------------- item 12: clean
 def test_clean_removes_exactly_the_owned_files(tmp_path, monkeypatch):
     use_fake(monkeypatch)
