@@ -1,11 +1,11 @@
-"""Display names of solvers, one vocabulary for every table, legend and title of a report.
+"""Display names and curve colours of solvers, one vocabulary for every table, legend and title of a report.
 
 ``dem`` → "DEM", ``mpm`` → "MPM"; ``external:NAME`` (an imported result of another code or an
 experiment, ``granbench import``) → "NAME (imported)"; ``mpm:VARIANT`` / ``dem:VARIANT`` (the run
 of another variant of the case file, ``granbench report --mpm-variant / --dem-variant``) →
 "MPM (VARIANT)" / "DEM (VARIANT)". Both :mod:`compare.report` and :mod:`compare.paper_figures`
 (which never imports the report) name solvers through :data:`NAMES`, so that a figure's legend
-and the report's tables say the same words.
+and the report's tables say the same words, and draw a solver in the same colour (:data:`COLORS`).
 """
 
 from __future__ import annotations
@@ -32,3 +32,24 @@ class _SolverNames(dict):
 
 
 NAMES = _SolverNames({"dem": "DEM", "mpm": "MPM"})
+
+
+_EXTRA_COLORS = ("tab:green", "tab:purple", "tab:brown", "tab:olive", "tab:gray")   # imported results
+# runs of another variant of the case file (report --dem-variant / --mpm-variant): their own palettes,
+# near their solver's colour, so that they never take an import's colour or each other's
+_VARIANT_COLORS = {"dem": ("tab:cyan", "teal", "slateblue"), "mpm": ("tab:orange", "tab:pink", "goldenrod")}
+
+
+class _SolverColors(dict):
+    """Curve colour of a solver: DEM blue, MPM red, others a fixed colour from their name (the same
+    imported code gets the same colour in every report)."""
+
+    def __missing__(self, key):
+        import zlib
+        key = str(key)
+        own, sep, _ = key.partition(":")
+        pal = _VARIANT_COLORS.get(own, _EXTRA_COLORS) if sep else _EXTRA_COLORS
+        return pal[zlib.crc32(key.encode()) % len(pal)]
+
+
+COLORS = _SolverColors({"dem": "tab:blue", "mpm": "tab:red"})

@@ -53,7 +53,7 @@ from matplotlib.collections import EllipseCollection  # noqa: E402
 from matplotlib.patches import Rectangle  # noqa: E402
 
 from . import kinematics, references  # noqa: E402
-from .names import NAMES  # noqa: E402
+from .names import COLORS, NAMES  # noqa: E402
 from .kinematics import weighted_quantile as _wq  # noqa: E402
 
 PAPER_T_DEFORMED_S = 0.24
@@ -76,9 +76,6 @@ above 1.25 as "a front wedge runs ahead" (the paper's words are qualitative; the
 SIMILAR_THICKNESS = 0.25
 """Fig. 4: thicknesses within ±25 % of their mean count as "similar" (the paper's word; the
 free-surface height of a flow a few grains deep is itself uncertain by about one grain, d50)."""
-COLORS = {"dem": "tab:blue", "mpm": "tab:red"}
-_OTHER_COLORS = ("tab:green", "tab:purple", "tab:orange", "tab:brown", "tab:pink", "tab:olive", "tab:cyan",
-                 "tab:gray")
 FS = 9          # legend / tick font size, pt
 FS_LABEL = 10   # axis labels and titles, pt
 
@@ -105,14 +102,8 @@ def _name(solver: str) -> str:
 
 
 def _colours(solvers) -> dict:
-    out, i = {}, 0
-    for s in solvers:
-        if s in COLORS:
-            out[s] = COLORS[s]
-        else:
-            out[s] = _OTHER_COLORS[i % len(_OTHER_COLORS)]
-            i += 1
-    return out
+    """{solver: colour}, the report's own (compare.names.COLORS: a solver is one colour in every figure)."""
+    return {s: COLORS[s] for s in solvers}
 
 
 def _style(ax):
@@ -937,7 +928,8 @@ def fig6_force(analyses: dict) -> PaperFigure | None:
     ax.set_ylabel("normal force on the retaining wall (kN/m)")
     ax.set_title(f"{_label(analyses, solvers)}: wall normal force per unit width; "
                  f"{analyses[solvers[0]].force.settings.get('filter', '')}", fontsize=FS)
-    ax.legend(fontsize=FS, loc="upper right")
+    # below the axes: inside, it covered the DEM plateau of chute_30 (issue 30 item 3)
+    ax.legend(fontsize=FS, loc="upper center", bbox_to_anchor=(0.5, 0.0), borderaxespad=3.9, ncol=1)
     ax.grid(alpha=0.3)
     _style(ax)
     fig.tight_layout()

@@ -35,27 +35,8 @@ from granbench.cases.schema import Case  # noqa: E402
 
 from . import kinematics, metrics, references  # noqa: E402
 from . import formulas as FM  # noqa: E402
-from .names import EXTERNAL_PREFIX, NAMES, OWN_SOLVERS  # noqa: E402,F401 (re-exported: report.NAMES)
+from .names import COLORS, EXTERNAL_PREFIX, NAMES, OWN_SOLVERS  # noqa: E402,F401 (re-exported: report.NAMES)
 
-_EXTRA_COLORS = ("tab:green", "tab:purple", "tab:brown", "tab:olive", "tab:gray")   # imported results
-# runs of another variant of the case file (report --dem-variant / --mpm-variant): their own palettes,
-# near their solver's colour, so that they never take an import's colour or each other's
-_VARIANT_COLORS = {"dem": ("tab:cyan", "teal", "slateblue"), "mpm": ("tab:orange", "tab:pink", "goldenrod")}
-
-
-class _SolverColors(dict):
-    """Curve colour of a solver: DEM blue, MPM red, others a fixed colour from their name (the same
-    imported code gets the same colour in every report)."""
-
-    def __missing__(self, key):
-        import zlib
-        key = str(key)
-        own, sep, _ = key.partition(":")
-        pal = _VARIANT_COLORS.get(own, _EXTRA_COLORS) if sep else _EXTRA_COLORS
-        return pal[zlib.crc32(key.encode()) % len(pal)]
-
-
-COLORS = _SolverColors({"dem": "tab:blue", "mpm": "tab:red"})
 DPI = 150              # PNG resolution (issue 13: ≥ 150 dpi for papers); an SVG is written beside each PNG
 MIN_FONT_PT = 9.0      # no text in a report figure is smaller (legible at 100 % zoom at DPI)
 # every report figure is drawn with these sizes (legends and ticks ≥ MIN_FONT_PT)
@@ -168,6 +149,9 @@ def layout_problems(fig, slack_px: float = 1.0) -> list[str]:
             lb = box(leg)
             items.append((f"axes {i} legend", lb))
             inside = lb is not None and ax.bbox.contains((lb.x0 + lb.x1) / 2, (lb.y0 + lb.y1) / 2)
+            if inside and not (lb.x0 >= ax.bbox.x0 - 2 and lb.x1 <= ax.bbox.x1 + 2
+                               and lb.y0 >= ax.bbox.y0 - 2 and lb.y1 <= ax.bbox.y1 + 2):
+                out.append(f"axes {i} legend runs past its axes")
             if inside:   # a legend drawn over its own axes: the curves it names must stay visible
                 for ln in ax.get_lines():
                     if not ln.get_visible() or len(ln.get_xydata()) < 2:
@@ -246,7 +230,7 @@ def fig_force(cr: CaseReport) -> bytes | None:
             ax.plot(tb, mean, color=c, lw=1.2, ls="--", label=f"{n} ensemble mean")
         if math.isfinite(fa.arrival):
             ta = fa.arrival
-            ax2.plot(fa.t - ta, fa.filtered, color=c, lw=2, label=f"{n}: {ta:.3f} s")
+            ax2.plot(fa.t - ta, fa.filtered, color=c, lw=2, label=f"{n} aligned (first contact at {ta:.3f} s)")
     tops = [e.analysis.force.peak for e in cr.available]
     tops += [e.analysis.design.band_kN_m[1] for e in cr.available if e.analysis.design is not None]
     tops += [meas.peak_kN_m] if meas is not None else []
@@ -272,11 +256,15 @@ def fig_force(cr: CaseReport) -> bytes | None:
     ax2.grid(alpha=0.3)
     if cr.available:
         ax.plot([], [], color="0.5", lw=0.6, alpha=0.5, label="raw force (pale, in each solver's colour)")
-    handles, labels = ax.get_legend_handles_labels()
+    # both panels' entries (the aligned curves with their first-contact times too): inside the right
+    # panel they covered the curves of a real run
+    handles, labels = [], []
+    for a in (ax, ax2):
+        h, lab = a.get_legend_handles_labels()
+        handles += h
+        labels += lab
     if handles:
         fig.legend(handles, labels, fontsize=9, loc="outside lower center", ncol=2)
-    if ax2.get_legend_handles_labels()[0]:   # first-contact times: a few entries, where the curves are not
-        ax2.legend(fontsize=9, loc="upper right", title="first contact at", title_fontsize=9)
     return _png(fig)
 
 
@@ -368,7 +356,8 @@ def fig_pressure(cr: CaseReport) -> bytes | None:
     axes[1].set_title("at rest (plateau window)", fontsize=10)
     for ax in axes:
         ax.set_xlabel("normal pressure on the retaining wall (kPa)")
-        ax.legend(fontsize=9)
+        # below the panel: inside, the legends covered the top of the profiles and ran past the axes
+        ax.legend(fontsize=9, loc="upper center", bbox_to_anchor=(0.5, 0.0), borderaxespad=3.9, ncol=1)
         ax.grid(alpha=0.3)
         ax.set_xlim(left=0)
     axes[0].set_ylabel("height above the base z (m)")
@@ -531,6 +520,15 @@ def fig_deadzone(cr: CaseReport) -> bytes | None:
     # one colour scale for every solver's map (issue 13): the largest time-averaged speed shown, ≥ 0.5 m/s
     vmax = max([0.5] + [float(np.nanmax(shown(e).speed)) for e in av if e.analysis.deadzones
                         and np.isfinite(shown(e).speed).any()])
+    # one height for every map (the highest occupied cell of any, × 1.5): each map cropped to its own
+    # deposit gave panels of different heights and z scales side by side (issue 30 item 3)
+    tops = []
+    for e in av:
+        if e.analysis.deadzones:
+            occ = np.isfinite(shown(e).speed).any(axis=1)
+            if occ.any():
+                tops.append(float(shown(e).z_edges[int(np.nonzero(occ)[0][-1]) + 1]))
+    z_hi = max(0.1, 1.5 * max(tops)) if tops else None
     for k, sv in enumerate(panel):
         ax = fig.add_subplot(sub[0, k])
         e = by.get(sv)
@@ -551,10 +549,6 @@ def fig_deadzone(cr: CaseReport) -> bytes | None:
         pick = later[:: max(1, len(later) // 5)] + ([later[-1]] if later and (len(later) - 1) % max(1, len(later) // 5) else [])
         cmap = plt.get_cmap("cool")
         tmax = times[-1] or 1.0
-        occ = np.isfinite(zb.speed).any(axis=1)
-        if occ.any():
-            ztop = zb.z_edges[int(np.nonzero(occ)[0][-1]) + 1]
-            ax.set_ylim(0, max(0.1, 1.5 * ztop))
         for z in pick:
             ax.contour(xc, zc, z.mask.astype(float), levels=[0.5], colors=[cmap(z.time_s / tmax)], linewidths=1.5)
             ax.plot([], [], color=cmap(z.time_s / tmax), label=f"{z.time_s:.2f} s: L {z.length_m:.2f}, H {z.height_m:.2f} m")
@@ -562,6 +556,8 @@ def fig_deadzone(cr: CaseReport) -> bytes | None:
             # below the axes, clear of the tick and axis labels (the pad is in font sizes)
             ax.legend(fontsize=9, loc="upper center", bbox_to_anchor=(0.5, 0.0), borderaxespad=3.9,
                       ncol=2 if len(panel) <= 2 else 1, title="dead-zone outline", title_fontsize=9)
+        if z_hi is not None:
+            ax.set_ylim(0, z_hi)
         ax.set_aspect("equal", adjustable="box")
         ax.set_xlabel("x along the chute (m)")
         ax.set_ylabel("z (m)")
@@ -580,7 +576,8 @@ def fig_deadzone(cr: CaseReport) -> bytes | None:
 FIGURES = (
     ("force", fig_force, "Normal force on the retaining wall per unit width: raw (faint) and filtered (bold), "
      "peak (▼), static plateau (dotted, window shown), experiment maximum (dashed) and the design-formula band "
-     "(shaded, per solver, from its own impact depth and speed); right: aligned at first contact."),
+     "(its two bounds as dash-dot lines in the solver's colour, from its own impact depth and speed); an ensemble's "
+     "min–max band shaded and its mean dashed; right: aligned at first contact. One legend for both panels."),
     ("pressure", fig_pressure, "Pressure on the retaining wall per height bin at the peak force and at rest, "
      "with the hydrostatic pressure of a deposit as high as the dead zone (k = 1) for orientation."),
     ("snapshots", fig_snapshots, "Side view of all points (DEM particles, MPM material points) at the same "

@@ -284,6 +284,7 @@ def test_figures_for_papers_svg_dpi_fonts_and_one_deadzone_scale(tmp_path, pair,
         if fig.get_suptitle().find("dead zone") >= 0:
             from matplotlib.collections import QuadMesh
             seen["clims"] = [m.get_clim() for m in fig.findobj(QuadMesh)]
+            seen["zlims"] = [m.axes.get_ylim() for m in fig.findobj(QuadMesh) if m.axes.get_xlabel().startswith("x along")]
         return real_png(fig)
 
     monkeypatch.setattr(report, "_png", spy)
@@ -298,10 +299,12 @@ def test_figures_for_papers_svg_dpi_fonts_and_one_deadzone_scale(tmp_path, pair,
         assert round(im.info["dpi"][0]) == report.DPI, p.name
         svg = p.with_suffix(".svg")
         assert svg.exists() and svg.read_bytes().lstrip().startswith(b"<?xml") and b"<svg" in svg.read_bytes()
-    small = {k: v[0] for k, v in seen.items() if k != "clims" and v[0]}
+    small = {k: v[0] for k, v in seen.items() if k not in ("clims", "zlims") and v[0]}
     assert not small, small
     clims = seen["clims"]
     assert len(clims) >= 2 and len(set(clims)) == 1, clims   # both maps and their colour bars
+    zlims = seen["zlims"]   # … and one height: each map cropped to its own deposit differed (issue 30 item 3)
+    assert len(zlims) >= 2 and len(set(zlims)) == 1, zlims
 
 
 def test_report_content_tables_labels_percent_setup_and_no_paths(tmp_path, pair):
