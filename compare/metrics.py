@@ -75,10 +75,14 @@ class RunAnalysis:
 def analyse_run(result, settings: Settings = Settings(), with_deadzone: bool = True) -> RunAnalysis:
     """All measures of one run (see each module for the definitions)."""
     t, f = signals.wall_force_kN_m(result, "retaining", "normal")
-    fa = signals.analyse_force(t, f, settings.filter, settings.arrival_fraction, settings.plateau_rel_tol,
-                               settings.plateau_abs_tol, settings.min_plateau_s)
     case = result.case
     has_wall = bool(case.geometry.retaining_wall)
+    # no retaining wall, no wall force: NaN measures with the reason (a bounce case reported a peak of
+    # 0.0 kN/m and a plateau "found", issue 30 item 8)
+    fa = signals.analyse_force(t, f, settings.filter, settings.arrival_fraction, settings.plateau_rel_tol,
+                               settings.plateau_abs_tol, settings.min_plateau_s,
+                               not_measured=None if has_wall else "the case has no retaining wall: no wall force "
+                                                                  "to measure")
     imp = kinematics.impact_state(result, fa.arrival) if has_wall else None
     rho = kinematics.bulk_density(case)
     design = None

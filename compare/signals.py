@@ -343,11 +343,13 @@ class ForceAnalysis:
 
 def analyse_force(t, f, spec: FilterSpec = FilterSpec(), arrival_fraction: float = DEFAULT_ARRIVAL_FRACTION,
                   rel_tol: float = DEFAULT_PLATEAU_REL_TOL, abs_tol: float = DEFAULT_PLATEAU_ABS_TOL,
-                  min_plateau_s: float = DEFAULT_MIN_PLATEAU_S, dt: float | None = None) -> ForceAnalysis:
+                  min_plateau_s: float = DEFAULT_MIN_PLATEAU_S, dt: float | None = None,
+                  not_measured: str | None = None) -> ForceAnalysis:
     """Resample, filter and measure one force history (kN/m over s). A history that cannot be
     measured (fewer than :data:`MIN_SAMPLES` rows, a non-finite time or force, a time base beyond
-    :data:`MAX_UNIFORM_SAMPLES`) gives NaN measures and says why in ``settings["note"]``."""
-    why = unmeasurable(t, f, dt)
+    :data:`MAX_UNIFORM_SAMPLES`), or that the caller says is no measure (``not_measured``: why, e.g.
+    a case without a retaining wall), gives NaN measures and says why in ``settings["note"]``."""
+    why = not_measured or unmeasurable(t, f, dt)
     if why:
         return _unmeasured(t, f, spec, arrival_fraction, rel_tol, abs_tol, min_plateau_s, why)
     tu, raw = resample(t, f, dt=dt)

@@ -350,8 +350,8 @@ def run(spec, solver: str = "dem", overrides: Iterable[str] = (), results=None, 
     relative one is taken from the current working folder); ``overrides``: strings
     ``"block.key=value"`` (a single string is one override); ``force``: rerun even if up to date;
     ``timeout``: seconds before the worker is killed (None: no limit; a finite number > 0, else
-    :class:`ArgumentError`); ``quiet``: only the runner's one-line
-    summary, no progress lines. A solver the case leaves out, or whose model cannot run it (its
+    :class:`ArgumentError`); ``quiet`` (default): nothing printed
+    (a failure raises :class:`RunError`); ``quiet=False``: the runner's progress lines and summary. A solver the case leaves out, or whose model cannot run it (its
     capability check, :mod:`granbench.cases.runner.capability`), raises ValueError with the reason; a failed or locked run raises :class:`RunError` (its ``record`` holds the runner's
     record, with the log tail)."""
     from granbench.cases.runner import Target, default_results, run_targets
@@ -377,7 +377,8 @@ def run(spec, solver: str = "dem", overrides: Iterable[str] = (), results=None, 
     why = solver_refusal(solver, t.case)
     if why:
         raise ValueError(why)
-    [rec] = run_targets([t], force=force, timeout=timeout, quiet=quiet)
+    import io   # quiet means quiet: not even the runner's summary line (a failure raises RunError)
+    [rec] = run_targets([t], force=force, timeout=timeout, quiet=quiet, out=io.StringIO() if quiet else None)
     if rec["status"] in ("done", "skipped"):
         return Path(rec["path"])
     tail = rec.get("log_tail") or ""

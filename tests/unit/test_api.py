@@ -167,10 +167,12 @@ def test_a_solver_the_case_leaves_out_is_refused(tmp_path):
     assert not any(tmp_path.iterdir())
 
 
-def test_run_the_real_dem_and_load_it(tmp_path, monkeypatch):
+def test_run_the_real_dem_and_load_it(tmp_path, monkeypatch, capsys):
     res = tmp_path / "results"
     monkeypatch.chdir(tmp_path)       # a relative results folder is the working folder's, not the worker's
+    capsys.readouterr()
     p = granbench.run("bounce", "dem", overrides=["run.end_time_s=0.05"], results="results")
+    assert capsys.readouterr() == ("", "")   # quiet (the default) means quiet (issue 30: a summary line came out)
     assert p.is_file() and res in p.parents and p.name.startswith("dem-") and p.suffix == ".h5"
     assert granbench.run("bounce", "dem", overrides=["run.end_time_s=0.05"], results=res) == p   # cached
     r = granbench.load(p)
@@ -178,6 +180,8 @@ def test_run_the_real_dem_and_load_it(tmp_path, monkeypatch):
     assert r.timeseries.index[-1] == pytest.approx(0.05, abs=1e-4) and (r.timeseries.dtypes == "float64").all()
     assert r.timeseries["kinetic_energy_J"].iloc[-1] > 0 and "retaining_Fx_N" in r.timeseries
     assert r.metrics()["value"].dtype == np.float64
+    v = r.metrics().set_index("metric")   # bounce has no retaining wall: no wall-force measure (it said 0.0 and "found")
+    assert np.isnan(v.loc["peak_kN_m", "value"]) and v.loc["plateau_found", "value"] == 0
 
 
 # ------------------------------------------------------------------ one installed name (issue 25)
