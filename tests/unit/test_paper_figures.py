@@ -9,6 +9,7 @@ import math
 import re
 
 import matplotlib
+import matplotlib.text
 import matplotlib.pyplot as plt
 import numpy as np
 import pytest
@@ -313,5 +314,9 @@ def test_another_solver_is_drawn_by_its_name_in_its_own_colour(synthetic):
     lines = {ln.get_label().split(":")[0]: ln.get_color() for ln in b["fig6_force"].fig.axes[0].lines
              if not ln.get_label().startswith("_")}
     assert lines["DEM"] == "tab:blue" and lines["MPM"] == "tab:red"
-    assert lines["external"] not in ("tab:blue", "tab:red")
-    assert "DEM" in b["fig4_velocity"].finding and "external:yade" in b["fig4_velocity"].finding
+    # named and coloured as in the report's tables and its own figures (compare.names): never the raw key
+    assert lines["yade (imported)"] not in ("tab:blue", "tab:red")
+    from granbench.compare.names import COLORS
+    assert lines["yade (imported)"] == COLORS["external:yade"]
+    assert "DEM" in b["fig4_velocity"].finding and "yade (imported)" in b["fig4_velocity"].finding
+    assert not any("external:yade" in t.get_text() for f in b.values() for t in f.fig.findobj(matplotlib.text.Text))
