@@ -26,6 +26,9 @@ install: $(BIN)/.installed
 venv-latest: .venv-latest/bin/.installed
 .venv-latest/bin/.installed: pyproject.toml
 	$(PYTHON) -m venv .venv-latest
+	# the build tools too (pyproject's [build-system]): the venv's bundled setuptools 65 without wheel
+	# failed the wheel test, which builds without isolation
+	.venv-latest/bin/python -m pip install --upgrade pip "setuptools>=68" wheel
 	.venv-latest/bin/python -m pip install --upgrade -e ".[test,dist]"
 	touch $@
 

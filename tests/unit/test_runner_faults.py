@@ -291,7 +291,9 @@ def test_a_timed_out_run_leaves_no_partial_tmp_and_keeps_the_incomplete_result(t
     kept = t.path.with_suffix(".incomplete.h5")
     kept.write_bytes(b"an earlier failed run's partial result")
     seen = []
-    rec = execute.run_target(t, timeout=2.0, on_line=lambda tt, line: seen.append(
+    # the fake hangs half-way for ever, so the kill always comes at the timeout: 15 s lets a worker on a
+    # loaded machine (2 s failed beside the paper runs) reach its .partial.h5.tmp first
+    rec = execute.run_target(t, timeout=15.0, on_line=lambda tt, line: seen.append(
         os.path.exists(t.path.with_name(t.path.stem + ".partial.h5.tmp"))))
     assert rec["status"] == "failed" and "timed out" in rec["why"]
     assert any(seen), "the worker had its .partial.h5.tmp open when it was killed"
