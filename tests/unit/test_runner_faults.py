@@ -290,11 +290,23 @@ def test_a_timed_out_run_leaves_no_partial_tmp_and_keeps_the_incomplete_result(t
     t.folder.mkdir(parents=True)
     kept = t.path.with_suffix(".incomplete.h5")
     kept.write_bytes(b"an earlier failed run's partial result")
-    seen = []
-    # the fake hangs half-way for ever, so the kill always comes at the timeout: 15 s lets a worker on a
-    # loaded machine (2 s failed beside the paper runs) reach its .partial.h5.tmp first
-    rec = execute.run_target(t, timeout=15.0, on_line=lambda tt, line: seen.append(
-        os.path.exists(t.path.with_name(t.path.stem + ".partial.h5.tmp"))))
+    # watched from a thread, not from the progress lines (rate-limited: none may come after the file
+    # opens); the fake hangs half-way for ever, so the kill comes at the timeout: 15 s lets a worker on
+    # a loaded machine reach its .partial.h5.tmp first (2 s did not, beside the check runs)
+    import threading
+    partial, seen, done = t.path.with_name(t.path.stem + ".partial.h5.tmp"), [], threading.Event()
+
+    def watch():
+        while not done.is_set():
+            seen.append(partial.exists())
+            done.wait(0.05)
+    w = threading.Thread(target=watch, daemon=True)
+    w.start()
+    try:
+        rec = execute.run_target(t, timeout=15.0)
+    finally:
+        done.set()
+        w.join()
     assert rec["status"] == "failed" and "timed out" in rec["why"]
     assert any(seen), "the worker had its .partial.h5.tmp open when it was killed"
     names = sorted(p.name for p in t.folder.iterdir())
