@@ -503,9 +503,10 @@ def test_the_wall_time_label_says_what_it_counts(tmp_path, pair):
     the flow phase (stepping and writing) without the preparation the runner's total includes."""
     pd_, pm_, _, _ = pair
     cr = report.case_report_from_paths("chute_40:small", {"dem": pd_, "mpm": pm_})
-    page = report.build_case_report(cr, tmp_path).read_text()
-    assert "wall time (s)" not in page
-    assert "wall time of the flow phase (s)" in page and "without the preparation" in page
+    table = report.setup_frame(cr).to_string()      # the set-up table of the page (no figures drawn: cheap)
+    assert "wall time (s)" not in table
+    assert "wall time of the flow phase (s)" in table and "without the preparation" in table
+    assert report.WALL_LABEL in [item for item, _ in report.RUN_PROVENANCE]   # the provenance table's row too
 
 
 def test_every_figure_of_a_three_solver_report_has_a_clear_layout(tmp_path, pair, monkeypatch):
