@@ -39,8 +39,13 @@ def test_sigkill_then_resume_equals_uninterrupted(tmp_path, monkeypatch):
              what="a few checkpoints")
     ck = Checkpoints(t.checkpoint_path, key=t.key)
     pid = _pid_in_log(t)
-    os.kill(pid, signal.SIGKILL)
+    # the runner first: killed second, it could see its worker die and tidy the leftover away before
+    # its own SIGKILL landed (it did, beside other runs with the newest libraries)
     os.kill(p.pid, signal.SIGKILL)
+    try:
+        os.kill(pid, signal.SIGKILL)
+    except ProcessLookupError:   # already gone with its runner (PDEATHSIG)
+        pass
     p.communicate(timeout=10)
     m = ck.meta()
     assert 0 < m["sim_t"] < 1.0 and m["key"] == t.key
