@@ -188,8 +188,7 @@ def main(argv=None) -> int:
         return 2
     what = _what(a, solvers)
     if not a.force:   # another command's report (e.g. the tracked paper reports) is never replaced unasked
-        from granbench.compare.report import folder_name
-        clash = [w for w in (_replaces_another(Path(a.out) / folder_name(labels[spec]), what) for spec in a.case)
+        clash = [w for w in (_replaces_another(Path(a.out) / report.folder_name(labels[spec]), what) for spec in a.case)
                  if w]
         for w in clash:
             print(f"error: --out {a.out}: {w}; nothing was run or written. Give another --out DIR, or --force "
