@@ -581,17 +581,22 @@ def mpm_memory_estimate(case) -> dict:
 
 
 def memory_estimate(case, solver: str) -> dict:
-    """:func:`dem_memory_estimate` or :func:`mpm_memory_estimate` by solver name."""
-    if solver == "dem":
-        return dem_memory_estimate(case)
-    if solver == "mpm":
-        return mpm_memory_estimate(case)
-    raise ValueError(f"no memory estimate for solver {solver!r}")
+    """The memory estimate of a run of ``case`` by ``solver``: its descriptor's ``memory``
+    (:func:`dem_memory_estimate`, :func:`mpm_memory_estimate`); a solver without one: the process
+    base alone."""
+    from . import solvers
+    d = solvers.descriptor(solver)
+    if d.memory is None:
+        return {"total": PROCESS_BASE_BYTES, "snapshots": 0.0, "timeseries": 0.0, "base": PROCESS_BASE_BYTES,
+                "state": 0.0, "unknown": True}
+    return d.memory(case)
 
 
 def describe_memory(est: dict) -> str:
     """One line: total and its parts, e.g. "1.2 GB (1 064 grains: state 0.3 GB, …)"."""
     gb = lambda b: f"{b / 1e9:.3g} GB"  # noqa: E731
+    if est.get("unknown"):
+        return f"{gb(est['total'])} (the process alone: the solver gives no estimate)"
     if "grains" in est:
         head = f"{est['grains']:,} grains: state {gb(est['state'])}, pairs {gb(est['pairs'])}"
     else:
@@ -706,7 +711,8 @@ def summary(case) -> dict:
                                                          "m/s²")
     if g.retaining_wall:
         out["gate-to-wall travel"] = (g.travel_m, "m")
-    if set(case.run.solvers) != {"dem", "mpm"}:
+    from . import solvers
+    if set(case.run.solvers) != set(solvers.default_solvers(g.kind)):
         out["solvers"] = (f"{', '.join(case.run.solvers)} only: {case.run.solver_notes}", "")
     return out
 

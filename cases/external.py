@@ -118,7 +118,14 @@ from . import external_checks as X     # the bounds and file rules of an import 
 FORMAT_VERSION = "1"
 EXTERNAL_DIR = "external"              # <results>/external/<case slug>/<name>-<case hash>.h5
 MAX_FILE_BYTES = 512 * 2 ** 20         # a CSV or NPZ file larger than this is refused (read into memory)
-RESERVED_NAMES = ("dem", "mpm", "both")  # would read as our own solvers in tables and legends
+RESERVED_WORDS = ("both", "all")        # --solver's words for several solvers
+
+
+def reserved_names() -> tuple[str, ...]:
+    """Names an import cannot take: the registered solvers' (they would read as our own solvers in
+    tables and legends) and :data:`RESERVED_WORDS`."""
+    from .solvers import names
+    return (*names(), *RESERVED_WORDS)
 
 # provenance key → (required, meaning)
 KEYS: dict[str, tuple[bool, str]] = {
@@ -206,11 +213,11 @@ def _hint(word: str, choices) -> str:
 
 def check_name(name: str, file="--name") -> str:
     """The import's NAME if valid (1-64 of a-z, 0-9, ``_``, ``-``, starting with a letter or digit;
-    not dem/mpm/both), else :class:`ExternalError` naming it."""
+    not a registered solver's name, nor both/all), else :class:`ExternalError` naming it."""
     if not isinstance(name, str) or not EXTERNAL_NAME.match(name):
         raise ExternalError(file, "an import name is 1-64 characters of a-z, 0-9, '_' and '-', starting with a "
                                   "letter or digit (e.g. yade, liggghts-2, flume_test)", key="name", value=name)
-    if name in RESERVED_NAMES:
+    if name in reserved_names():
         raise ExternalError(file, f"{name!r} is reserved for granbench's own solvers; name the other code "
                                   "(e.g. yade, anura3d)", key="name", value=name)
     return name

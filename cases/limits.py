@@ -19,15 +19,8 @@ Three kinds, each enforced in one place:
 * **Command-line counts** (``--seeds``, sweep points, calibration domains, bench sizes): bounded by
   the commands with the constants here.
 
-Per-step costs (seconds; measured on this project's 2-core machine, benchmarks/README.md and
-the regression results' ``wall_seconds`` / ``steps``): DEM 0.20–0.36 µs per grain-step
-(chute_40 full 5 005 grains 1.05 ms/step = 4.79e6 particle-steps/s; chute_40:small 1 064 grains
-0.20 ms; drum:small 833 grains 0.30 ms; mixer 3 198 grains 0.80 ms), modelled as
-:data:`DEM_STEP_S` + n × :data:`DEM_GRAIN_STEP_S` (× 1.22 with rolling resistance, its measured
-cost); MPM 2-D 0.5–2.8 ms/step for 900–5 600 points on 9 500–33 000 nodes (one thread), 3-D
-chute_40:paper3d 17.2 ms/step (18 150 points, 189 732 nodes, 6 527 steps in 112 s), modelled as
-:data:`MPM_STEP_S` + (points × :data:`MPM_POINT_STEP_S` + nodes × :data:`MPM_NODE_STEP_S`),
-doubled in 3-D. The model is within a factor 1.6 of every run it was fitted to but one (an MPM run
+Per-step costs: each solver's cost model (its descriptor's ``step_cost``: dem/estimates.py,
+mpm/estimates.py, with the measurements they were fitted to). The model is within a factor 1.6 of every run it was fitted to but one (an MPM run
 on a loaded machine, 1.9× slower than the model); a machine with more cores is faster, which only
 makes the limit safer. Nothing a run holds grows with its step count (MPM keeps one dt per output
 interval), so the steps enter the time estimate, not the memory one.
@@ -39,7 +32,7 @@ import math
 import os
 from pathlib import Path
 
-from . import bodies, derived
+from . import bodies, derived, solvers
 
 # ------------------------------------------------------------------ bounds
 MAX_LENGTH_M = 1.0e4
@@ -70,16 +63,6 @@ MAX_SWEEP_POINTS = 10_000
 one ``start:stop:step`` range already has."""
 MAX_JOBS = 256
 """``-j/--jobs``: runs at once (each a worker process with its own memory)."""
-
-# per-step cost model (module docstring), seconds
-DEM_STEP_S = 1.0e-5
-DEM_GRAIN_STEP_S = 0.22e-6
-DEM_ROLLING_FACTOR = 1.22
-MPM_STEP_S = 1.0e-4
-MPM_POINT_STEP_S = 0.25e-6
-MPM_NODE_STEP_S = 0.02e-6
-MPM_3D_FACTOR = 2.0
-
 
 # ------------------------------------------------------------------ case validation
 def sample_error(case):
@@ -133,26 +116,13 @@ def _reach(case, b) -> tuple[float, str]:
 
 
 def _speed_bounds(case) -> list[tuple[float, str]]:
-    """[(bound m/s, why)] of the solvers that run the case: each one's speed limit, and for DEM the
-    speed at which a surface moves further than the allowed overlap within one time step."""
+    """[(bound m/s, why)] of the solvers that run the case (each one's descriptor: its speed limit, and
+    for DEM the speed at which a surface moves further than the allowed overlap within one step)."""
     out = []
-    n = case.numerics
-    if "dem" in case.run.solvers:
-        out.append((n.dem.max_speed_m_s, f"numerics.dem.max_speed_m_s = {n.dem.max_speed_m_s:g} m/s (the DEM speed "
-                    "limit: the grains it drives would pass it and stop the run)"))
-        try:
-            dt, _, _ = derived.dem_time_step(case.material, case.contact, n.dem.dt_safety, n.dem.dt_s,
-                                             case.grain_materials)
-        except (ValueError, ArithmeticError):
-            dt = None
-        if dt:
-            f, d = n.dem.max_overlap_fraction, case.material.d_min_m
-            out.append((f * d / dt, f"faster, it would move more than numerics.dem.max_overlap_fraction {f:g} × "
-                        f"material.d_min_m {d:g} m within one DEM step of {dt:.4g} s (a grain overlapped beyond the "
-                        "allowed overlap before any force acts)"))
-    if "mpm" in case.run.solvers:
-        out.append((n.mpm.max_speed_m_s, f"numerics.mpm.max_speed_m_s = {n.mpm.max_speed_m_s:g} m/s (the MPM speed "
-                    "limit)"))
+    for s in case.run.solvers:
+        d = solvers.descriptor(s)
+        if d.speed_bounds is not None:
+            out.extend(d.speed_bounds(case))
     return out
 
 
@@ -253,117 +223,31 @@ def results_memory_error(targets, what: str, max_memory_GB: float | None = None)
 
 
 # ------------------------------------------------------------------ steps and wall time
-def _dem_dt_source(case, reason: str) -> tuple[str, object, str]:
-    """(key, value, inputs): the key (and its value) taken to have set the DEM step, and every key
-    the step follows from, with values (the reason text is cases.derived.dem_time_step's)."""
-    nd, c, m = case.numerics.dem, case.contact, case.material
-    if nd.dt_s is not None:
-        return "numerics.dem.dt_s", nd.dt_s, f"numerics.dem.dt_s = {nd.dt_s:g}"
-    grain = f"material.d_min_m = {m.d_min_m:g}, material.grain_density_kg_m3 = {m.grain_density_kg_m3:g}"
-    if c.model == "hertz_mindlin":
-        key, value = "contact.youngs_modulus_Pa", c.youngs_modulus_Pa
-        inputs = f"contact.youngs_modulus_Pa = {c.youngs_modulus_Pa:g}, {grain}"
-    elif c.form == "visco-elastic":
-        key, value = "contact.contact_time_s", c.contact_time_s
-        inputs = f"contact.contact_time_s = {c.contact_time_s:g}"
-    else:
-        key, value = ("contact.ks_N_m", c.ks_N_m) if "tangential" in reason else ("contact.kn_N_m", c.kn_N_m)
-        inputs = f"contact.kn_N_m = {c.kn_N_m:g}, contact.ks_N_m = {c.ks_N_m:g}, {grain}"
-    inputs += f", numerics.dem.dt_safety = {nd.dt_safety:g}"
-    if nd.dt_safety < 0.01:
-        key, value = "numerics.dem.dt_safety", nd.dt_safety
-    return key, value, inputs
-
-
-def _mpm_speed(case) -> float:
-    """A speed (m/s) the MPM step will meet: the release speed, a rotating cylinder's wall speed and
-    the free-fall speed √(2 g h) over the model's drop h (chute: length × sin θ + sample height;
-    bodies: the domain height), the largest, capped at numerics.mpm.max_speed_m_s."""
-    g = case.geometry
-    v = case.preparation.initial_velocity_m_s if case.preparation.release == "velocity" else 0.0
-    for b in case.bodies:
-        if b.motion == "rotation" and b.kind == "cylinder":
-            v = max(v, abs(b.angular_velocity_rad_s) * b.radius_m)
-    h = (g.chute_length_m * math.sin(g.inclination_rad) + g.sample_height_m if g.is_chute
-         else g.domain_hi_m[2] - g.domain_lo_m[2])
-    return min(max(v, math.sqrt(2.0 * derived.G * h)), case.numerics.mpm.max_speed_m_s)
-
-
 def steps_estimate(case, solver: str) -> dict | None:
     """Time steps of a run of ``case`` by ``solver``: {"dt" (s), "dt_reason", "run", "preparation",
     "total" (steps, floats), "what" (text), "key", "value" (what set dt)}; None where the step cannot
-    be computed (a configured dt above its stability bound: the solver refuses it, naming it).
-
-    DEM: run.end_time_s / dt, plus at most preparation.settle_max_time_s / dt of settling
-    (random_settle; a cached packing skips it). MPM: run.end_time_s / dt with dt = numerics.mpm.dt_s
-    or the CFL step cfl dx / (c_p + v) at the speed of :func:`_mpm_speed` (at least one step per
-    output time), plus the damped settling (mpm/solver.py: 5 T1 at the CFL step of c_p, 20 H /
-    (cfl dx) steps, H the sample height; bodies: at most the domain height)."""
-    if solver not in ("dem", "mpm"):
-        raise ValueError(f"no step estimate for solver {solver!r}")
-    end, out = case.run.end_time_s, case.output
-    rows, snaps = derived.output_counts(end, out.timeseries_interval_s, out.snapshot_interval_s)
+    be computed (a configured dt above its stability bound: the solver refuses it, naming it) or the
+    solver's descriptor gives no estimate. The solver's own ``steps`` (dem/estimates.py: the run and
+    at most the settling time over dt; mpm/estimates.py: the run at the CFL step and the damped
+    settling)."""
+    d = solvers.descriptor(solver)
+    if d.steps is None:
+        return None
     try:
-        if solver == "dem":
-            nd = case.numerics.dem
-            dt, reason, _ = derived.dem_time_step(case.material, case.contact, nd.dt_safety, nd.dt_s,
-                                                  case.grain_materials)
-            run = end / dt
-            prep = case.preparation.settle_max_time_s / dt if case.preparation.dem == "random_settle" else 0.0
-            what = (f"run.end_time_s = {end:g} s" + (f" + at most preparation.settle_max_time_s = "
-                                                      f"{case.preparation.settle_max_time_s:g} s of settling" if prep
-                                                      else ""))
-            key, value, inputs = _dem_dt_source(case, reason)
-            reason = f"{reason}; from {inputs}"
-        else:
-            k, n = case.continuum, case.numerics.mpm
-            if k is None:
-                return None
-            cp = derived.p_wave_speed(derived.constrained_modulus(k.youngs_modulus_Pa, k.poisson_ratio),
-                                      case.material.bulk_density_kg_m3)
-            v = _mpm_speed(case)
-            if n.dt_s is not None:
-                dt, reason, key, value = n.dt_s, "explicit numerics.mpm.dt_s", "numerics.mpm.dt_s", n.dt_s
-            else:
-                dt = derived.mpm_cfl_dt(n.cell_size_m, cp, v, n.cfl)
-                reason = (f"CFL {n.cfl:g} × cell {n.cell_size_m:g} m / (c_p {cp:.4g} + |v| {v:.3g} m/s); from "
-                          f"numerics.mpm.cfl = {n.cfl:g}, numerics.mpm.cell_size_m = {n.cell_size_m:g}, "
-                          f"continuum.youngs_modulus_Pa = {k.youngs_modulus_Pa:g}, continuum.poisson_ratio = "
-                          f"{k.poisson_ratio:g}")
-                key, value = (("continuum.youngs_modulus_Pa", k.youngs_modulus_Pa) if cp > 1.0e4 else
-                              ("numerics.mpm.cfl", n.cfl) if n.cfl < 0.01 else
-                              ("numerics.mpm.cell_size_m", n.cell_size_m))
-            run = max(end / dt, float(rows + snaps))
-            prep = 0.0
-            if case.preparation.mpm_stress == "settle":
-                g = case.geometry
-                h = g.sample_height_m if g.is_chute else g.domain_hi_m[2] - g.domain_lo_m[2]
-                prep = math.ceil(20.0 * h / (n.cfl * n.cell_size_m))
-            what = f"run.end_time_s = {end:g} s" + (" + the damped settling" if prep else "")
+        return d.steps(case)
     except (ValueError, ArithmeticError):
         return None
-    return {"dt": dt, "dt_reason": reason, "run": run, "preparation": prep, "total": run + prep, "what": what,
-            "key": key, "value": value}
 
 
 def wall_time_estimate(case, solver: str, steps: dict | None = None) -> dict | None:
     """Estimated wall time of a run: {"seconds", "per_step" (s), "how" (text)} from
-    :func:`steps_estimate` and the per-step cost model of the module docstring; None without steps."""
+    :func:`steps_estimate` and the solver's per-step cost model (its descriptor's ``step_cost``);
+    None without steps or a cost model."""
     steps = steps if steps is not None else steps_estimate(case, solver)
-    if steps is None:
+    d = solvers.descriptor(solver)
+    if steps is None or d.step_cost is None:
         return None
-    if solver == "dem":
-        n = derived.dem_grain_count(case)
-        roll = DEM_ROLLING_FACTOR if case.contact.rolling_model != "none" else 1.0
-        per = DEM_STEP_S + n * DEM_GRAIN_STEP_S * roll
-        how = f"{n:,} grains: {DEM_STEP_S * 1e6:g} µs + {DEM_GRAIN_STEP_S * 1e6:g} µs per grain" + (
-            f" × {roll:g} (rolling resistance)" if roll != 1.0 else "")
-    else:
-        pts, nodes = derived.mpm_point_and_node_counts(case)
-        f = MPM_3D_FACTOR if case.numerics.mpm.dim == 3 else 1.0
-        per = MPM_STEP_S + f * (pts * MPM_POINT_STEP_S + nodes * MPM_NODE_STEP_S)
-        how = (f"{pts:,} points, {nodes:,} nodes: {MPM_STEP_S * 1e6:g} µs + {MPM_POINT_STEP_S * 1e6:g} µs per point + "
-               f"{MPM_NODE_STEP_S * 1e6:g} µs per node" + (f", × {f:g} in 3-D" if f != 1.0 else ""))
+    per, how = d.step_cost(case)
     return {"seconds": steps["total"] * per, "per_step": per, "how": how}
 
 
@@ -404,7 +288,7 @@ def run_time_error(case, solver: str):
                 f"finish: fix the time step or the duration, or raise the limit deliberately with "
                 f"numerics.{solver}.max_steps in the case (--set numerics.{solver}.max_steps={_up(st['total'])})")
     wt = wall_time_estimate(case, solver, st)
-    if not wt["seconds"] <= max_hours * 3600.0:
+    if wt is not None and not wt["seconds"] <= max_hours * 3600.0:
         return (None, None, f"{solver}: estimated wall time {_duration(wt['seconds'])} ({st['total']:.4g} steps at "
                 f"dt = {st['dt']:.4g} s × {wt['per_step'] * 1e3:.3g} ms per step for {wt['how']}) exceeds the limit "
                 f"of {max_hours:g} h ({h_how}); raise it deliberately with numerics.{solver}.max_hours in the case "
@@ -413,19 +297,11 @@ def run_time_error(case, solver: str):
 
 
 def threads_error(case, solver: str):
-    """None, or (key, value, rule) when ``numerics.dem.threads`` asks for more threads than numba can
-    start on this machine (its cores, or $NUMBA_NUM_THREADS if set): numba refuses that inside the
-    worker. Taichi (MPM) runs any thread count."""
-    if solver != "dem" or not case.numerics.dem.threads:
-        return None
-    import os
-    most = int(os.environ.get("NUMBA_NUM_THREADS") or 0) or (os.cpu_count() or 1)
-    n = case.numerics.dem.threads
-    if n <= most:
-        return None
-    return ("numerics.dem.threads", n, f"more threads than numba can start here ({most}: "
-            + ("$NUMBA_NUM_THREADS" if os.environ.get("NUMBA_NUM_THREADS") else "this machine's cores")
-            + "); 0 takes every core (results are bitwise the same for any thread count)")
+    """None, or (key, value, rule) when ``numerics.<solver>.threads`` asks for more threads than the
+    solver can start on this machine (its descriptor's ``threads_error``; DEM: numba refuses more than
+    the cores inside the worker, Taichi runs any thread count)."""
+    d = solvers.descriptor(solver)
+    return None if d.threads_error is None else d.threads_error(case)
 
 
 def _up(x: float) -> str:
@@ -440,9 +316,9 @@ def describe_run_estimate(case, solver: str) -> list[str]:
     """Lines for ``granbench show``: the steps and wall-time estimate of a solver's run and its limits."""
     st = steps_estimate(case, solver)
     if st is None:
-        return [f"  {solver}: no estimate (the configured time step is refused by the solver)"]
+        return [f"  {solver}: no estimate (the configured time step is refused by the solver, or it gives none)"]
     max_steps, s_how, max_hours, h_how = time_limits(case, solver)
-    wt = wall_time_estimate(case, solver, st)
+    wt = wall_time_estimate(case, solver, st) or {"seconds": math.nan, "per_step": math.nan, "how": "no cost model"}
     prep = f" + {st['preparation']:.4g} of preparation (at most)" if st["preparation"] else ""
     ok_s = "within" if st["total"] <= max_steps else "ABOVE"
     ok_h = "within" if wt["seconds"] <= max_hours * 3600.0 else "ABOVE"

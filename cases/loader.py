@@ -26,9 +26,10 @@ import tomllib
 from pathlib import Path
 from typing import Any, Iterable
 
-from . import bodies, derived, limits
+from . import bodies, derived, limits, solvers
 from .schema import (BLOCKS, LIST_BLOCKS, MAX_DESCRIPTION_CHARS, MAX_LIST_ITEMS, MAX_NAME_CHARS, MAX_SNAPSHOTS,
-                     MAX_TEXT_CHARS, MAX_TIMESERIES_ROWS, NAME_PATTERN, NUMERICS_BLOCKS, Case, Numerics)
+                     MAX_TEXT_CHARS, MAX_TIMESERIES_ROWS, NAME_PATTERN, Case, numerics_blocks,
+                     numerics_class)
 
 LIBRARY = Path(__file__).resolve().parent / "library"
 TOP_KEYS = {"name", "description", "variants", "numerics", *BLOCKS, *LIST_BLOCKS}
@@ -388,20 +389,38 @@ def _cross_checks(file, c: Case):
         if v > c.run.end_time_s:
             raise CaseError(file, f"output.{k}", v, f"must not exceed run.end_time_s = {c.run.end_time_s}")
     _output_checks(file, c)
-    if n.mpm.slice_width_m is not None and g.is_chute and n.mpm.slice_width_m > g.chute_width_m:
-        raise CaseError(file, "numerics.mpm.slice_width_m", n.mpm.slice_width_m,
-                        f"must not exceed geometry.chute_width_m = {g.chute_width_m}")
     r = c.run
+    for s in r.solvers:   # what each listed solver's model needs of a valid case (its descriptor)
+        check = solvers.descriptor(s).validate
+        bad = check(c) if check is not None else None
+        if bad is not None:   # (key, value or None for a missing one, rule)
+            key, value, rule = bad
+            raise CaseError(file, key, NO_VALUE if value is None else value, rule)
+
+
+def _solvers_of(file, r, family: str):
+    """The run block with ``run.solvers`` checked (registered names, each once) or, left out, filled with
+    every registered solver that runs the case's family; a list that leaves one of those out needs
+    ``run.solver_notes``."""
+    default = solvers.default_solvers(family)
+    if r.solvers is None:
+        return dataclasses.replace(r, solvers=default)
     if not r.solvers:
         raise CaseError(file, "run.solvers", list(r.solvers), "must name at least one solver")
+    known = solvers.names()
     for s in r.solvers:
-        if s not in ("dem", "mpm"):
-            raise CaseError(file, "run.solvers", list(r.solvers), f"unknown solver {s!r}: must be 'dem' or 'mpm'")
+        if s not in known:
+            raise CaseError(file, "run.solvers", list(r.solvers), f"unknown solver {s!r}: must be one of "
+                            f"{', '.join(repr(k) for k in known)} (the registered solvers)")
+        if family not in solvers.descriptor(s).families:
+            raise CaseError(file, "run.solvers", list(r.solvers), f"solver {s!r} does not run {family} cases "
+                            f"(it runs {', '.join(solvers.descriptor(s).families)})")
     if len(set(r.solvers)) != len(r.solvers):
         raise CaseError(file, "run.solvers", list(r.solvers), "names a solver twice")
-    if set(r.solvers) != {"dem", "mpm"} and not r.solver_notes.strip():
+    if not set(default) <= set(r.solvers) and not r.solver_notes.strip():
         raise CaseError(file, "run.solver_notes", r.solver_notes,
                         "required when run.solvers leaves a solver out: say why that solver cannot run the case")
+    return r
 
 
 _CONTACT_FORMS = {"stiffness": ("kn_N_m", "ks_N_m", "damping_ratio"),
@@ -519,9 +538,6 @@ def _chute_checks(file, c: Case):
         for k in ("wall_x_m", "wall_height_m"):
             if getattr(g, k) is not None:
                 raise CaseError(file, f"geometry.{k}", getattr(g, k), "given, but geometry.retaining_wall = false")
-    if n.mpm.cell_size_m > 0.5 * min(g.gate_x_m, g.sample_height_m):
-        raise CaseError(file, "numerics.mpm.cell_size_m", n.mpm.cell_size_m,
-                        "the sample must span at least two cells in x and z")
 
 
 _CHUTE_KEYS = ("chute_length_m", "chute_width_m", "gate_x_m", "sample_height_m",
@@ -615,18 +631,11 @@ def _bodies_checks(file, c: Case):
                         "an inclined periodic flow (the base plane z = 0 becomes the incline): needs "
                         "geometry.periodic_x = true")
     if g.periodic_x:
-        if "mpm" in c.run.solvers:
-            raise CaseError(file, "geometry.periodic_x", True, "the MPM model has no periodic boundaries: set "
-                            "run.solvers = ['dem'] (and say why in run.solver_notes)")
         for i, b in enumerate(c.bodies):
             if b.kind != "plane" or abs(b.normal[0]) > 1e-12 * _norm(b.normal):
                 raise CaseError(file, f"bodies[{i}]", b.name, "geometry.periodic_x needs every body to be a plane "
                                 f"whose normal has no x component (this is a {b.kind}"
                                 + (f" with normal {list(b.normal)}" if b.kind == "plane" else "") + ")")
-        cut = 3.0 * m.d_max_m * (1.0 + c.numerics.dem.skin_fraction)
-        if not hi[0] - lo[0] >= cut:
-            raise CaseError(file, "geometry.domain_hi_m", list(hi), f"the periodic length along x, {hi[0] - lo[0]:g} m, "
-                            f"must hold 3 neighbour cells: at least {cut:.4g} m (3 × (d_max + skin))")
     if len(c.bodies) > MAX_BODIES:
         raise CaseError(file, "bodies", NO_VALUE, f"{len(c.bodies)} bodies; at most {MAX_BODIES} are allowed")
     names = []
@@ -685,17 +694,15 @@ def _limit_checks(file, c: Case):
     lattice counted before it is built, and motions (bodies, the release) the solvers can run."""
     for check in (limits.sample_error, limits.motion_error):
         bad = check(c)
-        if bad is not None:
-            raise CaseError(file, *bad)
+        if bad is not None:   # (key, value or None for a missing one, rule)
+            key, value, rule = bad
+            raise CaseError(file, key, NO_VALUE if value is None else value, rule)
 
 
 def _output_checks(file, c: Case):
     """The output schedule against the run: not more rows or snapshots than the bounds of the
-    schema (a row and a snapshot at t = 0 and at the end of every interval), and no interval
-    shorter than a time step (each output time costs at least one step, so a shorter interval
-    only slows the run down and writes more rows than steps). The DEM step is computed from the
-    case (:func:`cases.derived.dem_time_step`); MPM cuts its adaptive step to the output times, so
-    only an explicit ``numerics.mpm.dt_s`` bounds the interval."""
+    schema (a row and a snapshot at t = 0 and at the end of every interval). That no interval is
+    shorter than a solver's time step is the solver's own check (its descriptor's ``validate``)."""
     end = c.run.end_time_s
     for k, bound, what in (("timeseries_interval_s", MAX_TIMESERIES_ROWS, "time-series rows"),
                            ("snapshot_interval_s", MAX_SNAPSHOTS, "snapshots")):
@@ -704,22 +711,6 @@ def _output_checks(file, c: Case):
         if n > bound:
             raise CaseError(file, f"output.{k}", v, f"run.end_time_s = {end:g} s gives {n:.4g} {what}; at most "
                                                     f"{bound:,} are allowed (interval ≥ {end / (bound - 1):.4g} s)")
-    steps = []
-    try:
-        dt, _, _ = derived.dem_time_step(c.material, c.contact, c.numerics.dem.dt_safety, c.numerics.dem.dt_s)
-        steps.append((dt, "the DEM time step"))
-    except ValueError:  # a configured dt above the stability bound: the DEM solver refuses it, naming it
-        pass
-    except ArithmeticError as e:  # an overflow or a zero stiffness from values far outside any physical range
-        raise CaseError(file, "contact", NO_VALUE, f"the DEM time step cannot be computed from these contact and "
-                        f"material values ({type(e).__name__}: {e}): a value is far outside any physical range") from None
-    if c.numerics.mpm.dt_s is not None:
-        steps.append((c.numerics.mpm.dt_s, "numerics.mpm.dt_s"))
-    for k in ("timeseries_interval_s", "snapshot_interval_s"):
-        v = getattr(c.output, k)
-        for dt, what in steps:
-            if v < dt:
-                raise CaseError(file, f"output.{k}", v, f"must not be shorter than {what} ({dt:.4g} s)")
 
 
 def build_case(raw: dict, file, variant: str | None = None, overrides: tuple = ()) -> Case:
@@ -742,15 +733,13 @@ def build_case(raw: dict, file, variant: str | None = None, overrides: tuple = (
         if b not in raw:
             raise CaseError(file, b, _NOVALUE, f"missing required table [{b}]")
         blocks[b] = _build_block(file, b, cls, raw[b])
-    mpm_runs = "mpm" in blocks["run"].solvers
+    blocks["run"] = _solvers_of(file, blocks["run"], blocks["geometry"].kind)
     if "continuum" not in blocks:
-        if mpm_runs:
-            raise CaseError(file, "continuum", _NOVALUE, "missing required table [continuum] (MPM physics; "
-                            "optional only when run.solvers leaves mpm out)")
+        need = [s for s in blocks["run"].solvers if "continuum" in solvers.descriptor(s).reads]
+        if need:
+            raise CaseError(file, "continuum", _NOVALUE, f"missing required table [continuum] (read by "
+                            f"{', '.join(need)}; optional only when run.solvers leaves {' and '.join(need)} out)")
         blocks["continuum"] = None
-    if mpm_runs and blocks["preparation"].mpm_stress is None:
-        raise CaseError(file, "preparation.mpm_stress", _NOVALUE, "required when run.solvers includes mpm (the "
-                        "MPM initial stress: geostatic or settle)")
     lists = {}
     for b, cls in LIST_BLOCKS.items():
         items = raw.get(b, [])
@@ -762,11 +751,12 @@ def build_case(raw: dict, file, variant: str | None = None, overrides: tuple = (
     num = raw.get("numerics", {})
     if not isinstance(num, dict):
         raise CaseError(file, "numerics", num, "expected a table")
+    blocks_of = numerics_blocks()
     for k in num:
-        if k not in NUMERICS_BLOCKS:
-            raise CaseError(file, f"numerics.{k}", num[k], "unknown numerics block" + _suggest(k, NUMERICS_BLOCKS))
-    numerics = Numerics(**{b: _build_block(file, f"numerics.{b}", cls, num.get(b, {}))
-                           for b, cls in NUMERICS_BLOCKS.items()})
+        if k not in blocks_of:
+            raise CaseError(file, f"numerics.{k}", num[k], "unknown numerics block" + _suggest(k, blocks_of))
+    numerics = numerics_class()(**{b: _build_block(file, f"numerics.{b}", cls, num.get(b, {}))
+                                   for b, cls in blocks_of.items()})
     case = Case(name=raw["name"], description=raw["description"], numerics=numerics,
                 variant=variant, source=str(file), overrides=tuple(overrides), **blocks, **lists)
     _cross_checks(file, case)
@@ -855,7 +845,8 @@ def case_from_json(text: str | bytes, file, overrides: Iterable[str] = ()) -> Ca
         if isinstance(raw.get(b), list):
             raw[b] = [drop_unset(t, cls) for t in raw[b]]
     if isinstance(raw.get("numerics"), dict):
-        raw["numerics"] = {k: (drop_unset(v, NUMERICS_BLOCKS[k]) if k in NUMERICS_BLOCKS else v)
+        blocks_of = numerics_blocks()
+        raw["numerics"] = {k: (drop_unset(v, blocks_of[k]) if k in blocks_of else v)
                            for k, v in raw["numerics"].items()}
     return build_case(raw, file, variant or None, tuple(overrides))
 

@@ -187,9 +187,9 @@ def physics_attrs(attrs) -> dict:
 UNSEALED_PREFIX = "target_"               # root attributes stamped after close, outside the digest
 
 
-# a result's solver: "dem", "mpm", or "external:<name>" for the results of another code or an
-# experiment imported through cases/external.py (name: lower-case letters, digits, "_" and "-")
-SOLVER_NAMES = ("dem", "mpm")
+# a result's solver: a registered solver's name (cases/solvers.py), or "external:<name>" for the results
+# of another code or an experiment imported through cases/external.py (name: lower-case letters,
+# digits, "_" and "-")
 EXTERNAL_PREFIX = "external:"
 EXTERNAL_NAME = re.compile(r"^[a-z0-9][a-z0-9_-]{0,63}$")
 
@@ -200,13 +200,15 @@ def is_external(solver: str) -> bool:
 
 
 def check_solver(solver: str) -> str:
-    """``solver`` if it is "dem", "mpm" or ``external:<name>`` with a valid name, else ValueError."""
-    if solver in SOLVER_NAMES:
+    """``solver`` if it is a registered solver or ``external:<name>`` with a valid name, else ValueError."""
+    from .solvers import names
+    if solver in names():
         return solver
     if is_external(solver) and EXTERNAL_NAME.match(solver[len(EXTERNAL_PREFIX):]):
         return solver
-    raise ValueError(f"solver must be 'dem', 'mpm' or 'external:<name>' (name: 1-64 of a-z, 0-9, '_', '-', "
-                     f"starting with a letter or digit), got {solver!r}")
+    own = ", ".join(repr(n) for n in names())
+    raise ValueError(f"solver must be a registered one ({own}) or 'external:<name>' (name: 1-64 of a-z, 0-9, '_', "
+                     f"'-', starting with a letter or digit), got {solver!r}")
 
 
 def _project(F: np.ndarray, d: np.ndarray) -> np.ndarray:
@@ -391,7 +393,7 @@ class ResultWriter:
     """Write one run's result file; use as a context manager.
 
     Parameters: ``path`` (final ``.h5`` name), ``case`` (a :class:`cases.schema.Case`),
-    ``solver`` ("dem" | "mpm" | "external:<name>": :func:`check_solver`), ``solver_version``,
+    ``solver`` (a registered solver or "external:<name>": :func:`check_solver`), ``solver_version``,
     ``numerics`` (dict of what the solver actually used), ``dt`` (s) and ``dt_reason``, ``channel_width_m`` (the
     model's own width, by which forces are divided per unit width),
     ``wall_pressure_edges_m`` (bin edges over the retaining wall's height, m).

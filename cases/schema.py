@@ -15,6 +15,7 @@ x = 0, the gate x = gate_x, the retaining wall x = wall_x (normal −x).
 from __future__ import annotations
 
 import dataclasses
+import functools
 import hashlib
 import json
 import math
@@ -23,7 +24,7 @@ from typing import Any, Optional
 
 import numpy as np
 
-from . import detmath
+from . import detmath, solvers
 from .derived import G
 
 
@@ -75,15 +76,9 @@ HASH_NEUTRAL = {
     ("preparation", "colour_axis"): "none",
     ("preparation", "lattice_sizes"): "equal",
     ("preparation", "lattice_fixed_below_m"): None,
-    ("run", "solvers"): ("dem", "mpm"),
     ("run", "solver_notes"): "",
     ("bodies",): (),
     ("grain_materials",): (),
-    ("numerics", "dem", "max_steps"): None,      # run limits (issue 24): execution resources, in no hash
-    ("numerics", "dem", "max_hours"): None,
-    ("numerics", "mpm", "max_steps"): None,
-    ("numerics", "mpm", "max_hours"): None,
-    ("numerics", "mpm", "fast_math"): True,     # issue 23: Taichi's default, as every MPM result so far
 }
 
 
@@ -147,7 +142,8 @@ class Geometry:
 
     @property
     def inclination_rad(self) -> float:
-        return math.radians(self.inclination_deg or 0.0)
+        """θ in radians; a bodies case without inclination_deg (not required there) is level: 0."""
+        return 0.0 if self.inclination_deg is None else math.radians(self.inclination_deg)
 
     @property
     def gravity(self) -> np.ndarray:
@@ -459,75 +455,10 @@ class RunControl:
     end_time_s: float = spec("s", "simulated time after release", gt=0)
     seed: int = spec("1", "seed of every random draw (DEM packing); at most 2^63 − 1 (a 64-bit integer)", ge=0,
                      le=2 ** 63 - 1)
-    solvers: tuple = spec("1", "the solvers that can run this case (a solver left out is refused, with "
-                          "run.solver_notes as the reason)", default=("dem", "mpm"))
+    solvers: Optional[tuple] = spec("1", "the solvers that can run this case (a solver left out is refused, with "
+                                    "run.solver_notes as the reason); none = every registered solver that runs the "
+                                    "case's family (geometry.kind)", default=None)
     solver_notes: str = spec("1", "why a solver is left out of run.solvers", default="")
-
-
-@dataclass(frozen=True, kw_only=True)
-class DemNumerics:
-    """DEM numerics: change accuracy and cost, not the physics."""
-
-    dt_safety: float = spec("1", "dt = dt_safety × the smallest damped contact duration (0.1: about YADE/LIGGGHTS practice, "
-                            "0.1 of the undamped one; docs/DECISIONS.md)", default=0.1, gt=0, le=0.2)
-    dt_s: Optional[float] = spec("s", "explicit time step (refused above the stability bound)", default=None, gt=0)
-    skin_fraction: float = spec("1", "Verlet skin as a fraction of d_max", default=0.2, gt=0, le=2)
-    threads: int = spec("1", "numba threads (0 = all cores); not part of the result key (results are bitwise "
-                        "the same for any thread count)", default=0, ge=0, le=1024)
-    max_overlap_fraction: float = spec("1", "run stops if an overlap exceeds this fraction of the smaller diameter",
-                                       default=0.2, gt=0, lt=1)
-    max_speed_m_s: float = spec("m/s", "run stops if a grain moves faster than this", default=100.0, gt=0)
-    max_memory_GB: Optional[float] = spec(
-        "GB", "memory a DEM run may need (estimate: granbench show); none = half the machine's memory; "
-        "granbench run --max-memory overrides it; not part of the result key", default=None, gt=0)
-    max_steps: Optional[float] = spec(
-        "1", "time steps a DEM run may take, settling included (estimate: granbench show); none = 1e8 "
-        "(cases.limits); not part of the result key", default=None, ge=1)
-    max_hours: Optional[float] = spec(
-        "h", "estimated wall hours a DEM run may take (granbench show); none = 24; not part of the result key",
-        default=None, gt=0)
-
-
-@dataclass(frozen=True, kw_only=True)
-class MpmNumerics:
-    """MPM numerics: grid, points, transfers, time step, backend."""
-
-    dim: int = spec("1", "2 = plane strain in x–z, 3 = three-dimensional", default=2, choices=(2, 3))
-    cell_size_m: float = spec("m", "background grid spacing", default=0.01, gt=0, ge=1e-7)
-    particles_per_cell: int = spec("1", "material points per cell per direction", default=2, ge=1, le=6)
-    shape: str = spec("1", "shape functions", default="quadratic_bspline", choices=("quadratic_bspline",))
-    transfer: str = spec("1", "velocity transfer", default="apic", choices=("apic", "pic", "flip"))
-    flip_blend: float = spec("1", "FLIP fraction when transfer = flip", default=0.95, ge=0, le=1)
-    cfl: float = spec("1", "safety factor on the CFL bound dx/(c_p + |v|max)", default=0.4, gt=0, le=1)
-    dt_s: Optional[float] = spec("s", "explicit time step (refused above the CFL bound)", default=None, gt=0)
-    arch: str = spec("1", "Taichi backend", default="cpu", choices=("cpu", "gpu"))
-    precision: str = spec("1", "floating-point precision", default="f64", choices=("f64", "f32"))
-    fast_math: bool = spec("1", "Taichi's fast-math code generation (FMA contraction, reassociation; Taichi's own "
-                           "default): the bits of a result then depend on the CPU's instruction set (FMA, AVX-512); "
-                           "false = IEEE arithmetic, the same bits on every x86-64 machine, about 5-10 % slower "
-                           "(docs/DECISIONS.md)", default=True)
-    slice_width_m: Optional[float] = spec("m", "model width: plane-strain thickness (2-D) or slice width (3-D); "
-                                          "none = the chute width", default=None, gt=0)
-    lateral_boundary: str = spec("1", "lateral walls of the slice", default="smooth",
-                                 choices=("smooth", "frictional"))
-    max_speed_m_s: float = spec("m/s", "run stops if a point moves faster than this", default=50.0, gt=0)
-    threads: int = spec("1", "Taichi CPU threads (0 = all cores); not part of the result key (results are "
-                        "bitwise the same for any thread count)", default=0, ge=0, le=1024)
-    max_memory_GB: Optional[float] = spec(
-        "GB", "memory an MPM run may need (estimate: granbench show); none = half the machine's memory; "
-        "granbench run --max-memory overrides it; not part of the result key", default=None, gt=0)
-    max_steps: Optional[float] = spec(
-        "1", "time steps an MPM run may take, settling included (estimate: granbench show); none = 1e8 "
-        "(cases.limits); not part of the result key", default=None, ge=1)
-    max_hours: Optional[float] = spec(
-        "h", "estimated wall hours an MPM run may take (granbench show); none = 24; not part of the result key",
-        default=None, gt=0)
-
-
-@dataclass(frozen=True, kw_only=True)
-class Numerics:
-    dem: DemNumerics = field(default_factory=DemNumerics)
-    mpm: MpmNumerics = field(default_factory=MpmNumerics)
 
 
 @dataclass(frozen=True, kw_only=True)
@@ -555,7 +486,7 @@ class Case:
     preparation: Preparation
     output: Output
     run: RunControl
-    numerics: Numerics
+    numerics: Any                         # numerics_class(): one block per registered solver
     reference: Reference
     bodies: tuple = ()                    # Body, in file order
     grain_materials: tuple = ()           # GrainMaterial, in file order
@@ -580,6 +511,15 @@ class Case:
                 node = node[p] if isinstance(node, dict) else None
             if isinstance(node, dict) and path[-1] in node and node[path[-1]] == _jsonable(neutral):
                 del node[path[-1]]
+        # each solver's numerics keys added after its results were stored (its descriptor's hash_neutral)
+        for name, desc in solvers.descriptors().items():
+            node = d["numerics"].get(name, {})
+            for k, neutral in desc.hash_neutral.items():
+                if k in node and node[k] == _jsonable(neutral):
+                    del node[k]
+        # run.solvers at its default (every registered solver of the family) is left out too
+        if d["run"].get("solvers") == list(solvers.default_solvers(self.geometry.kind)):
+            del d["run"]["solvers"]
         return d
 
     def body(self, name: str) -> Body:
@@ -597,11 +537,13 @@ class Case:
         return hashlib.sha256(self.to_json().encode()).hexdigest()[:16]
 
     def solver_hash(self, solver: str) -> str:
-        """Hash of what one solver reads: shared physics + its own numerics block, without the
-        execution resources (:data:`EXECUTION_KEYS`: thread count, memory limit)."""
+        """Hash of what one solver reads: shared physics, the solver-specific blocks its descriptor
+        ``reads`` (cases.solvers.SOLVER_BLOCKS) and its own numerics block, without the execution
+        resources (:data:`EXECUTION_KEYS`: thread count, memory limit, run limits)."""
         d = self.physics_dict()
-        other = {"dem": "mpm", "mpm": "dem"}[solver]
-        d["numerics"].pop(other)
+        for other in list(d["numerics"]):
+            if other != solver:
+                d["numerics"].pop(other)
         own = d["numerics"][solver]
         # max_memory_GB is dropped (it came after the keys already stored); threads is pinned to its
         # default rather than dropped, so that the keys of existing results and baselines stay valid;
@@ -610,7 +552,10 @@ class Case:
             if k != "threads":
                 own.pop(k, None)
         own["threads"] = 0
-        d.pop("contact" if solver == "mpm" else "continuum")
+        reads = solvers.descriptor(solver).reads
+        for b in solvers.SOLVER_BLOCKS:
+            if b not in reads:
+                d.pop(b, None)
         d.pop("description"), d.pop("reference")
         return hashlib.sha256(json.dumps(d, sort_keys=True).encode()).hexdigest()[:16]
 
@@ -626,7 +571,33 @@ BLOCKS = {
     "reference": Reference,
 }
 LIST_BLOCKS = {"bodies": Body, "grain_materials": GrainMaterial}   # [[name]] arrays of tables
-NUMERICS_BLOCKS = {"dem": DemNumerics, "mpm": MpmNumerics}
+
+
+def numerics_blocks() -> dict:
+    """{solver: the dataclass of its ``[numerics.<solver>]`` block}, from the solver registry
+    (:mod:`granbench.cases.solvers`: each solver package declares its own)."""
+    return {n: d.numerics for n, d in solvers.descriptors().items()}
+
+
+@functools.lru_cache(maxsize=1)
+def numerics_class() -> type:
+    """The frozen dataclass of a case's ``[numerics]``: one field per registered solver, holding its
+    block (``case.numerics.dem``). Built once per process from the registry; importable as
+    ``granbench.cases.schema.Numerics`` (so that a Case pickles)."""
+    cls = dataclasses.make_dataclass(
+        "Numerics", [(n, b, field(default_factory=b)) for n, b in numerics_blocks().items()],
+        frozen=True, kw_only=True)
+    cls.__module__ = __name__
+    cls.__doc__ = "Numerics per solver: change accuracy and cost, not the physics (one block per registered solver)."
+    return cls
+
+
+def __getattr__(name):
+    if name == "Numerics":
+        return numerics_class()
+    if name == "NUMERICS_BLOCKS":
+        return numerics_blocks()
+    raise AttributeError(f"module {__name__!r} has no attribute {name!r}")
 
 
 def _jsonable(x):
@@ -651,7 +622,7 @@ def schema_rows():
         yield from rows(b, cls)
     for b, cls in LIST_BLOCKS.items():
         yield from rows(f"{b}[]", cls)
-    for b, cls in NUMERICS_BLOCKS.items():
+    for b, cls in numerics_blocks().items():
         yield from rows(f"numerics.{b}", cls)
 
 

@@ -9,7 +9,10 @@ The force a result file stores for a wall is the force BY the grains ON the wall
 in N, in the chute frame; the normal component is F·n (compression > 0) and the
 tangential component F·t.
 
-Friction per wall (DEM and MPM read it from here, not from their own tables):
+Friction per wall (both solvers take each wall's coefficient from :meth:`WallSpec.friction_of`; a
+solver that models a wall without friction says so in its descriptor, ``frictionless_walls``; the
+DEM builds its planes from these normals; the MPM node contact restates each normal in its
+compiled wall code, mpm/kernels.py, and takes only the ids and coefficients from here):
 
 =================  ==========================  =================================================
 wall               friction                    note
@@ -40,42 +43,46 @@ class WallSpec:
     """One wall of the chute frame.
 
     ``normal_out``: unit vector from the grains into the wall; ``tangent``: the
-    direction of the reported tangential component; ``friction``: per solver, the
-    name of the ``case.material`` attribute holding its Coulomb coefficient, or
-    None for a frictionless wall; ``reported``: whether result files carry its force.
+    direction of the reported tangential component; ``friction``: the name of the
+    ``case.material`` attribute holding its Coulomb coefficient, or None for a frictionless
+    wall; ``reported``: whether result files carry its force.
     """
 
     name: str
     id: int
     normal_out: tuple
     tangent: tuple
-    friction: dict
+    friction: str | None
     reported: bool
     doc: str
 
-    def friction_of(self, material, solver: str) -> float:
-        """The Coulomb coefficient (1) this wall has for ``solver`` ("dem" | "mpm")."""
-        attr = self.friction[solver]
-        return 0.0 if attr is None else float(getattr(material, attr))
-
-
-def _both(attr):
-    return {"dem": attr, "mpm": attr}
+    def friction_of(self, material, solver: str | None = None) -> float:
+        """The Coulomb coefficient (1) this wall has for ``solver`` (a registered solver's name; 0 for
+        a wall its descriptor lists in ``frictionless_walls``; None or an imported result: the
+        material's coefficient)."""
+        if self.friction is None:
+            return 0.0
+        if solver is not None:
+            from .solvers import find
+            d = find(solver)
+            if d is not None and self.name in d.frictionless_walls:
+                return 0.0
+        return float(getattr(material, self.friction))
 
 
 CHUTE_WALLS: tuple[WallSpec, ...] = (
-    WallSpec("base", 0, (0.0, 0.0, -1.0), (1.0, 0.0, 0.0), _both("friction_base"), True,
+    WallSpec("base", 0, (0.0, 0.0, -1.0), (1.0, 0.0, 0.0), "friction_base", True,
              "chute base z = 0; tangential > 0: drag down the chute"),
-    WallSpec("lateral_left", 1, (0.0, -1.0, 0.0), (1.0, 0.0, 0.0), _both("friction_lateral"), True,
+    WallSpec("lateral_left", 1, (0.0, -1.0, 0.0), (1.0, 0.0, 0.0), "friction_lateral", True,
              "lateral wall y = -W/2"),
-    WallSpec("lateral_right", 2, (0.0, 1.0, 0.0), (1.0, 0.0, 0.0), _both("friction_lateral"), True,
+    WallSpec("lateral_right", 2, (0.0, 1.0, 0.0), (1.0, 0.0, 0.0), "friction_lateral", True,
              "lateral wall y = +W/2"),
-    WallSpec("retaining", 3, (1.0, 0.0, 0.0), (0.0, 0.0, 1.0), _both("friction_wall"), True,
+    WallSpec("retaining", 3, (1.0, 0.0, 0.0), (0.0, 0.0, 1.0), "friction_wall", True,
              "retaining wall x = x_wall (panel up to its height); tangential > 0: drag up the wall"),
-    WallSpec("gate", 4, (1.0, 0.0, 0.0), (0.0, 0.0, 1.0), _both(None), False,
+    WallSpec("gate", 4, (1.0, 0.0, 0.0), (0.0, 0.0, 1.0), None, False,
              "gate x = gate_x, holds the sample during preparation, removed at release"),
-    WallSpec("back", 5, (-1.0, 0.0, 0.0), (0.0, 0.0, 1.0), {"dem": None, "mpm": "friction_wall"}, False,
-             "back wall x = 0 behind the sample (friction differs by solver: see the module docstring)"),
+    WallSpec("back", 5, (-1.0, 0.0, 0.0), (0.0, 0.0, 1.0), "friction_wall", False,
+             "back wall x = 0 behind the sample (DEM models it frictionless: see the module docstring)"),
 )
 
 BY_NAME: dict[str, WallSpec] = {w.name: w for w in CHUTE_WALLS}

@@ -57,17 +57,21 @@ from __future__ import annotations
 import datetime as _dt
 import json
 import math
+import os
 from pathlib import Path
 
 import numpy as np
 
 from granbench.cases.loader import load_case
 from granbench.cases.results import read_result
+from granbench.cases.solvers import descriptor
 
 from .metrics import run_metrics
 
 ROOT = Path(__file__).resolve().parents[1]
-BASELINE_DIR = ROOT / "tests" / "baselines"
+BASELINE_DIR = Path(os.environ.get("GRANBENCH_BASELINES") or ROOT / "tests" / "baselines")
+"""Where baselines and their CHANGELOG.md live: ``$GRANBENCH_BASELINES`` (a folder of your own, e.g. the
+baselines of a solver you add), else the repository's tests/baselines."""
 CHANGELOG = BASELINE_DIR / "CHANGELOG.md"
 
 WALL_METRICS = {  # metric → (unit, floor rule)
@@ -117,60 +121,39 @@ def metrics_for(case) -> dict:
 
 TOL_MULTIPLE = 4.0
 REL_FLOOR = 0.01
-DEFAULT_SEEDS = tuple(range(2, 13))         # DEM: 11 packings other than the nominal seed (n = 12)
-DEFAULT_CELL_FACTORS = (0.8, 1.25)          # MPM: grid spacing × these
-DEFAULT_DT_FACTORS = (0.8, 0.85, 0.9, 0.95, 1.05, 1.1, 1.15, 1.2)  # DEM, lattice sample: dt × these (n = 9)
-
-
 def baseline_path(spec: str, solver: str) -> Path:
     return BASELINE_DIR / f"{spec.replace(':', '__')}__{solver}.json"
 
 
-def variability_overrides(spec: str, solver: str, seeds=DEFAULT_SEEDS, cell_factors=DEFAULT_CELL_FACTORS):
-    """Override sets for the variability runs: packing seeds (DEM) or grid spacings (MPM). A DEM
-    case whose sample does not depend on the seed (a lattice) varies its time step instead
-    (dt_safety × :data:`DEFAULT_DT_FACTORS`): the flows are chaotic, so a different step gives a
-    different trajectory of the same physics, and the spread over them is the run-to-run scatter."""
-    case = load_case(spec)
-    if solver == "dem" and case.preparation.dem == "lattice":
-        f0 = case.numerics.dem.dt_safety
-        return [(f"numerics.dem.dt_safety={f0 * f:.6g}",) for f in DEFAULT_DT_FACTORS]
-    if solver == "dem":
-        return [(f"run.seed={s}",) for s in seeds if s != case.run.seed]
-    dx = case.numerics.mpm.cell_size_m
-    return [(f"numerics.mpm.cell_size_m={dx * f:.6g}",) for f in cell_factors]
+def _ensemble_hook(solver: str, hook: str):
+    fn = getattr(descriptor(solver), hook)
+    if fn is None:
+        raise ValueError(f"solver {solver!r} declares no {hook!r} (its descriptor): it has no ensemble or baseline")
+    return fn
+
+
+def variability_overrides(spec: str, solver: str) -> list:
+    """Override sets for a baseline's variability runs: the solver's descriptor's ``variations``
+    (DEM: packing seeds, or dt_safety factors for a lattice sample whose grains do not depend on the
+    seed: the flows are chaotic, so a different step gives a different trajectory of the same
+    physics; MPM: grid spacings)."""
+    return _ensemble_hook(solver, "variations")(load_case(spec))
 
 
 def ensemble_overrides(case, solver: str, n: int) -> list:
     """The members of a report's ensemble (``granbench report --seeds N``) besides the nominal run:
-    ``[(label, overrides)]``. DEM: N − 1 other packing seeds, the baseline's seeds first (2, 3, …, so
-    the runs a baseline made are reused), or, for a lattice sample, dt_safety × the baseline's
-    factors; MPM: the grid spacing × 0.8 and × 1.25 (three spacings with the nominal), whatever N.
-    The nominal member's own label: :func:`nominal_label`."""
+    ``[(label, overrides)]``, from the solver's descriptor's ``ensemble`` (DEM: N − 1 other packing
+    seeds, the baseline's seeds first so the runs a baseline made are reused, or dt_safety factors
+    for a lattice sample; MPM: the grid spacing × 0.8 and × 1.25, whatever N). The nominal member's
+    own label: :func:`nominal_label`."""
     if n < 2:
         return []
-    if solver == "dem" and case.preparation.dem == "lattice":
-        f0 = case.numerics.dem.dt_safety
-        return [(f"dt_safety {f0 * f:.4g}", (f"numerics.dem.dt_safety={f0 * f:.6g}",))
-                for f in DEFAULT_DT_FACTORS[:n - 1]]
-    if solver == "dem":
-        seeds, k = [s for s in DEFAULT_SEEDS if s != case.run.seed], max(DEFAULT_SEEDS) + 1
-        while len(seeds) < n - 1:
-            if k != case.run.seed:
-                seeds.append(k)
-            k += 1
-        return [(f"seed {s}", (f"run.seed={s}",)) for s in seeds[:n - 1]]
-    dx = case.numerics.mpm.cell_size_m
-    return [(f"cell {dx * f * 1e3:.4g} mm", (f"numerics.mpm.cell_size_m={dx * f:.6g}",)) for f in DEFAULT_CELL_FACTORS]
+    return _ensemble_hook(solver, "ensemble")(case, n)
 
 
 def nominal_label(case, solver: str) -> str:
     """What the nominal run is within an ensemble: its seed, dt_safety or grid spacing."""
-    if solver == "dem" and case.preparation.dem == "lattice":
-        return f"dt_safety {case.numerics.dem.dt_safety:.4g} (nominal)"
-    if solver == "dem":
-        return f"seed {case.run.seed} (nominal)"
-    return f"cell {case.numerics.mpm.cell_size_m * 1e3:.4g} mm (nominal)"
+    return _ensemble_hook(solver, "nominal_label")(case)
 
 
 def _floor(metric: str, nominal: float, interval: float) -> float:

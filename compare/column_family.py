@@ -70,6 +70,7 @@ import pandas as pd
 
 from granbench.cases.results import read_result
 from granbench.cases.schema import Case
+from granbench.cases.solvers import find, order_key
 
 THRESHOLDS = (0.01, 0.02, 0.05, 0.10)     # runout thresholds, fractions of L0 (sensitivity)
 DEFAULT_THRESHOLD = 0.05                  # the runout's threshold: h > 5 % of L0
@@ -416,7 +417,7 @@ def family_fits(runs, quantity: str, split: float = A_SPLIT) -> list[dict]:
     """Per solver the fits of ``quantity`` ("runout" or "height") against a over its usable runs:
     rows {solver, range, law (PowerLaw or None), why (when None), points}."""
     out = []
-    for solver in sorted({r.solver for r in runs}, key=lambda s: (s != "dem", s != "mpm", s)):
+    for solver in sorted({r.solver for r in runs}, key=lambda s: (order_key(s), s)):
         rs = [r for r in runs if r.solver == solver and r.usable]
         ranges = [("all a", rs)]
         lo, hi = [r for r in rs if r.a < split], [r for r in rs if r.a >= split]
@@ -508,12 +509,12 @@ def laws_figure(runs):
         plt.close(fig)
         return None
     agrid = np.geomspace(min(a_all) / 1.3, max(a_all) * 1.3, 100)
-    markers = {"dem": "o", "mpm": "s"}
     for ax, q in zip(axes, QUANTITIES):
         sym, longname = QUANTITIES[q]
         for solver in sorted({r.solver for r in runs}):
             rs = sorted([r for r in runs if r.solver == solver], key=lambda r: r.a)
-            col, mk = R.COLORS[solver], markers.get(solver, "^")
+            d = find(solver)
+            col, mk = R.COLORS[solver], (d.marker if d is not None else "^")
             y = np.array([r.runout_norm if q == "runout" else r.height_norm for r in rs])
             a = np.array([r.a for r in rs])
             ok = np.array([r.usable for r in rs], bool)
@@ -565,7 +566,7 @@ def profiles_figure(runs):
     and logarithmic (bottom, with the thresholds) thickness axes."""
     R = _style()
     import matplotlib.pyplot as plt
-    solvers = sorted({r.solver for r in runs}, key=lambda s: (s != "dem", s))
+    solvers = sorted({r.solver for r in runs}, key=lambda s: (order_key(s), s))
     if not solvers:
         return None
     fig, axes = plt.subplots(2, len(solvers), figsize=(6.4 * len(solvers), 8.2), squeeze=False)

@@ -153,7 +153,7 @@ def force_balance(result, t0: float, t1: float) -> dict:
         out["balance_z"] = float(tot[2] / (-M * G * math.cos(th)))
     fb = ts.get("force_base_N")
     base = W.wall("base")   # its friction coefficient per solver, from the one wall registry
-    mu = base.friction_of(result.case.material, result.solver if result.solver in base.friction else "dem")
+    mu = base.friction_of(result.case.material, result.solver)   # an imported result: the material's coefficient
     if fb is not None and mu > 0:
         fbn = float(ts["force_base_normal_N"][sel].mean())
         if fbn > 0:

@@ -53,6 +53,7 @@ from matplotlib.collections import EllipseCollection  # noqa: E402
 from matplotlib.patches import Rectangle  # noqa: E402
 
 from . import kinematics, references  # noqa: E402
+from granbench.cases.solvers import descriptors
 from .names import COLORS, NAMES  # noqa: E402
 from .kinematics import weighted_quantile as _wq  # noqa: E402
 
@@ -94,7 +95,17 @@ class PaperFigure:
 def _order(analyses: dict) -> list:
     """Solvers in drawing order: dem, mpm, then the others as given (None entries dropped)."""
     keys = [k for k, v in analyses.items() if v is not None]
-    return [k for k in ("dem", "mpm") if k in keys] + [k for k in keys if k not in ("dem", "mpm")]
+    own = tuple(descriptors())
+    return [k for k in own if k in keys] + [k for k in keys if k not in own]
+
+
+def _paper_pair(keys):
+    """(discrete, continuum): the paper's observations set the particle method against the continuum
+    one; the first registered solver of each kind (descriptor ``kind``: DEM, MPM) present in ``keys``,
+    else None."""
+    pick = [next((n for n, d in descriptors().items() if d.kind == kind and n in keys), None)
+            for kind in ("discrete", "continuum")]
+    return tuple(pick) if all(pick) else None
 
 
 def _name(solver: str) -> str:
@@ -121,7 +132,7 @@ def _verdict(checks) -> str:
 
 
 def _missing_note(solvers) -> str:
-    miss = [NAMES[s] for s in ("dem", "mpm") if s not in solvers]
+    miss = [NAMES[s] for s in descriptors() if s not in solvers]
     return f" (no {' or '.join(miss)} result)" if miss else ""
 
 
@@ -514,8 +525,9 @@ def fig2_initial(analyses: dict) -> PaperFigure | None:
     axz.grid(alpha=0.3)
     fig.suptitle(f"{_label(analyses, have)}: initial sample", fontsize=FS_LABEL)
     fig.tight_layout()
-    if "dem" in shapes and "mpm" in shapes:
-        d, m = shapes["dem"], shapes["mpm"]
+    pair = _paper_pair(shapes)
+    if pair:
+        d, m = shapes[pair[0]], shapes[pair[1]]
         meas["height_diff_m"] = d["height_mean_m"] - m["height_mean_m"]
         taller = meas["height_diff_m"] > SHAPE_TOL_M
         rougher = d["top_std_m"] > m["top_std_m"] + SHAPE_TOL_M
@@ -608,8 +620,9 @@ def fig3_deformed(analyses: dict, t_target: float = PAPER_T_DEFORMED_S) -> Paper
         cb.ax.tick_params(labelsize=FS)
     fig.suptitle(f"{_label(analyses, have)}: sample near t = {t_target:g} s (dashed box: the sample at t = 0)",
                  fontsize=FS_LABEL)
-    if "dem" in fm and "mpm" in fm:
-        rd, rm = fm["dem"]["front_ratio"], fm["mpm"]["front_ratio"]
+    pair = _paper_pair(fm)
+    if pair:
+        rd, rm = fm[pair[0]]["front_ratio"], fm[pair[1]]["front_ratio"]
         more = abs(rd - 1) < abs(rm - 1)
         homog = abs(rd - 1) <= HOMOGENEOUS_TOL
         wedge = rm > 1 + HOMOGENEOUS_TOL
@@ -858,9 +871,10 @@ def fig5_bands(analyses: dict, n_strips: int = N_STRIPS) -> PaperFigure | None:
     parts = [f"{_name(s)} ({meas[f'{s}_before_s']:.3g} → {meas[f'{s}_after_s']:.3g} s, "
              f"{int(meas[f'{s}_strips_measured'])} strips): width ratio {_f(meas[f'{s}_compression_median'])}, shear "
              f"{_f(meas[f'{s}_shear_deg_median'])}°, bow {_f(meas[f'{s}_bow_median_m'] * 1e3)} mm" for s in bands]
-    if "dem" in bands and "mpm" in bands:
-        cd, cm = meas["dem_compression_median"], meas["mpm_compression_median"]
-        gd, gm = abs(meas["dem_shear_deg_median"]), abs(meas["mpm_shear_deg_median"])
+    pair = _paper_pair(bands)
+    if pair:
+        cd, cm = meas[f"{pair[0]}_compression_median"], meas[f"{pair[1]}_compression_median"]
+        gd, gm = abs(meas[f"{pair[0]}_shear_deg_median"]), abs(meas[f"{pair[1]}_shear_deg_median"])
         comp, shear = cd < cm, gm > gd
         tail = (f"; DEM {'is' if comp else 'is not'} compressed more than MPM and MPM "
                 f"{'is' if shear else 'is not'} sheared more than DEM, so the paper's 'DEM strips compressed "

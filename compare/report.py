@@ -35,7 +35,8 @@ from granbench.cases.schema import Case  # noqa: E402
 
 from . import kinematics, metrics, references  # noqa: E402
 from . import formulas as FM  # noqa: E402
-from .names import COLORS, EXTERNAL_PREFIX, NAMES, OWN_SOLVERS  # noqa: E402,F401 (re-exported: report.NAMES)
+from granbench.cases.solvers import descriptors, find  # noqa: E402
+from .names import COLORS, EXTERNAL_PREFIX, NAMES  # noqa: E402,F401 (re-exported: report.NAMES)
 
 DPI = 150              # PNG resolution (issue 13: ≥ 150 dpi for papers); an SVG is written beside each PNG
 MIN_FONT_PT = 9.0      # no text in a report figure is smaller (legible at 100 % zoom at DPI)
@@ -46,9 +47,10 @@ plt.rcParams.update(FONTS)
 
 
 def solver_order(solvers) -> list:
-    """DEM, MPM, then the others (imported results) in the order given."""
-    solvers = list(solvers)
-    return [s for s in OWN_SOLVERS if s in solvers] + [s for s in solvers if s not in OWN_SOLVERS]
+    """The registered solvers in their order (DEM, MPM), then the others (variants' runs, imported
+    results) in the order given."""
+    solvers, own = list(solvers), tuple(descriptors())
+    return [s for s in own if s in solvers] + [s for s in solvers if s not in own]
 
 
 @dataclass
@@ -399,7 +401,7 @@ def _snap_at(r, t):
 def fig_snapshots(cr: CaseReport) -> bytes | None:
     times = snapshot_times(cr)
     # DEM and MPM (their status where absent), and imported results that carry snapshots
-    solvers = [s for s in cr.solvers if s in OWN_SOLVERS or (cr.entries[s].analysis is not None
+    solvers = [s for s in cr.solvers if s in descriptors() or (cr.entries[s].analysis is not None
                                                               and cr.entries[s].analysis.result.snapshots)]
     if not times:
         return None
@@ -493,7 +495,7 @@ def fig_deadzone(cr: CaseReport) -> bytes | None:
     if not av:
         return None
     # one panel per solver with snapshots (DEM and MPM always shown, an imported result when it has them)
-    panel = [s for s in cr.solvers if s in OWN_SOLVERS or any(e.solver == s for e in av)]
+    panel = [s for s in cr.solvers if s in descriptors() or any(e.solver == s for e in av)]
     fig = plt.figure(figsize=(max(12.0, 4.4 * len(panel) + 1.0), 8.0 if len(panel) <= 2 else 9.0))
     gs = fig.add_gridspec(2, 3)
     axl, axh, axa = (fig.add_subplot(gs[0, k]) for k in range(3))
@@ -674,9 +676,17 @@ def _pct(v) -> str:
     return f"{100.0 * v:+.3g} %" if math.isfinite(v) else "—"
 
 
-def rel_column(solver: str) -> str:
-    """Header of the column of (X − DEM)/|DEM| in percent."""
-    return f"({NAMES[solver]} − DEM)/|DEM| (%)"
+def rel_column(solver: str, ref: str | None = None) -> str:
+    """Header of the column of (X − R)/|R| in percent, R the reference solver (``ref``: the first
+    registered one, DEM)."""
+    r = NAMES[ref if ref is not None else next(iter(descriptors()))]
+    return f"({NAMES[solver]} − {r})/|{r}| (%)"
+
+
+def reference_solver(cr) -> str | None:
+    """The solver the others are compared with: the first registered one (by its descriptor's order:
+    DEM) whose result the report has, else None."""
+    return next((s for s in descriptors() if cr.entries.get(s) and cr.entries[s].analysis), None)
 
 
 def _cell(cr: CaseReport, solver: str, key: str) -> str:
@@ -703,10 +713,11 @@ def ensemble_cell(e: SolverEntry, key: str) -> str:
 
 def metrics_frame(cr: CaseReport) -> pd.DataFrame:
     """The metrics table: one column per solver (its nominal run; with an ensemble, its spread
-    beside it), then each other solver's relative difference to DEM in percent."""
+    beside it), then each other solver's relative difference to the reference solver (DEM) in percent."""
     sv = cr.solvers
-    dem = cr.entries.get("dem")
-    others = [s for s in sv if s != "dem"] if dem and dem.analysis else []
+    ref = reference_solver(cr)
+    dem = cr.entries.get(ref) if ref else None
+    others = [s for s in sv if s != ref] if dem else []
     rows = []
     for key, name in METRIC_ROWS:
         row = {"quantity": name, "unit": metrics.UNITS.get(key, "")}
@@ -714,7 +725,7 @@ def metrics_frame(cr: CaseReport) -> pd.DataFrame:
             row[NAMES[s]] = _cell(cr, s, key)
         for s in others:
             e = cr.entries[s]
-            row[rel_column(s)] = (_pct(metrics.rel_diff(e.analysis.metrics.get(key), dem.analysis.metrics.get(key)))
+            row[rel_column(s, ref)] = (_pct(metrics.rel_diff(e.analysis.metrics.get(key), dem.analysis.metrics.get(key)))
                                   if e.analysis and key in REL_DIFF_ROWS else "—")
         rows.append(row)
     return pd.DataFrame(rows)
@@ -765,22 +776,10 @@ def mpm_material_row(k) -> tuple:
 
 def _setup_model(r) -> str:
     """What a solver modelled, in words (method, dimension, width)."""
-    n, w = r.numerics, r.channel_width_m
-    if r.solver == "dem":
-        c = r.case.contact
-        law = "Hertz–Mindlin" if getattr(c, "model", "linear") == "hertz_mindlin" else "linear spring-dashpot"
-        roll = getattr(c, "rolling_model", "none")
-        roll = (f", rolling resistance {roll.replace('_', '-')} μ_r {c.rolling_friction:g}" if roll != "none"
-                else "")
-        return f"DEM, 3-D spheres ({law}, Coulomb friction{roll}), channel {w:g} m wide between side walls"
-    if r.solver == "mpm":
-        dim = int(n.get("dim", 2))
-        k = r.case.continuum
-        model = "Mohr-Coulomb"
-        if k is not None and k.model == "mu_i":
-            model = f"μ(I) (μs {k.mu_s:.4g}, μ2 {k.mu_2:.4g}, I0 {k.I0:.4g}, d {k.grain_diameter_m * 1e3:g} mm)"
-        return (f"MPM, {'2-D plane strain' if dim == 2 else '3-D'} {model} continuum, "
-                + (f"slice {w:g} m wide (forces per unit width)" if dim == 2 else f"channel {w:g} m wide"))
+    d = descriptors().get(r.solver)
+    if d is not None:
+        return d.describe_model(r) if d.describe_model else f"{d.label}: {d.method}"
+    w = r.channel_width_m
     from granbench.cases.external import external_info
     x = external_info(r)
     who = "; ".join(f"{k} {x[k]}" for k in ("code", "version", "who") if x.get(k))
@@ -796,16 +795,8 @@ def setup_frame(cr: CaseReport) -> pd.DataFrame | None:
         return None
 
     def resolution(r):
-        n = r.numerics
-        if r.solver == "mpm":
-            if "cell_size_m" not in n:
-                return "—"
-            return (f"cell {float(n['cell_size_m']) * 1e3:.3g} mm, {n.get('particles_per_cell', '—')} points per cell "
-                    f"along each axis, {n.get('shape', '')} {n.get('transfer', '')}, {n.get('precision', '')}").strip()
-        if r.solver == "dem":
-            m = r.case.material
-            return f"d50 {m.d50_m * 1e3:g} mm ({m.d_min_m * 1e3:g}–{m.d_max_m * 1e3:g} mm)"
-        return "—"
+        d = descriptors().get(r.solver)
+        return d.describe_resolution(r) if d is not None and d.describe_resolution else "—"
 
     items = [("model", lambda r, m: _setup_model(r)),
              ("points (DEM particles / MPM material points)", lambda r, m: m.get("points") or "— (no snapshots)"),
@@ -960,24 +951,31 @@ def case_frame(case: Case) -> pd.DataFrame:
     return pd.DataFrame([{"quantity": a, "value": _fmt(b), "unit": u} for a, b, u in rows])
 
 
-def discrepancy_frame(cr: CaseReport, other: str = "mpm") -> pd.DataFrame | None:
-    """DEM against ``other`` (MPM, or an imported result): per measure its label, unit, both values,
-    the difference and the relative difference in percent; then the normalised errors of the
-    filtered force histories (in percent)."""
-    a, b = cr.entries.get("dem"), cr.entries.get(other)
-    if not (a and b and a.analysis and b.analysis):
+def discrepancy_frame(cr: CaseReport, other: str | None = None) -> pd.DataFrame | None:
+    """The reference solver (:func:`reference_solver`: DEM) against ``other`` (MPM, or an imported
+    result): per measure its label, unit, both values, the difference and the relative difference
+    in percent; then the normalised errors of the filtered force histories (in percent). ``other``
+    None: the next solver of the report. (compare.metrics.discrepancy names its two runs "DEM" and
+    "MPM" in its columns.)"""
+    ref = reference_solver(cr)
+    if other is None:
+        other = next((s for s in cr.solvers if s != ref), None)
+    a, b = (cr.entries.get(ref) if ref else None), cr.entries.get(other)
+    if ref == other or not (a and b and a.analysis and b.analysis):
         return None
     d = metrics.discrepancy(a.analysis, b.analysis)
-    n = NAMES[other]
+    n, rn = NAMES[other], NAMES[ref]
     rows = []
     for _, r in d.iterrows():
         key = r["metric"]
         label = LABELS.get(key, key).replace("MPM", n)   # once: F_MPM → F_MPM (variant), never twice
+        if rn != "DEM":
+            label = label.replace("DEM", rn)
         rows.append({"quantity": label, "unit": r["unit"] if key in LABELS else "%",
-                     "DEM": _fmt(r["DEM"]) if key in LABELS else "—",
+                     rn: _fmt(r["DEM"]) if key in LABELS else "—",
                      n: _fmt(r["MPM"]) if key in LABELS else "—",
-                     f"{n} − DEM": _fmt(r["MPM − DEM"]) if key in LABELS else "—",
-                     rel_column(other): _pct(r["(MPM − DEM)/|DEM|"])})
+                     f"{n} − {rn}": _fmt(r["MPM − DEM"]) if key in LABELS else "—",
+                     rel_column(other, ref): _pct(r["(MPM − DEM)/|DEM|"])})
     return pd.DataFrame(rows)
 
 
@@ -1177,10 +1175,11 @@ def build_case_report(cr: CaseReport, out_dir: Path, progress=None) -> Path:
         tables.append(("Case summary", case_frame(cr.case)))
     if cr.available:
         tables.append(("Metrics", metrics_frame(cr)))
+        ref = reference_solver(cr)
         for other in cr.solvers:
-            d = discrepancy_frame(cr, other) if other != "dem" else None
+            d = discrepancy_frame(cr, other) if ref is not None and other != ref else None
             if d is not None:
-                tables.append((f"DEM vs {NAMES[other]} discrepancy", d))
+                tables.append((f"{NAMES[ref]} vs {NAMES[other]} discrepancy", d))
         findings = paper_findings_frame(cr)
         if findings is not None:
             tables.append(("The founding paper's observations, measured", findings))
@@ -1225,7 +1224,8 @@ def build_index(reports: list[CaseReport], out_dir: Path) -> Path:
     # columns of their own; the chute columns stay as they were (and appear alone without one)
     bodies = any(getattr(cr, "is_bodies", False) for cr in reports)
     # DEM, MPM and every imported result of any case: a column pair each
-    every = solver_order(dict.fromkeys(["dem", "mpm", *(s for cr in reports for s in cr.entries)]))
+    own = list(descriptors())
+    every = solver_order(dict.fromkeys([*own, *(s for cr in reports for s in cr.entries)]))
     for cr in reports:
         row = {"case": cr.label}
         if getattr(cr, "is_bodies", False):
@@ -1233,7 +1233,7 @@ def build_index(reports: list[CaseReport], out_dir: Path) -> Path:
             for s in every:
                 row[f"{NAMES[s]} peak (kN/m)"] = row[f"{NAMES[s]} static (kN/m)"] = "—"
             row["experiment max (kN/m)"] = "—"
-            for s in ("dem", "mpm"):
+            for s in own:
                 row[f"{NAMES[s]} key measures (bodies cases)"] = cells.get(s, "not requested")
             rows.append(row)
             continue
@@ -1252,7 +1252,7 @@ def build_index(reports: list[CaseReport], out_dir: Path) -> Path:
         row["experiment max (kN/m)"] = (_fmt(meas.peak_kN_m) + ("" if meas.applies else " (full size)")) \
             if meas else "—"
         if bodies:
-            for s in ("dem", "mpm"):
+            for s in own:
                 row[f"{NAMES[s]} key measures (bodies cases)"] = "—"
         rows.append(row)
     # every case report present in the folder is listed: those built now (with their row in the

@@ -27,6 +27,7 @@ import pandas as pd  # noqa: E402
 
 from granbench.cases.bodies import reference_direction, travel, unit  # noqa: E402
 from granbench.cases.derived import sphere_mass  # noqa: E402
+from granbench.cases.solvers import descriptors, find  # noqa: E402
 from granbench.cases.results import body_column  # noqa: E402
 from granbench.cases.schema import Case  # noqa: E402
 
@@ -470,7 +471,8 @@ def fig_repose(cr: BodiesCaseReport) -> bytes | None:
         th = np.linspace(0, 2 * np.pi, 200)
         ax.plot(R * np.cos(th) * 1e3, R * np.sin(th) * 1e3, color="k", lw=1.5)
         ax.plot([0], [0], "+", color="k", ms=8)
-        size = 6 if e.solver == "dem" else 4
+        d = find(e.solver)
+        size = 6 if d is not None and d.kind == "discrete" else 4   # grains a little larger than material points
         sc = ax.scatter(h * 1e3, v * 1e3, c=sp, s=size, cmap="viridis", vmin=0, vmax=vmax, linewidths=0, rasterized=True)
         if math.isfinite(fit.angle_deg):
             ax.plot(fit.surface_h * 1e3, fit.surface_v * 1e3, "+", color="tab:orange", ms=6,
@@ -795,16 +797,18 @@ REL_DIFF = {"drive_torque_Nm", "moment_balance_Nm", "repose_deg", "drive_torque_
 
 def metrics_frame(cr: BodiesCaseReport) -> pd.DataFrame:
     rows = []
-    both = all(cr.entries.get(s) is not None and cr.entries[s].analysis is not None for s in ("dem", "mpm"))
+    own = list(descriptors())
+    have = [s for s in own if cr.entries.get(s) is not None and cr.entries[s].analysis is not None]
+    ref = have[0] if have else None     # the first registered solver with a result (DEM): the reference
     for key, name in _metric_rows(cr):
         row = {"quantity": name, "unit": UNITS.get(key, "")}
-        for s in ("dem", "mpm"):
+        for s in own:
             e = cr.entries.get(s)
             row[NAMES[s]] = _fmt(e.analysis.metrics.get(key, math.nan)) if e and e.analysis else "—"
-        if both:
-            a, b = (cr.entries[s].analysis.metrics.get(key, math.nan) for s in ("dem", "mpm"))
-            row["(MPM − DEM)/|DEM|"] = _fmt((b - a) / abs(a)) if key in REL_DIFF and isinstance(a, float) \
-                and a and math.isfinite(a) else "—"
+        for s in have[1:]:
+            a, b = (cr.entries[x].analysis.metrics.get(key, math.nan) for x in (ref, s))
+            row[f"({NAMES[s]} − {NAMES[ref]})/|{NAMES[ref]}|"] = _fmt((b - a) / abs(a)) if key in REL_DIFF \
+                and isinstance(a, float) and a and math.isfinite(a) else "—"
         rows.append(row)
     return pd.DataFrame(rows)
 
@@ -915,11 +919,13 @@ def _notes(cr: BodiesCaseReport) -> list[str]:
                      f"{st.column_diameters:g} d50 the highest grain top z + r (MPM: the highest material point); a "
                      f"least-squares line over the central {st.central_fraction:g} of the surface; angle = atan|slope|, "
                      "mean ± standard deviation over the snapshots in the steady window.")
-        mp = cr.entries.get("mpm")
-        if mp is not None and mp.analysis is not None:
+        for s, d in descriptors().items():   # a continuum model's thickness (MPM plane strain)
+            mp = cr.entries.get(s)
+            if d.kind != "continuum" or mp is None or mp.analysis is None:
+                continue
             W = mp.analysis.result.channel_width_m
             L = drum_body(case).length_m
-            notes.append(f"MPM forces, torques and masses are those of its model thickness {W:g} m "
+            notes.append(f"{d.label} forces, torques and masses are those of its model thickness {W:g} m "
                          + ("(= the drum length: its torques compare directly with DEM's)" if abs(W - L) < 1e-12 else
                             f"(the drum is {L:g} m long: compare the per-unit-width rows)") + ".")
     if any(e.analysis.lacey is not None for e in cr.available):

@@ -16,10 +16,16 @@ import math
 
 import numpy as np
 
+from granbench.cases.solvers import descriptor
 from granbench.cases import load_case
 from granbench.cases.results import ResultWriter
 from granbench.cases.walls import REPORTED
 
+
+
+def _discrete(solver: str) -> bool:
+    """Whether the registered ``solver``'s points are grains (its descriptor's kind), not material points."""
+    return descriptor(solver).kind == "discrete"
 
 def pulse(t, t_arrival: float, peak_part: float, static: float, tau: float = 0.04, tau_s: float = 0.03):
     """The known force shape (kN/m): S(1 − e^(−s/τ_s)) + P (s/τ) e^(1 − s/τ), s = max(t − t_a, 0)."""
@@ -36,7 +42,7 @@ def write_synthetic(path, solver: str = "dem", spec: str = "chute_40:small", *, 
     g, m, out = case.geometry, case.material, case.output
     rng = np.random.default_rng(seed)
     rho = m.bulk_density_kg_m3
-    if solver == "dem":
+    if _discrete(solver):
         width = g.chute_width_m
         sp = spacing_m or m.d50_m
         ny = max(1, int(round(width / sp)))
@@ -50,7 +56,7 @@ def write_synthetic(path, solver: str = "dem", spec: str = "chute_40:small", *, 
     p0 = np.stack([X.ravel(), Y.ravel(), Z.ravel()], axis=1)
     n = len(p0)
     mass = np.full(n, rho * g.gate_x_m * g.sample_height_m * width / n)
-    vol = mass / (m.grain_density_kg_m3 if solver == "dem" else rho)
+    vol = mass / (m.grain_density_kg_m3 if _discrete(solver) else rho)
     a_i = accel_m_s2 * (1.0 + stretch * p0[:, 0] / g.gate_x_m)
     x_wall = g.wall_x_m
     # arrival: the front point reaches the wall
@@ -78,7 +84,7 @@ def write_synthetic(path, solver: str = "dem", spec: str = "chute_40:small", *, 
             z = u[order] * H
             pos[order, 0] = x_wall - (H - z) / tan_b - 0.5 * sp * rng.random(len(order))
             pos[order, 2] = z + 0.5 * sp
-            if solver == "dem":
+            if _discrete(solver):
                 v[order] = rng.normal(0, 0.005, (len(order), 3))
         return pos, v, moving
 
@@ -107,7 +113,7 @@ def write_synthetic(path, solver: str = "dem", spec: str = "chute_40:small", *, 
     for t in np.arange(0.0, end + 1e-9, out.snapshot_interval_s):
         pos, v, _ = state(t)
         fields = {"position_m": pos, "velocity_m_s": v, "mass_kg": mass, "volume_m3": vol, "id": np.arange(n)}
-        if solver == "dem":
+        if _discrete(solver):
             fields["radius_m"] = np.full(n, sp / 2)
         else:
             fields["stress_Pa"] = np.tile(-np.eye(3) * 100.0, (n, 1, 1))

@@ -29,6 +29,7 @@ import math
 
 import numpy as np
 
+from granbench.cases.solvers import descriptor
 from granbench.cases import load_case
 from granbench.cases.bodies import reference_direction, rotate, sample, speed_factor, travel, unit
 from granbench.cases.derived import G, sphere_mass
@@ -36,6 +37,11 @@ from granbench.cases.results import ResultWriter, body_column
 
 from . import bodies as B
 
+
+
+def _discrete(solver: str) -> bool:
+    """Whether the registered ``solver``'s points are grains (its descriptor's kind), not material points."""
+    return descriptor(solver).kind == "discrete"
 
 def _writer(path, case, solver, width, dt):
     return ResultWriter(path, case=case, solver=solver, solver_version=f"synthetic-{solver}-bodies-1",
@@ -87,13 +93,13 @@ def write_drum(path, solver: str = "dem", spec: str = "drum:small", *, angle_deg
     R, L, w = float(drum.radius_m), float(drum.length_m), float(drum.angular_velocity_rad_s)
     axis, c = unit(drum.axis), np.asarray(drum.centre, float)
     d, r = m.d50_m, 0.5 * m.d50_m
-    angle_deg = (25.0 if solver == "dem" else 22.0) if angle_deg is None else angle_deg
+    angle_deg = (25.0 if _discrete(solver) else 22.0) if angle_deg is None else angle_deg
     th = math.radians(angle_deg)
     rng = np.random.default_rng(seed)
     n_case = len(sample(case).pos)
     m_grain = sphere_mass(d, m.grain_density_kg_m3)
-    ys = np.arange(0.0002 + r, L - r + 1e-12, d) if solver == "dem" else np.array([0.5 * L])
-    if solver == "dem":
+    ys = np.arange(0.0002 + r, L - r + 1e-12, d) if _discrete(solver) else np.array([0.5 * L])
+    if _discrete(solver):
         b = _fill_level(R, d, r, len(ys), n_case)
         h, v = bed_section(R, d, r, b)
         mass1 = m_grain
@@ -133,7 +139,7 @@ def write_drum(path, solver: str = "dem", spec: str = "drum:small", *, angle_deg
             D += s * D_ss * (noise * rng.normal() + ripple * math.sin(2 * math.pi * 2.0 * t))
         row = {"time_s": t, "kinetic_energy_J": float(0.5 * np.sum(mass * np.sum(vel ** 2, axis=1))),
                "front_x_m": float(pos[:, 0].max()), "mass_lost_kg": 0.0}
-        if solver == "dem":
+        if _discrete(solver):
             row["kinetic_energy_rot_J"] = 0.0
         row[body_column(drum.name, "torque_Nm")] = -D * axis + (rng.normal(0, 0.02 * abs(D_ss), 3) * (1 - np.abs(axis))
                                                                 if t > 0 else 0.0)
@@ -143,9 +149,9 @@ def write_drum(path, solver: str = "dem", spec: str = "drum:small", *, angle_deg
     for t in np.arange(0.0, case.run.end_time_s + 1e-9, out.snapshot_interval_s):
         pos, vel = state(t)
         f = {"position_m": pos, "velocity_m_s": vel, "mass_kg": mass,
-             "volume_m3": mass / (m.grain_density_kg_m3 if solver == "dem" else m.bulk_density_kg_m3),
+             "volume_m3": mass / (m.grain_density_kg_m3 if _discrete(solver) else m.bulk_density_kg_m3),
              "id": np.arange(n)}
-        if solver == "dem":
+        if _discrete(solver):
             f.update(radius_m=np.full(n, r), angular_velocity_rad_s=np.zeros((n, 3)), colour=colour)
         else:
             depth = np.clip(b - (pos - c) @ np.array([0, 0, 1.0]), 0, None)

@@ -96,10 +96,18 @@ def body_walls(case):
         walls.append(Wall(f"{b.name}.{k}", tuple(prim.point), tuple(prim.normal), float(b.friction),
                           u=tuple(prim.u), v=tuple(prim.v), umin=lim[0], umax=lim[1], vmin=lim[2], vmax=lim[3],
                           shape=prim.shape, two_sided=prim.two_sided, radius=prim.radius, body=prim.body,
-                          motion=b.motion, axis=axis, omega=float(b.angular_velocity_rad_s or 0.0),
-                          velocity=tuple(b.velocity_m_s or (0.0, 0.0, 0.0)), centre=b.centre,
+                          # a body that does not rotate (translate) declares no angular velocity
+                          # (velocity): its rate is zero, not a value silently assumed
+                          motion=b.motion, axis=axis, omega=float(_given(b.angular_velocity_rad_s, 0.0)),
+                          velocity=tuple(_given(b.velocity_m_s, (0.0, 0.0, 0.0))), centre=b.centre,
                           start=b.start_time_s, ramp=b.ramp_time_s))
     return walls
+
+
+def _given(value, absent):
+    """``value``, or ``absent`` where the case leaves the key out (None): the declared meaning of an
+    optional key that a body's motion does not use (cases.schema.Body)."""
+    return absent if value is None else value
 
 
 def _inward(name):
@@ -151,7 +159,9 @@ def _system(case, pos, radius, walls, gravity, dt, vel=None, omega=None, fixed=N
                   vel=vel, omega=omega, pressure_wall=pw, nbins=case.output.wall_pressure_bins if pw is not None else 0,
                   bounds=domain_bounds(case), health=Health(nd.max_overlap_fraction, nd.max_speed_m_s),
                   rolling_friction=c.rolling_friction, rolling_model=c.rolling_model,
-                  rolling_damping=c.rolling_damping or 0.0, contact_model=c.model,
+                  # the rolling dashpot exists only in the elastic_plastic model (the schema requires it there)
+                  rolling_damping=c.rolling_damping if c.rolling_model == "elastic_plastic" else 0.0,
+                  contact_model=c.model,
                   fixed=fixed, history=history, periodic_x=periodic_x(case))
 
 

@@ -63,7 +63,7 @@ def plan(case) -> BodiesPlan:
     problems, planes, cyl = [], [], None
     for i, b in enumerate(case.bodies):
         tag = _tag(i, b)
-        w = b.angular_velocity_rad_s or 0.0
+        w = 0.0 if b.angular_velocity_rad_s is None else b.angular_velocity_rad_s   # None: not rotating
         if b.kind == "blades":
             problems.append(f"{tag}: the MPM model has no moving-panel (blade) contact")
         elif b.kind == "panel":

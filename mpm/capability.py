@@ -1,5 +1,5 @@
-"""What the MPM model can run, asked before a worker starts (the capability check registered under
-``granbench.solver_checks`` in pyproject.toml; the hook: granbench/cli/capability.py).
+"""What the MPM model can run, asked before a worker starts (its descriptor's ``check``,
+mpm/descriptor.py; the hook: granbench/cases/runner/capability.py).
 
 Pure Python of the contract (no Taichi): every valid chute case runs; a bodies case runs when
 :func:`mpm.bodies.plan` accepts it (one cylinder about ±y in plane strain, fixed planes).

@@ -53,7 +53,7 @@ from pathlib import Path
 
 import numpy as np
 
-from granbench.cases import derived, driver
+from granbench.cases import derived, driver, walls
 from granbench.cases.driver import BlowUp, Setup, TimeStep
 from granbench.cases.results import body_column, solver_version
 
@@ -140,6 +140,11 @@ def _geometry(case):
     return dim, dx, width, lo, hi, box
 
 
+def _mu(wall_name: str, material) -> float:
+    """The Coulomb coefficient (1) of a chute wall for MPM, from the one wall registry."""
+    return walls.wall(wall_name).friction_of(material, "mpm")
+
+
 def _vec(v3, dim):
     v3 = np.asarray(v3, float)
     return tuple(v3[[0, 2]]) if dim == 2 else tuple(v3)
@@ -162,7 +167,7 @@ def build(case):
         raise ValueError(f"numerics.mpm.shape {n.shape!r} is not implemented")
     lateral_mu = None
     if dim == 3:
-        lateral_mu = 0.0 if n.lateral_boundary == "smooth" else m.friction_lateral
+        lateral_mu = 0.0 if n.lateral_boundary == "smooth" else _mu("lateral_left", m)
     elif n.lateral_boundary != "smooth":
         raise ValueError("numerics.mpm.lateral_boundary = 'frictional' needs dim = 3 "
                          "(a plane-strain slice has no lateral walls to rub against)")
@@ -170,11 +175,12 @@ def build(case):
         dim=dim, dx=dx, lo=lo, hi=hi, pad=3, gravity=_vec((0.0, 0.0, -derived.G), dim),
         density=rho, **material_config(case),
         transfer=n.transfer, flip_blend=n.flip_blend,
-        mu_base=m.friction_base, mu_back=m.friction_wall,
-        mu_retaining=m.friction_wall if g.retaining_wall else None,
-        retaining_x=g.wall_x_m or 0.0, retaining_h=g.wall_height_m or 0.0,
+        mu_base=_mu("base", m), mu_back=_mu("back", m),
+        mu_retaining=_mu("retaining", m) if g.retaining_wall else None,
+        # without a retaining wall (mu_retaining None: the wall is off) its position is never read
+        retaining_x=g.wall_x_m if g.retaining_wall else 0.0, retaining_h=g.wall_height_m if g.retaining_wall else 0.0,
         retaining_thickness=2.0 * dx,
-        mu_gate=0.0, gate_x=g.gate_x_m,
+        mu_gate=_mu("gate", m), gate_x=g.gate_x_m,
         mu_lateral=lateral_mu, lateral_half_width=0.5 * width,
         pressure_bins=case.output.wall_pressure_bins if g.retaining_wall else 0,
         thickness=width if dim == 2 else 1.0,

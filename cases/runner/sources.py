@@ -47,15 +47,12 @@ def find_module_file(module: str) -> Path | None:
 def solver_source_files(solver: str) -> list[Path]:
     """The files whose content is the solver's source version (see the module docstring)."""
     module = solver_module_name(solver)
-    if module == f"granbench.{solver}.solver" and (ROOT / solver / "solver.py").is_file():
-        files = sorted((ROOT / solver).rglob("*.py"))
-    else:
-        f = find_module_file(module)
-        if f is None:
-            raise ModuleNotFoundError(f"solver module {module!r} (from ${'GRANBENCH_SOLVER_MODULE_' + solver.upper()}) "
-                                      "not found")
-        pkg = f.parent
-        files = sorted(pkg.rglob("*.py")) if (pkg / "__init__.py").exists() else [f]
+    f = find_module_file(module)
+    if f is None:
+        env = "GRANBENCH_SOLVER_MODULE_" + solver.upper()
+        raise ModuleNotFoundError(f"solver module {module!r} (the registry's, or ${env}) not found")
+    pkg = f.parent
+    files = sorted(pkg.rglob("*.py")) if (pkg / "__init__.py").exists() else [f]
     files += contract_files()
     return files
 

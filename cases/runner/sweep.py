@@ -199,14 +199,15 @@ def plot(rows, keys, path: Path, title: str, reference=None):
     groups = {}
     for r in rows:
         groups.setdefault((r["solver"], tuple(r[k] for k in others)), []).append(r)
-    styles = {"dem": ("o", "-"), "mpm": ("s", "--")}
-    for (solver, combo), rs in sorted(groups.items()):
+    from ..solvers import find, order_key
+    for (solver, combo), rs in sorted(groups.items(), key=lambda kv: (order_key(kv[0][0]), kv[0][1])):
         rs = sorted(rs, key=lambda r: order.index(r[first]))
         x = [_num(r[first]) if numeric else order.index(r[first]) for r in rs]
         y = [r["peak_force_kN_m"] for r in rs]
-        lab = solver.upper() + ("" if not others else " (" + ", ".join(f"{k.split('.')[-1]}={v}"
+        d = find(solver)
+        lab = (d.label if d is not None else solver) + ("" if not others else " (" + ", ".join(f"{k.split('.')[-1]}={v}"
                                                                        for k, v in zip(others, combo)) + ")")
-        mk, ls = styles.get(solver, ("^", ":"))
+        mk, ls = (d.marker, d.linestyle) if d is not None else ("^", ":")
         ax.plot(x, y, marker=mk, linestyle=ls, label=lab)
     if reference is not None and numeric:
         ax.plot([reference[0]], [reference[1]], marker="*", markersize=14, color="k", linestyle="none",

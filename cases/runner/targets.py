@@ -40,6 +40,7 @@ from ..limits import MEMORY_FRACTION, machine_memory, memory_error, memory_limit
 from ..outputs import describe_unsafe, folder_name_problem, symlink_on_path, unsafe_entries
 from ..results import SCHEMA_VERSION, read_root_attrs, verify_result
 from .locks import Lock
+from ..solvers import descriptor
 from .sources import ROOT, SOLVERS, source_version
 
 DEFAULT_RESULTS = Path(os.environ.get("GRANBENCH_RESULTS") or ROOT / "results")  # at import; see default_results()
@@ -95,13 +96,15 @@ VERIFY = _Verdicts()
 LOG_KEEP = 5
 
 
-# case blocks a solver does not read (they never make its target stale), and its execution keys
-_SOLVER_DROPS = {"dem": ("continuum", "numerics.mpm", "description", "reference",
-                         "numerics.dem.threads", "numerics.dem.max_memory_GB", "numerics.dem.max_steps",
-                         "numerics.dem.max_hours"),
-                 "mpm": ("contact", "numerics.dem", "description", "reference",
-                         "numerics.mpm.threads", "numerics.mpm.max_memory_GB", "numerics.mpm.max_steps",
-                         "numerics.mpm.max_hours")}
+def _solver_drops(solver: str) -> tuple:
+    """The case keys a solver does not read (they never make its target stale): the solver-specific
+    blocks its descriptor does not read, the other solvers' numerics, the texts, its execution keys."""
+    from ..solvers import EXECUTION_KEYS, SOLVER_BLOCKS, descriptors
+    d = descriptors().get(solver)
+    if d is None:
+        return ("description", "reference")
+    return (*(b for b in SOLVER_BLOCKS if b not in d.reads), *(f"numerics.{o}" for o in descriptors() if o != solver),
+            "description", "reference", *(f"numerics.{solver}.{k}" for k in EXECUTION_KEYS))
 
 
 def _flatten(d, prefix=""):
@@ -122,7 +125,7 @@ def _case_diff(old_json: str | None, new: dict, solver: str, limit: int = 4) -> 
         a, b = _flatten(json.loads(old_json)), _flatten(new)
     except (TypeError, ValueError):
         return []
-    drops = _SOLVER_DROPS.get(solver, ("description", "reference"))
+    drops = _solver_drops(solver)
     keys = sorted(k for k in set(a) | set(b) if not any(k == d or k.startswith(d + ".") for d in drops)
                   and a.get(k, "∅") != b.get(k, "∅"))
     out = [f"{k} {a.get(k, '∅')!r}→{b.get(k, '∅')!r}" for k in keys[:limit]]
@@ -194,6 +197,12 @@ def slug(text: str, limit: int = 120) -> str:
     return s
 
 
+
+def solver_label(solver: str) -> str:
+    """The registered solver's display name ("DEM")."""
+    return descriptor(solver).label
+
+
 @dataclass(frozen=True)
 class Target:
     """One solver run of one resolved case."""
@@ -225,7 +234,7 @@ class Target:
         r = self.case.run
         if self.solver in r.solvers:
             return None
-        return f"{self.case.label}: the case is not run with {self.solver.upper()}: {r.solver_notes}"
+        return f"{self.case.label}: the case is not run with {solver_label(self.solver)}: {r.solver_notes}"
 
     def check_memory(self, max_memory_GB: float | None = None):
         """Raise :class:`cases.loader.CaseError` (naming the case file, the estimate, the limit and

@@ -21,7 +21,7 @@ from pathlib import Path
 
 from granbench.cases.loader import CaseError, load_case
 from granbench.cases.runner import Target, default_results, run_targets, source_version
-from .options import RESULTS_HELP, folder_arg, folder_error, job_count
+from .options import RESULTS_HELP, expand_solvers, folder_arg, folder_error, job_count, solver_choices
 
 
 def _baseline():
@@ -29,14 +29,12 @@ def _baseline():
     return baseline
 
 
-def measure(spec: str, solver: str, results_dir=None, jobs: int = 2, quiet: bool = False,
-            seeds=None, cell_factors=None) -> dict:
+def measure(spec: str, solver: str, results_dir=None, jobs: int = 2, quiet: bool = False) -> dict:
     """Run (or reuse) the nominal and variability targets; return the baseline record."""
     B = _baseline()
     results_dir = Path(results_dir) if results_dir else default_results()
     nominal = Target(spec, solver, (), results_dir)
-    variability = B.variability_overrides(spec, solver, B.DEFAULT_SEEDS if seeds is None else seeds,
-                                          B.DEFAULT_CELL_FACTORS if cell_factors is None else cell_factors)
+    variability = B.variability_overrides(spec, solver)
     variations = [Target(spec, solver, ov, results_dir) for ov in variability]
     recs = run_targets([nominal, *variations], jobs=jobs, quiet=quiet)
     failed = [r for r in recs if r["status"] not in ("done", "skipped")]
@@ -135,8 +133,9 @@ def build_parser() -> argparse.ArgumentParser:
                       ("update", "re-measure and store (needs --reason)")):
         p = sub.add_parser(name, help=hlp)
         p.add_argument("case", nargs="+")
-        p.add_argument("--solver", choices=("dem", "mpm", "both"), default="both",
-                       help="the solver(s) whose baselines to use: dem, mpm or both (default both)")
+        p.add_argument("--solver", choices=solver_choices(), default="both",
+                       help="the solver(s) whose baselines to use (default both: every registered solver the "
+                            "case lists)")
         p.add_argument("--results", default=None, type=folder_arg, metavar="DIR", help=RESULTS_HELP)
         p.add_argument("-j", "--jobs", type=job_count, default=2, help="runs in parallel (default 2, at most 256)")
         if name == "check":
@@ -155,7 +154,7 @@ def build_parser() -> argparse.ArgumentParser:
 def main(argv=None) -> int:
     a = build_parser().parse_args(argv)
     B = _baseline()
-    solvers = ("dem", "mpm") if a.solver == "both" else (a.solver,)
+    solvers = expand_solvers(a.solver)
     results = Path(a.results) if a.results else default_results()
     # the folder update (and check --run) writes into, the one check reads
     bad = None if a.action == "show" else folder_error(

@@ -33,6 +33,7 @@ import sys
 from pathlib import Path
 
 from granbench.cases.outputs import OutputError, check_output, kind, os_reason, replacing
+from granbench.cases.solvers import names as solver_names
 from .options import RESULTS_HELP, folder_arg, folder_error, one_line
 
 
@@ -62,7 +63,7 @@ def build_parser() -> argparse.ArgumentParser:
                     help="with --csv: the '# who:' line (default: granbench export; one line, no control characters)")
     ap.add_argument("--case", default=None, metavar="SPEC",
                     help="with --csv: export the current result of this case's target instead of RESULT.h5")
-    ap.add_argument("--solver", choices=("dem", "mpm"), default="dem", help="with --case: the target's solver "
+    ap.add_argument("--solver", choices=solver_names(), default="dem", help="with --case: the target's solver "
                     "(default dem)")
     ap.add_argument("--set", action="append", default=[], dest="overrides", metavar="KEY=VALUE",
                     help="with --case: the target's overrides, e.g. --set geometry.inclination_deg=35")

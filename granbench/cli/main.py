@@ -33,6 +33,7 @@ import sys
 import textwrap
 
 from granbench.cases.loader import CaseError, library_names, list_variants, load_case
+from .options import SEVERAL, solver_choices
 from .options import (CLEAN_SOLVER_HELP, RESULTS_HELP, SET_HELP, SOLVER_HELP, STATUS_SOLVER_HELP, folder_arg,
                       folder_error, folder_problem, positive_float, job_count)
 
@@ -152,7 +153,8 @@ def _targets(a, solvers):
 
 
 def _solvers(name):
-    return ("dem", "mpm") if name == "both" else (name,)
+    from .options import expand_solvers
+    return expand_solvers(name)
 
 
 # ---- run / status / clean (the runner: cases.runner) ----
@@ -168,7 +170,7 @@ def cmd_run(a) -> int:
     for t in targets:  # validate every case, and its memory estimate, before anything runs
         t.case
     refusals = [t.refusal() for t in targets if t.refusal()]
-    if a.solver != "both" and refusals:  # a solver asked for by name that the case excludes
+    if a.solver not in SEVERAL and refusals:  # a solver asked for by name that the case excludes
         for why in refusals:
             print(f"error: {why}", file=sys.stderr)
         return 2
@@ -406,7 +408,7 @@ def build_parser() -> argparse.ArgumentParser:
 
     def runlike(p, solver_default="both", solver_help=SOLVER_HELP):
         p.add_argument("case", nargs="+", help="library name or path to a .toml, optionally :variant")
-        p.add_argument("--solver", choices=("dem", "mpm", "both"), default=solver_default, help=solver_help)
+        p.add_argument("--solver", choices=solver_choices(), default=solver_default, help=solver_help)
         p.add_argument("--set", action="append", default=[], dest="overrides", metavar="KEY=VALUE", help=SET_HELP)
         p.add_argument("--results", default=None, type=folder_arg, metavar="DIR", help=RESULTS_HELP)
 
@@ -426,7 +428,7 @@ def build_parser() -> argparse.ArgumentParser:
 
     p = sub.add_parser("status", help="list done / stale / missing / failed / running targets")
     p.add_argument("case", nargs="*", help="default: every library case and variant + what the results folder holds")
-    p.add_argument("--solver", choices=("dem", "mpm", "both"), default="both", help=STATUS_SOLVER_HELP)
+    p.add_argument("--solver", choices=solver_choices(), default="both", help=STATUS_SOLVER_HELP)
     p.add_argument("--set", action="append", default=[], dest="overrides", metavar="KEY=VALUE", help=SET_HELP)
     p.add_argument("--results", default=None, type=folder_arg, metavar="DIR", help=RESULTS_HELP)
     p.add_argument("--state", action="append", choices=("done", "stale", "missing", "failed", "running", "excluded"),

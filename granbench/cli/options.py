@@ -172,11 +172,32 @@ def folder_error(option: str, path, write: bool = True) -> str | None:
     return None if why is None else f"error: {option} {path}: cannot be used as a folder: {why}"
 
 
+# --solver: a registered solver's name (granbench.cases.solvers), or "both" / "all" for every one
+SEVERAL = ("both", "all")
+
+
+def solver_choices() -> tuple[str, ...]:
+    """The words --solver takes: every registered solver, and "both"/"all" (every registered one)."""
+    from granbench.cases.solvers import names
+    return (*names(), *SEVERAL)
+
+
+def expand_solvers(word: str) -> tuple[str, ...]:
+    """The solvers --solver WORD names: every registered one for "both"/"all", else WORD alone."""
+    from granbench.cases.solvers import names
+    return names() if word in SEVERAL else (word,)
+
+
+def _solver_words() -> str:
+    from granbench.cases.solvers import names
+    return ", ".join(names()) + ", or both (= all: every registered solver)"
+
+
 # help texts of the options every run-like command shares
-SOLVER_HELP = ("which solver(s) to run: dem, mpm or both (default both; a solver the case leaves out of "
+SOLVER_HELP = (f"which solver(s) to run: {_solver_words()} (default both; a solver the case leaves out of "
                "run.solvers is skipped with the case's reason, and refused when named alone)")
-CLEAN_SOLVER_HELP = "whose outputs to remove: dem, mpm or both (default both)"
-STATUS_SOLVER_HELP = "whose targets to list: dem, mpm or both (default both)"
+CLEAN_SOLVER_HELP = f"whose outputs to remove: {_solver_words()} (default both)"
+STATUS_SOLVER_HELP = f"whose targets to list: {_solver_words()} (default both)"
 SET_HELP = ("override a case key, validated like the file; repeatable, e.g. --set geometry.inclination_deg=35 "
             "--set run.end_time_s=1.0 (a bare word is a string: --set preparation.release=velocity)")
 RESULTS_HELP = ("results folder (default: $GRANBENCH_RESULTS if set, else results/ in the repository — "

@@ -36,6 +36,7 @@ from granbench.cases.external import imported_results
 from granbench.cases.loader import NO_VALUE, CaseError
 from granbench.cases.results import verify_result
 from granbench.cases.runner import Target, default_results, run_targets
+from .options import expand_solvers, solver_choices
 from .options import (RESULTS_HELP, SET_HELP, SOLVER_HELP, folder_arg, folder_error, job_count, nonneg_float,
                       positive_float, seed_count)
 
@@ -44,7 +45,7 @@ def build_parser() -> argparse.ArgumentParser:
     ap = argparse.ArgumentParser(prog="granbench report", description=__doc__,
                                  formatter_class=argparse.RawDescriptionHelpFormatter)
     ap.add_argument("case", nargs="+", metavar="CASE", help="library case or .toml path, optionally :variant")
-    ap.add_argument("--solver", choices=("dem", "mpm", "both"), default="both", help=SOLVER_HELP)
+    ap.add_argument("--solver", choices=solver_choices(), default="both", help=SOLVER_HELP)
     ap.add_argument("-j", "--jobs", type=job_count, default=1, help="runs in parallel (default 1, at most 256)")
     ap.add_argument("--out", default="reports", type=folder_arg, help="report folder (default reports/)")
     ap.add_argument("--cutoff-hz", type=nonneg_float, default=None,
@@ -143,7 +144,7 @@ def main(argv=None) -> int:
     from granbench.compare import metrics, report, report_bodies
     from granbench.compare.signals import DEFAULT_CUTOFF_HZ, FilterSpec
 
-    solvers = ("dem", "mpm") if a.solver == "both" else (a.solver,)
+    solvers = expand_solvers(a.solver)
     rdir = _results_dir(a)
     try:
         ov = f" [{', '.join(a.overrides)}]" if a.overrides else ""

@@ -50,6 +50,8 @@ from granbench.cases.limits import MAX_SWEEP_POINTS
 from granbench.cases.loader import CaseError, load_case
 from granbench.cases.runner import Interrupted, Target, default_results, run_targets, slug, sweep
 from granbench.cases.runner.distributed import SchedulerUnreachable
+from granbench.cases.solvers import names as solver_names
+from .options import expand_solvers, solver_choices
 from .options import RESULTS_HELP, SET_HELP, SOLVER_HELP, folder_arg, folder_error, job_count, positive_float
 
 
@@ -126,7 +128,7 @@ def build_family(rows, out: Path) -> Path | None:
     from granbench.compare.column_family import build_family_report
 
     paths = [r["result"] for r in rows if str(r.get("state", "")).startswith("done")
-             and r.get("solver") in ("dem", "mpm")]
+             and r.get("solver") in solver_names()]
     try:
         page = build_family_report(paths, out)
     except Exception as e:  # noqa: BLE001 — the sweep's table is written; say why the page is not
@@ -144,7 +146,7 @@ def build_parser() -> argparse.ArgumentParser:
                     help="a swept key and its values (repeatable; Cartesian product); K=start:stop:step works too")
     ap.add_argument("--set", action="append", default=[], dest="overrides", metavar="KEY=VALUE",
                     help=SET_HELP + "; fixed for every point")
-    ap.add_argument("--solver", choices=("dem", "mpm", "both"), default="both", help=SOLVER_HELP)
+    ap.add_argument("--solver", choices=solver_choices(), default="both", help=SOLVER_HELP)
     ap.add_argument("-j", "--jobs", type=job_count, default=1,
                     help="targets run in parallel locally (default 1, at most 256)")
     ap.add_argument("--scheduler", default=None, metavar="ADDRESS", help="run on this dask.distributed scheduler")
@@ -207,7 +209,7 @@ def main(argv=None, metrics_fn=None) -> int:
         if bad:
             print(f"error: --family column: {bad}", file=sys.stderr)
             return 2
-    solvers = ("dem", "mpm") if a.solver == "both" else (a.solver,)
+    solvers = expand_solvers(a.solver)
     results = Path(a.results) if a.results else default_results()
     if not a.dry_run:  # dask for --scheduler, the folders a sweep writes into: checked before anything runs
         from .options import scheduler_error

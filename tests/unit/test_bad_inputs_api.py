@@ -284,8 +284,10 @@ def test_clean_on_a_read_only_folder_says_why(tmp_path, monkeypatch, capsys):
 
 # ------------------------------------------------------------------ the capability hook (item 10)
 def test_the_mpm_capability_check_is_registered_and_light():
-    from granbench.cases.runner.capability import registered_checks, solver_refusal
-    assert registered_checks().get("mpm") == "granbench.mpm.capability:check" and "dem" not in registered_checks()
+    from granbench.cases.runner.capability import solver_refusal
+    from granbench.cases.solvers import descriptor
+    from granbench.mpm import capability
+    assert descriptor("mpm").check is capability.check and descriptor("dem").check is None
     assert solver_refusal("mpm", load_case("drum:small")) is None
     assert solver_refusal("mpm", load_case("chute_40:small")) is None
     import subprocess   # in a fresh process: the check imports mpm.bodies, never Taichi

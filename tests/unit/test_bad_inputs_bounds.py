@@ -408,7 +408,8 @@ def test_schema_sizes_follow_the_limits():
     cases.limits states (the schema declares them as literal numbers)."""
     import dataclasses
 
-    from granbench.cases.schema import Material, MpmNumerics, Output
+    from granbench.cases.schema import Material, Output
+    from granbench.mpm.descriptor import MpmNumerics
     ge = {f.name: f.metadata.get("ge") for f in dataclasses.fields(Material)}
     assert ge["d50_m"] == ge["d_min_m"] == ge["d_max_m"] == limits.MIN_SIZE_M
     assert {f.name: f.metadata.get("ge") for f in dataclasses.fields(MpmNumerics)}["cell_size_m"] == limits.MIN_SIZE_M

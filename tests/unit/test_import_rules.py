@@ -62,9 +62,9 @@ RUN_TIME_IMPORTS = {
     # $GRANBENCH_SOLVER_MODULE_* test seam) names at run time; that is how the runner runs dem/mpm
     # without importing them.
     "granbench.cases.runner.worker": (1, "the solver module named by the solver registry (granbench.cases.runner.solvers)"),
-    # The front ends ask a solver what its model can run before any worker starts: the module of the
-    # capability check that the solver's package registers (entry points "granbench.solver_checks").
-    "granbench.cases.runner.capability": (1, "the capability check named by the registry (granbench.solver_checks)"),
+    # Every process reads the solver descriptors (name, numerics block, capability check, estimates):
+    # the descriptor module each solver package registers (entry points "granbench.solvers").
+    "granbench.cases.solvers": (1, "the descriptor modules named by the entry points (granbench.solvers)"),
 }
 
 DYNAMIC = {"import_module", "__import__", "find_spec"}
