@@ -536,14 +536,6 @@ class ResultWriter:
         self._nsnap += 1
         self._f.flush()
 
-    @property
-    def rows_written(self) -> int:
-        return self._rows + len(self._buf)
-
-    @property
-    def snapshots_written(self) -> int:
-        return self._nsnap
-
     # ------------------------------------------------------------ closing
     def close(self, completed: bool = True, steps: int = 0, failure: str = "", attrs: dict | None = None) -> Path:
         """Finish the file; returns its final path (``.h5`` or ``.incomplete.h5``)."""

@@ -32,7 +32,7 @@ result (``DeadZoneSettings``) and shown in the report.
 from __future__ import annotations
 
 import math
-from dataclasses import asdict, dataclass
+from dataclasses import dataclass
 
 import numpy as np
 import pandas as pd
@@ -133,11 +133,6 @@ def dead_zone_history(result, settings: DeadZoneSettings = DeadZoneSettings(), t
     df = pd.DataFrame({"time_s": [z.time_s for z in zones], "length_m": [z.length_m for z in zones],
                        "height_m": [z.height_m for z in zones], "area_m2": [z.area_m2 for z in zones]})
     return df, st, zones
-
-
-def settings_dict(st: DeadZoneSettings) -> dict:
-    d = asdict(st)
-    return {f"deadzone_{k}": v for k, v in d.items()}
 
 
 def final(df: pd.DataFrame) -> dict:

@@ -842,7 +842,7 @@ RUN_PROVENANCE_END = [
     ("threads", lambda r, m: _env(r, ("threads", "threading_layer"))),
     ("made in another environment than this report", lambda r, m: _env_moved(r)),
     ("started", lambda r, m: r.attrs.get("start_time")), ("completed", lambda r, m: r.completed),
-    ("numerics used", lambda r, m: ", ".join(f"{k}={v}" for k, v in sorted(r.numerics.items()))[:300])]
+    ("numerics used", lambda r, m: ", ".join(f"{k}={v}" for k, v in sorted(r.numerics.items())))]
 
 
 def provenance_frame(cr: CaseReport) -> pd.DataFrame:
@@ -874,7 +874,7 @@ def _import_source(r) -> str:
     par = x.get("parameters")
     par = ", ".join(f"{k}={v}" for k, v in par.items()) if isinstance(par, dict) else str(par or "")
     return (f"{x.get('file', '?')} (sha256 {str(x.get('file_sha256', ''))[:16]}…), imported {x.get('imported_at', '?')}"
-            + (f"; source {x['source']}" if x.get("source") else "") + (f"; parameters {par[:200]}" if par else ""))
+            + (f"; source {x['source']}" if x.get("source") else "") + (f"; parameters {par}" if par else ""))
 
 
 def provenance_rows(cr, keys) -> pd.DataFrame:
@@ -980,15 +980,18 @@ def discrepancy_frame(cr: CaseReport, other: str | None = None) -> pd.DataFrame 
 
 
 # ------------------------------------------------------------------ pages
-_MD_INLINE = re.compile(r"([\\`*_{}\[\]()#+!|~])")
-_MD_LINE_START = re.compile(r"^(?:[-=](?=[-=\s]|$)|\d+(?=[.)](?:\s|$)))")   # list item, rule, ordered list
+# inline markup: emphasis, code, links and images (only through "[", escaped), table cells,
+# strike-through; "(", ")", "#", "+" and "!" are plain text inside a line and stay as they are
+_MD_INLINE = re.compile(r"([\\`*_\[\]|~])")
+_MD_LINE_START = re.compile(r"^(?:[-=+](?=[-=\s]|$)|#|\d+(?=[.)](?:\s|$)))")   # item, rule, heading, ordered list
 
 
 def md_escape(text) -> str:
     """Case-provided text (description, citation, reference notes, label, overrides, failure
     messages) made inert in Markdown: one line; ``&``, ``<``, ``>`` as HTML entities (no raw HTML,
     no autolink); every inline Markdown character backslash-escaped (no emphasis, link, image,
-    code, table cell or strike-through); a leading list, heading, quote or rule marker escaped."""
+    code, table cell or strike-through; parentheses, "#", "+" and "!" stay, being markup only at the
+    start of a line or after a "["); a leading list, heading, quote or rule marker escaped."""
     s = " ".join(str(text).split())
     s = s.replace("&", "&amp;").replace("<", "&lt;").replace(">", "&gt;")
     s = _MD_INLINE.sub(r"\\\1", s)

@@ -49,14 +49,6 @@ def _writer(path, case, solver, width, dt):
                         channel_width_m=width, extra={"synthetic": True})
 
 
-def _zero_bodies(case, row):
-    for b in case.bodies:
-        row[body_column(b.name, "force_N")] = np.zeros(3)
-        row[body_column(b.name, "torque_Nm")] = np.zeros(3)
-        row[body_column(b.name, "power_W")] = 0.0
-    return row
-
-
 # ------------------------------------------------------------------ drum
 def bed_section(R: float, spacing: float, r: float, b: float):
     """(h, v) (n,) m of a flat bed in a circle of radius R about the origin: surface grains at

@@ -78,7 +78,7 @@ def forces(pos, vel, omega, radius, mass, hist_pairs, walls, whist, kn, ks, beta
     return F, T, newh, nwh, WF
 
 
-def body_contacts(pos, vel, omega, radius, mass, walls, t, kn, ks, beta, mu_unused=None, dt=0.0):
+def body_contacts(pos, vel, omega, radius, mass, walls, t, kn, ks, beta, dt=0.0):
     """Force and torque on each grain from moving body primitives, written plainly (a twin of the
     wall loop of :func:`dem.contact.gather_walls` for panels, two-sided panels and cylinder shells,
     with the body's velocity at the contact point), with fresh tangential springs (``dt`` = 0

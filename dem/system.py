@@ -287,14 +287,6 @@ class System:
     def wall_index(self, name):
         return [w.name for w in self.walls].index(name)
 
-    def set_wall_active(self, name, flag):
-        k = self.wall_index(name)
-        self.state["w_active"][k] = bool(flag)
-        if not flag:
-            self.state["whist"][:, k, :] = 0.0
-            if self.rmodel == 2:
-                self.state["whist_roll"][:, k, :] = 0.0
-
     # ------------------------------------------------------------ views
     @property
     def n(self):

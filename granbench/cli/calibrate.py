@@ -208,7 +208,8 @@ def main(argv=None) -> int:
     except CaseError as e:
         print(f"error: {e}", file=sys.stderr)
         return 2
-    n = len(__import__("granbench.cases.bodies", fromlist=["sample"]).sample(targets[0].case).pos)
+    from granbench.cases.bodies import sample
+    n = len(sample(targets[0].case).pos)
     print(f"calibrate {case.label}: {len(targets)} periodic flows of {n} grains ({geo.length_d50:g} × {geo.width_d50:g} "
           f"d50, depth ≈ {geo.depth_d50:g} d50), {geo.end_time_s:g} s each, θ = "
           f"{', '.join(f'{x:g}' for x in a.angles)}°; flow case {flow_file}")

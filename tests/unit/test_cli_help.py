@@ -24,7 +24,7 @@ def test_shared_options_have_help_with_an_example(cmd, capsys):
         main([*cmd, "--help"])
     out = " ".join(capsys.readouterr().out.split())     # argparse wraps lines
     assert "--set geometry.inclination_deg=35" in out, out
-    assert "dem, mpm or both" in out
+    assert "dem, mpm, or both (= all: every registered solver)" in out
     assert "$GRANBENCH_RESULTS if set, else results/ in the repository" in out
 
 

@@ -230,7 +230,7 @@ def test_case_text_is_inert_in_markdown_and_html(tmp_path, case_text):
     for f in md_files:
         md = f.read_text()
         assert "<script" not in md and "**bold**" not in md and "[link](" not in md, f
-        assert r"\*\*bold\*\*" in md and r"\[link\]\(javascript:x\)" in md and r"\| pipe" in md, f
+        assert r"\*\*bold\*\*" in md and r"\[link\](javascript:x)" in md and r"\| pipe" in md, f
         rendered = MarkdownIt("commonmark").enable("table").render(md)
         assert "<script" not in rendered and "<strong>bold" not in rendered, f
         assert 'href="javascript' not in rendered, f
@@ -243,10 +243,11 @@ def test_case_text_is_inert_in_markdown_and_html(tmp_path, case_text):
 
 
 def test_md_escape_leaves_plain_text_readable():
-    assert report.md_escape("peak force (filtered)") == r"peak force \(filtered\)"
+    assert report.md_escape("peak force (filtered)") == "peak force (filtered)"     # parentheses are plain text
+    assert report.md_escape("# heading") == r"\# heading" and report.md_escape("+ item") == r"\+ item"
     assert report.md_escape("0.25 kN/m") == "0.25 kN/m"
     assert report.md_escape("1. not a list") == r"1\. not a list"
-    assert report.md_escape("- not an item\n# nor a heading") == r"\- not an item \# nor a heading"
+    assert report.md_escape("- not an item\n# nor a heading") == r"\- not an item # nor a heading"
     assert report.md_escape("a & b < c") == "a &amp; b &lt; c"
     assert report.md_escape("-5 m") == "-5 m" and report.md_escape("0.8079") == "0.8079"
     assert report.md_escape("---") == r"\---" and report.md_escape("2) x") == r"2\) x"

@@ -116,6 +116,6 @@ def test_a_mu_i_chute_runs_end_to_end_beside_mohr_coulomb_in_a_report(tmp_path):
         assert front[-1] > 0.25 > 0.15 >= front[0] - 1e-9
     (md,) = out.rglob("report.md")
     text = md.read_text()
-    assert "| MPM | MPM \\(mu\\) |" in text
-    assert "μ\\(I\\) \\(μs 0.38, μ2 0.64, I0 0.28, d 14.1 mm\\) continuum" in text
+    assert "| MPM | MPM (mu) |" in text
+    assert "μ(I) (μs 0.38, μ2 0.64, I0 0.28, d 14.1 mm) continuum" in text
     assert "2-D plane strain Mohr-Coulomb continuum" in text
