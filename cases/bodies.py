@@ -331,3 +331,43 @@ def overlap_at_start(case):
                                f"{np.round(smp.pos[i], 6).tolist()} m, clearance {c[i]:.4g} m < radius "
                                f"{smp.radius[i]:.4g} m)")
     return None
+
+
+# ------------------------------------------------------------------ descriptions
+def _shape_cylinder(b) -> str:
+    return f"cylinder R {b.radius_m:g} m, length {b.length_m:g} m, axis {tuple(b.axis)}, caps {b.caps}"
+
+
+def _shape_blades(b) -> str:
+    return f"{b.count} blades, radius {b.hub_radius_m:g}–{b.radius_m:g} m, height {b.length_m:g} m, axis {tuple(b.axis)}"
+
+
+def _shape_plane(b) -> str:
+    return f"plane through {tuple(b.point_m)} m, normal {tuple(b.normal)}"
+
+
+def _shape_panel(b) -> str:
+    return f"panel at {tuple(b.point_m)} m, edges {tuple(b.edge_u_m)}, {tuple(b.edge_v_m)} m"
+
+
+SHAPE_TEXT = {"cylinder": _shape_cylinder, "blades": _shape_blades, "plane": _shape_plane, "panel": _shape_panel}
+"""Body kind → its one-line description (every kind of cases.schema.BODY_KINDS has one: a test checks)."""
+
+
+def describe_body(b) -> str:
+    """One line of what a body is (its kind's own description, its friction) and how it moves, with
+    units, for a report's case table. A kind without a description is a ValueError naming it."""
+    try:
+        s = SHAPE_TEXT[b.kind](b)
+    except KeyError:
+        raise ValueError(f"body {b.name!r}: no description for kind {b.kind!r} (cases.bodies.SHAPE_TEXT)") from None
+    s += f", friction {b.friction:g}"
+    if b.motion == "rotation":
+        w = b.angular_velocity_rad_s
+        s += (f"; turns at {w:.4g} rad/s ({w * 60 / (2 * math.pi):.4g} rpm) about {tuple(b.axis)} through "
+              f"{b.centre} m from {b.start_time_s:g} s, ramp {b.ramp_time_s:g} s")
+    elif b.motion == "translation":
+        s += f"; moves at {tuple(b.velocity_m_s)} m/s from {b.start_time_s:g} s"
+    else:
+        s += "; fixed"
+    return s

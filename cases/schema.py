@@ -498,6 +498,12 @@ class Case:
     def label(self) -> str:
         return self.name if not self.variant else f"{self.name}:{self.variant}"
 
+    @property
+    def family(self) -> str:
+        """The experiment this case is (cases.families: chute, sphere_pair, mixer, drum, bodies)."""
+        from .families import family
+        return family(self)
+
     def physics_dict(self) -> dict:
         """Canonical dict of everything that defines the case (no source path); keys of
         :data:`HASH_NEUTRAL` at their neutral value are left out."""

@@ -66,7 +66,6 @@ from granbench.cases.loader import load_case
 from granbench.cases.results import read_result
 from granbench.cases.solvers import descriptor
 
-from .metrics import run_metrics
 
 ROOT = Path(__file__).resolve().parents[1]
 BASELINE_DIR = Path(os.environ.get("GRANBENCH_BASELINES") or ROOT / "tests" / "baselines")
@@ -107,16 +106,13 @@ INDEX_FLOOR = 0.02
 
 
 def metrics_for(case) -> dict:
-    """The baseline metrics of a case: deposit measures, plus wall forces if it has a wall; a bodies
-    case's body measures (drum, mixer)."""
-    if not case.geometry.is_chute:
-        kinds = {b.kind for b in case.bodies}
-        if "blades" in kinds:
-            return dict(MIXER_METRICS)
-        if "cylinder" in kinds:
-            return dict(DRUM_METRICS)
-        raise ValueError(f"{case.label}: no baseline metrics for a bodies case without a drum or blades")
-    return {**(WALL_METRICS if case.geometry.retaining_wall else {}), **DEPOSIT_METRICS}
+    """The baseline metrics of a case, from its family (compare/families.py): deposit measures, plus
+    wall forces if it has a wall; a drum's or a mixer's body measures."""
+    from .families import family
+    m = family(case).baseline_metrics
+    if not m:
+        raise ValueError(f"{case.label}: no baseline metrics for a case of the {case.family!r} family")
+    return dict(m)
 
 
 TOL_MULTIPLE = 4.0
@@ -251,11 +247,9 @@ def load_baseline(spec: str, solver: str) -> dict:
 
 def metrics_of(path) -> dict:
     """The baseline metrics of one result file (a bodies case's through compare.report_bodies)."""
+    from .families import family     # a bodies case's through compare.report_bodies (matplotlib then)
     r = read_result(path)
-    if not r.case.geometry.is_chute:
-        from .report_bodies import analyse_bodies_run  # noqa: PLC0415 — matplotlib only when needed
-        return analyse_bodies_run(r).metrics
-    return run_metrics(r)
+    return family(r.case).analyse(r)
 
 
 def baseline_record(spec: str, solver: str, case, nominal_path, variation_paths, variability, *,

@@ -445,9 +445,13 @@ def flow_rows(flows) -> list[dict]:
 
 
 def write_report(out: Path, flows, fit: dict, provenance: dict, settings: Settings = Settings()) -> dict:
-    """calibration.json, calibration.csv (one row per used bin), mu_I.png, index.html in ``out``."""
+    """calibration.json, calibration.csv (one row per used bin), mu_I.png, index.html and index.md (the one
+    page renderer, compare/page.py) in ``out``."""
     import csv
-    import html
+
+    import pandas as pd
+
+    from . import page as P
     out = Path(out)
     out.mkdir(parents=True, exist_ok=True)
     png = out / "mu_I.png"
@@ -465,36 +469,31 @@ def write_report(out: Path, flows, fit: dict, provenance: dict, settings: Settin
             for k in range(len(f.z_m)):
                 w.writerow([f.theta_deg, f.status, f.z_m[k], f.z_m[k] - f.z_base_m, f.phi[k], f.u_m_s[k],
                             f.gamma_dot_1_s[k], f.p_Pa[k], f.I[k], f.mu, int(f.used[k])])
-    rows = "".join(
-        f"<tr><td>{f.theta_deg:g}</td><td>{f.mu:.4f}</td><td>{html.escape(f.status)}</td><td>{f.I_theta:.4f} ± "
-        f"{f.I_theta_sd:.4f}</td><td>{f.I_bagnold_fit:.4f}</td><td>{f.phi_bulk:.3f}</td><td>{f.depth_d50:.1f}</td>"
-        f"<td>{'—' if f.status == 'stopped' else f'{100 * f.u_change:+.1f} % (KE {100 * f.ke_change:+.1f} %)'}</td>"
-        f"<td>{f.mean_speed_m_s:.3f}</td><td>{100 * f.x_spread:.1f} %</td>"
-        f"<td>{f.base_ratio:.4f}</td><td>{f.wall_s:.0f}</td><td>{html.escape(f.why)}</td></tr>" for f in flows)
+    table = pd.DataFrame([{
+        "θ (°)": f"{f.theta_deg:g}", "tan θ": f"{f.mu:.4f}", "status": f.status,
+        "I_θ (mean ± sd over bins)": f"{f.I_theta:.4f} ± {f.I_theta_sd:.4f}", "I (Bagnold fit)": f"{f.I_bagnold_fit:.4f}",
+        "φ bulk": f"{f.phi_bulk:.3f}", "h / d50": f"{f.depth_d50:.1f}",
+        "U change": "—" if f.status == "stopped" else f"{100 * f.u_change:+.1f} % (KE {100 * f.ke_change:+.1f} %)",
+        "mean speed (m/s)": f"{f.mean_speed_m_s:.3f}", "x spread": f"{100 * f.x_spread:.1f} %",
+        "|F_x|/F_z base": f"{f.base_ratio:.4f}", "wall (s)": f"{f.wall_s:.0f}", "why": f.why} for f in flows])
     if "mu_s" in fit:
-        fit_html = (f"<p><b>μs = {fit['mu_s']:.4f} ± {fit['mu_s_err']:.4f}, μ2 = {fit['mu_2']:.4f} ± "
-                    f"{fit['mu_2_err']:.4f}, I0 = {fit['I0']:.4f} ± {fit['I0_err']:.4f}</b> ({html.escape(fit['err_kind'])}; "
-                    f"covariance errors {fit['cov_err']['mu_s']:.4f}, {fit['cov_err']['mu_2']:.4f}, "
-                    f"{fit['cov_err']['I0']:.4f}; {fit['n_points']} points, rms residual {fit['residual_rms']:.4f})</p>")
+        head = (f"μs = {fit['mu_s']:.4f} ± {fit['mu_s_err']:.4f}, μ2 = {fit['mu_2']:.4f} ± {fit['mu_2_err']:.4f}, "
+                f"I0 = {fit['I0']:.4f} ± {fit['I0_err']:.4f} ({fit['err_kind']}; covariance errors "
+                f"{fit['cov_err']['mu_s']:.4f}, {fit['cov_err']['mu_2']:.4f}, {fit['cov_err']['I0']:.4f}; "
+                f"{fit['n_points']} points, rms residual {fit['residual_rms']:.4f})")
     else:
-        fit_html = f"<p><b>no fit</b>: {html.escape(fit.get('error', ''))}</p>"
-    cg = "".join(f"<li><b>{k}</b>: {html.escape(v)}</li>" for k, v in COARSE_GRAINING.items())
-    prov = "".join(f"<li>{html.escape(str(k))}: {html.escape(str(v))}</li>" for k, v in provenance.items())
-    page = f"""<!doctype html><html><head><meta charset="utf-8"><title>μ(I) calibration {html.escape(str(provenance.get('case')))}</title>
-<style>body{{font-family:sans-serif;max-width:1200px;margin:auto}}td,th{{border:1px solid #ccc;padding:2px 6px;font-size:90%}}
-table{{border-collapse:collapse}}</style></head><body>
-<h1>μ(I) calibration of {html.escape(str(provenance.get('case')))}</h1>
-{fit_html}
-<img src="mu_I.png" width="100%">
-<h2>Flows</h2><table><tr><th>θ °</th><th>tan θ</th><th>status</th><th>I_θ (mean ± sd over bins)</th><th>I (Bagnold fit)</th>
-<th>φ bulk</th><th>h / d50</th><th>U change</th><th>mean speed m/s</th><th>x spread</th><th>|F_x|/F_z base</th><th>wall s</th><th>why</th></tr>
-{rows}</table>
-<p>Base force ratio from the flowing grains' momentum balance (the glued grains' contact forces are not in the result files);
-equals tan θ in a steady flow.</p>
-<h2>Coarse-graining</h2><ul>{cg}
-<li>bins used: ≥ {settings.exclude_base_d50:g} d50 above the base roughness top, ≥ {settings.exclude_surface_d50:g} d50 below the free surface</li>
-<li>steady window: the last {100 * settings.window_fraction:g} % of the run; steady = mean velocity of the window's halves within ±{100 * settings.steady_tol:g} %</li></ul>
-<h2>Provenance</h2><ul>{prov}</ul>
-<p>Data: calibration.json (fit, flows, profiles), calibration.csv (every bin).</p></body></html>"""
-    (out / "index.html").write_text(page)
+        head = f"no fit: {fit.get('error', '')}"
+    notes = [f"coarse-graining, {k}: {v}" for k, v in COARSE_GRAINING.items()]
+    notes += [f"bins used: ≥ {settings.exclude_base_d50:g} d50 above the base roughness top, ≥ "
+              f"{settings.exclude_surface_d50:g} d50 below the free surface",
+              f"steady window: the last {100 * settings.window_fraction:g} % of the run; steady = mean velocity of the "
+              f"window's halves within ±{100 * settings.steady_tol:g} %",
+              "base force ratio from the flowing grains' momentum balance (the glued grains' contact forces are not "
+              "in the result files); equals tan θ in a steady flow"]
+    prov = pd.DataFrame([{"item": str(k), "value": str(v)} for k, v in provenance.items()])
+    fig_caption = "μ against I: every used bin of every flow, and the fitted μ(I) law"
+    P.write(P.Page(f"μ(I) calibration of {provenance.get('case')}", headline=head, notes=notes,
+                   blocks=[P.Figure("mu_I", png.read_bytes(), fig_caption, file=png.name), P.Table("Flows", table),
+                           P.Table("Provenance", prov)],
+                   footer="Data: calibration.json (fit, flows, profiles), calibration.csv (every bin)."), out, "index")
     return doc

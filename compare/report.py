@@ -15,8 +15,6 @@ curves are simply absent from the figures.
 
 from __future__ import annotations
 
-import base64
-import html
 import io
 import math
 import re
@@ -36,7 +34,10 @@ from granbench.cases.schema import Case  # noqa: E402
 from . import kinematics, metrics, references  # noqa: E402
 from . import formulas as FM  # noqa: E402
 from granbench.cases.solvers import descriptors, find  # noqa: E402
+from . import page as P  # noqa: E402
 from .names import COLORS, EXTERNAL_PREFIX, NAMES  # noqa: E402,F401 (re-exported: report.NAMES)
+from .page import CSS, md_escape  # noqa: E402,F401 (re-exported: report.md_escape, report.CSS)
+from .page import md_table as _md_table  # noqa: E402,F401
 
 DPI = 150              # PNG resolution (issue 13: ≥ 150 dpi for papers); an SVG is written beside each PNG
 MIN_FONT_PT = 9.0      # no text in a report figure is smaller (legible at 100 % zoom at DPI)
@@ -980,46 +981,6 @@ def discrepancy_frame(cr: CaseReport, other: str | None = None) -> pd.DataFrame 
 
 
 # ------------------------------------------------------------------ pages
-# inline markup: emphasis, code, links and images (only through "[", escaped), table cells,
-# strike-through; "(", ")", "#", "+" and "!" are plain text inside a line and stay as they are
-_MD_INLINE = re.compile(r"([\\`*_\[\]|~])")
-_MD_LINE_START = re.compile(r"^(?:[-=+](?=[-=\s]|$)|#|\d+(?=[.)](?:\s|$)))")   # item, rule, heading, ordered list
-
-
-def md_escape(text) -> str:
-    """Case-provided text (description, citation, reference notes, label, overrides, failure
-    messages) made inert in Markdown: one line; ``&``, ``<``, ``>`` as HTML entities (no raw HTML,
-    no autolink); every inline Markdown character backslash-escaped (no emphasis, link, image,
-    code, table cell or strike-through; parentheses, "#", "+" and "!" stay, being markup only at the
-    start of a line or after a "["); a leading list, heading, quote or rule marker escaped."""
-    s = " ".join(str(text).split())
-    s = s.replace("&", "&amp;").replace("<", "&lt;").replace(">", "&gt;")
-    s = _MD_INLINE.sub(r"\\\1", s)
-    m = _MD_LINE_START.match(s)
-    if m:  # "1." → "1\.", "-" → "\-"
-        s = s[:m.end()] + "\\" + s[m.end():] if s[0].isdigit() else "\\" + s
-    return s
-
-
-def _md_table(df: pd.DataFrame) -> str:
-    cols = list(df.columns)
-    lines = ["| " + " | ".join(md_escape(c) for c in cols) + " |", "|" + "---|" * len(cols)]
-    for _, r in df.iterrows():
-        lines.append("| " + " | ".join(md_escape(r[c]) for c in cols) + " |")
-    return "\n".join(lines)
-
-
-def _html_table(df: pd.DataFrame) -> str:
-    return df.to_html(index=False, escape=True, border=0, classes="t")
-
-
-CSS = """body{font-family:system-ui,sans-serif;max-width:1200px;margin:2em auto;padding:0 1em;color:#222}
-table.t{border-collapse:collapse;font-size:13px;margin:0.5em 0 1.5em}
-table.t td,table.t th{border-bottom:1px solid #ddd;padding:3px 8px;text-align:left}
-img{max-width:100%;border:1px solid #eee} .warn{background:#fff3cd;padding:0.6em 1em;border-left:4px solid #e0a800}
-.ok{background:#e8f5e9;padding:0.4em 1em;border-left:4px solid #43a047} figcaption{font-size:13px;color:#555}"""
-
-
 def _status_lines(cr: CaseReport) -> list[tuple[str, bool]]:
     out = []
     for s in getattr(cr, "solvers", None) or solver_order(cr.entries):
@@ -1084,56 +1045,19 @@ def headline(cr: CaseReport) -> str:
 
 def write_pages(folder: Path, title: str, desc: str, status, hl: str, notes, tables, figs, generator: str):
     """Write ``report.html`` (figures embedded) and ``report.md`` (figures as ``fig_<name>.png`` beside
-    it) of one case: the title, the description, status lines ``(text, ok)``, the headline, notes,
-    the "Case summary" table, the figures ``(name, png or None, caption)`` (None: the caption says
-    why it is missing), then the other tables ``(name, DataFrame)``. Every text but our own markup
-    goes through :func:`md_escape` / ``html.escape`` (case-provided text is inert)."""
+    it) of one case through the one page renderer (:mod:`compare.page`): the title, the description,
+    status lines ``(text, ok)``, the headline, notes, the "Key numbers", "Solver set-up" and "Case
+    summary" tables, the figures ``(name, png or None, caption)`` (None: the caption says why it is
+    missing), then the other tables ``(name, DataFrame)``. Case-provided text is inert (escaped)."""
     order = ["Key numbers", "Solver set-up", "Case summary"]     # before the figures, in this order
     tables = sorted(tables, key=lambda t: order.index(t[0]) if t[0] in order else len(order))
-    h = [f"<!DOCTYPE html><html><head><meta charset='utf-8'><title>{html.escape(title)}</title>"
-         f"<style>{CSS}</style></head><body>", f"<h1>{html.escape(title)}</h1>", f"<p>{html.escape(desc)}</p>"]
-    for line, ok in status:
-        h.append(f"<p class='{'ok' if ok else 'warn'}'>{html.escape(line)}</p>")
-    if hl:
-        h.append(f"<p><b>{html.escape(hl)}</b></p>")
-    if notes:
-        h.append("<ul>" + "".join(f"<li>{html.escape(n)}</li>" for n in notes) + "</ul>")
-    for name, df in tables:
-        if name in order:
-            h.append(f"<h2>{name}</h2>{_html_table(df)}")
-    for name, png, caption in figs:
-        if png is None:
-            h.append(f"<p class='warn'>{html.escape(caption)}</p>")
-            continue
-        b64 = base64.b64encode(png).decode()
-        vec = f" <a href='fig_{name}.svg'>SVG</a>" if getattr(png, "svg", None) else ""
-        h.append(f"<figure><img alt='{name}' src='data:image/png;base64,{b64}'>"
-                 f"<figcaption>{html.escape(caption)}{vec}</figcaption></figure>")
-    for name, df in tables:
-        if name not in order:
-            h.append(f"<h2>{name}</h2>{_html_table(df)}")
-    h.append(f"<p><small>Generated by {generator} from the result files named in the provenance table. "
-             "Metrics as CSV: metrics.csv.</small></p></body></html>")
-    (folder / "report.html").write_text("\n".join(h), encoding="utf-8")
-    md = [f"# {md_escape(title)}", "", md_escape(desc), ""]
-    for line, ok in status:
-        md += [("" if ok else "**") + md_escape(line) + ("" if ok else "**"), ""]
-    if hl:
-        md += [f"**{md_escape(hl)}**", ""]
-    md += [f"- {md_escape(n)}" for n in notes] + [""]
-    for name, df in tables:
-        if name in order:
-            md += [f"## {name}", "", _md_table(df), ""]
-    for name, png, caption in figs:
-        if png is None:
-            md += [f"**{md_escape(caption)}**", ""]
-        else:
-            vec = f" ([SVG](fig_{name}.svg))" if getattr(png, "svg", None) else ""
-            md += [f"![{name}](fig_{name}.png)", "", f"*{md_escape(caption)}*{vec}", ""]
-    for name, df in tables:
-        if name not in order:
-            md += [f"## {name}", "", _md_table(df), ""]
-    (folder / "report.md").write_text("\n".join(md), encoding="utf-8")
+    blocks = [P.Table(n, df) for n, df in tables if n in order]
+    blocks += [P.Figure(n, png, cap, svg=bool(getattr(png, "svg", None))) for n, png, cap in figs]
+    blocks += [P.Table(n, df) for n, df in tables if n not in order]
+    page = P.Page(title, desc, list(status), hl, list(notes), blocks,
+                  footer=f"Generated by {generator} from the result files named in the provenance table. "
+                         "Metrics as CSV: metrics.csv.")
+    return P.write(page, folder)
 
 
 METRICS_CSV_COLUMNS = ("case", "solver", "metric", "value", "text", "unit")
@@ -1271,21 +1195,12 @@ def build_index(reports: list[CaseReport], out_dir: Path) -> Path:
     note_b = (" Bodies cases (drum, mixer, sphere pairs) show their own key measures instead: steady drive "
               "torque (filtered, steady-window mean) and its moment balance, dynamic angle of repose, Froude "
               "number, Lacey mixing index, rebound ratios against e_n²." if bodies else "")
-    links_h = "".join(f"<li><a href='{folder_name(cr.label)}/report.html'>{html.escape(cr.label)}</a> "
-                      f"(<a href='{folder_name(cr.label)}/report.md'>Markdown</a>)</li>" for cr in reports)
-    links_h += "".join(f"<li><a href='{f}/report.html'>{html.escape(f)}</a> (<a href='{f}/report.md'>Markdown"
-                       "</a>; not rebuilt by this command)</li>" for f in present)
-    (out_dir / "index.html").write_text(
-        f"<!DOCTYPE html><html><head><meta charset='utf-8'><title>granbench reports</title><style>{CSS}</style>"
-        f"</head><body><h1>granbench comparison reports</h1><ul>{links_h}</ul>{_html_table(df)}"
-        "<p><small>Peak = maximum of the filtered normal force on the retaining wall per unit width; static = "
-        "its plateau mean. Experiment values belong to the full-size tests." + html.escape(note_b)
-        + "</small></p></body></html>",
-        encoding="utf-8")
-    links_m = "\n".join([f"- [{md_escape(cr.label)}]({folder_name(cr.label)}/report.md)" for cr in reports]
-                        + [f"- [{md_escape(f)}]({f}/report.md) (not rebuilt by this command)" for f in present])
-    (out_dir / "index.md").write_text(f"# granbench comparison reports\n\n{links_m}\n\n{_md_table(df)}\n",
-                                      encoding="utf-8")
+    links = [(cr.label, f"{folder_name(cr.label)}/report", "") for cr in reports]
+    links += [(f, f"{f}/report", "not rebuilt by this command") for f in present]
+    page = P.Page("granbench comparison reports", blocks=[P.Links(links), P.Table("Key numbers", df)],
+                  footer="Peak = maximum of the filtered normal force on the retaining wall per unit width; static = "
+                         "its plateau mean. Experiment values belong to the full-size tests." + note_b)
+    P.write(page, out_dir, "index")
     return out_dir / "index.html"
 
 

@@ -25,7 +25,8 @@ import matplotlib.pyplot as plt  # noqa: E402
 import numpy as np  # noqa: E402
 import pandas as pd  # noqa: E402
 
-from granbench.cases.bodies import reference_direction, travel, unit  # noqa: E402
+from granbench.cases.bodies import describe_body, reference_direction, travel, unit  # noqa: E402
+from granbench.cases import families  # noqa: E402
 from granbench.cases.derived import sphere_mass  # noqa: E402
 from granbench.cases.solvers import descriptors, find  # noqa: E402
 from granbench.cases.results import body_column  # noqa: E402
@@ -73,20 +74,12 @@ class BodiesSettings:
 
 
 def case_kind(case: Case) -> str:
-    """"sphere_pair" | "mixer" | "drum" | "bodies" (module docstring)."""
-    if case.preparation.dem == "sphere_pairs":
-        return "sphere_pair"
-    if any(b.kind == "blades" for b in case.bodies):
-        return "mixer"
-    for b in case.bodies:
-        if b.kind == "cylinder" and b.motion == "rotation" and abs(unit(b.axis)[2]) < 1e-9:
-            return "drum"
-    return "bodies"
+    """"sphere_pair" | "mixer" | "drum" | "bodies": the case's family (cases/families.py)."""
+    return case.family
 
 
 def drum_body(case):
-    return next((b for b in case.bodies if b.kind == "cylinder" and b.motion == "rotation"
-                 and abs(unit(b.axis)[2]) < 1e-9), None)
+    return families.drum_body(case)
 
 
 def lattice_origin(case):
@@ -672,35 +665,13 @@ KIND_FIGURES = {"drum": ("torque", "repose", "mixing"), "mixer": ("torque", "mix
 
 
 # ------------------------------------------------------------------ tables
-def _body_text(b) -> str:
-    if b.kind == "cylinder":
-        s = f"cylinder R {b.radius_m:g} m, length {b.length_m:g} m, axis {tuple(b.axis)}, caps {b.caps}"
-    elif b.kind == "blades":
-        s = (f"{b.count} blades, radius {b.hub_radius_m:g}–{b.radius_m:g} m, height {b.length_m:g} m, "
-             f"axis {tuple(b.axis)}")
-    elif b.kind == "plane":
-        s = f"plane through {tuple(b.point_m)} m, normal {tuple(b.normal)}"
-    else:
-        s = f"panel at {tuple(b.point_m)} m, edges {tuple(b.edge_u_m)}, {tuple(b.edge_v_m)} m"
-    s += f", friction {b.friction:g}"
-    if b.motion == "rotation":
-        w = b.angular_velocity_rad_s
-        s += (f"; turns at {w:.4g} rad/s ({w * 60 / (2 * math.pi):.4g} rpm) about {tuple(b.axis)} through "
-              f"{b.centre} m from {b.start_time_s:g} s, ramp {b.ramp_time_s:g} s")
-    elif b.motion == "translation":
-        s += f"; moves at {tuple(b.velocity_m_s)} m/s from {b.start_time_s:g} s"
-    else:
-        s += "; fixed"
-    return s
-
-
 def bodies_case_frame(case: Case) -> pd.DataFrame:
     """The case summary of a bodies case (angles in degrees as the case file gives them)."""
     g, m, c, k, p = case.geometry, case.material, case.contact, case.continuum, case.preparation
     rows = [("frame", f"lab frame, z up, gravity {tuple(float(x) for x in np.round(g.gravity, 4))}", "m/s²"),
             ("domain box (grains outside are removed)", f"{tuple(g.domain_lo_m)} – {tuple(g.domain_hi_m)}", "m")]
     for b in case.bodies:
-        rows.append((f"body {b.name}", _body_text(b), ""))
+        rows.append((f"body {b.name}", describe_body(b), ""))
     rows += [("grain density ρs", m.grain_density_kg_m3, "kg/m³"),
              ("d50 (d_min – d_max)", f"{m.d50_m * 1e3:g} ({m.d_min_m * 1e3:g} – {m.d_max_m * 1e3:g})", "mm")]
     try:

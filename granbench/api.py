@@ -193,15 +193,16 @@ def _keep_matplotlib_backend():
 
 
 def _analyse(result, settings):
-    """(metrics dict, unit table) of a result: compare.metrics for a chute case,
-    compare.report_bodies for a bodies case."""
-    if result.case.geometry.kind == "bodies":
-        with _keep_matplotlib_backend():
-            from granbench.compare import report_bodies
-        return report_bodies.analyse_bodies_run(result, settings).metrics, report_bodies.UNITS
-    from granbench.compare import metrics
-    an = metrics.analyse_run(result, settings if settings is not None else metrics.Settings())
-    return an.metrics, metrics.UNITS
+    """(metrics dict, unit table) of a result, by its case family (compare/families.py: compare.metrics
+    for a chute case, compare.report_bodies for a bodies case)."""
+    fam = _family(result)
+    return fam.analyse(result, settings), fam.units
+
+
+def _family(result):
+    from granbench.compare.families import family
+    with _keep_matplotlib_backend():     # a bodies family imports compare.report_bodies (matplotlib)
+        return family(result.case)
 
 
 # ------------------------------------------------------------------ the Run
@@ -305,14 +306,10 @@ class Run:
 
 def _check_settings(result, settings):
     """``settings`` must be the analysis settings of the result's case family, else ArgumentError."""
-    if result.case.geometry.kind == "bodies":
-        with _keep_matplotlib_backend():
-            from granbench.compare.report_bodies import BodiesSettings as want
-    else:
-        from granbench.compare.metrics import Settings as want
+    want = _family(result).settings_type
     if not isinstance(settings, want):
         _refuse("Run.metrics", "settings", settings, f"None (the report's settings) or a {want.__module__}."
-                f"{want.__name__} (this is a {result.case.geometry.kind} case)")
+                f"{want.__name__} (this is a {result.case.family} case)")
 
 
 def _metrics_frame(m: dict, units: dict) -> tuple[pd.DataFrame, dict]:

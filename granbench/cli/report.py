@@ -141,7 +141,8 @@ def main(argv=None) -> int:
     if bad:
         print(bad, file=sys.stderr)
         return 2
-    from granbench.compare import metrics, report, report_bodies
+    from granbench.compare import metrics, report
+    from granbench.compare.families import family
     from granbench.compare.signals import DEFAULT_CUTOFF_HZ, FilterSpec
 
     solvers = expand_solvers(a.solver)
@@ -159,7 +160,7 @@ def main(argv=None) -> int:
         wanted = [("mpm", v) for v in a.mpm_variant] + [("dem", v) for v in a.dem_variant]
         variant_targets = {spec: {f"{sv}:{v}": Target(f"{_file_part(spec)}:{v}", sv, tuple(a.overrides),
                                                       results_dir=rdir) for sv, v in wanted}
-                           for spec in a.case if cases[spec].geometry.kind == "chute"}
+                           for spec in a.case if family(cases[spec]).ensembles}
         for vt in variant_targets.values():
             for t in vt.values():
                 t.case          # a missing variant or a bad table: the CaseError below, before anything runs
@@ -168,12 +169,12 @@ def main(argv=None) -> int:
         if a.seeds > 1:
             from granbench.compare.baseline import ensemble_overrides, nominal_label
             for (spec, s), t in targets.items():
-                if cases[spec].geometry.kind != "chute":
+                if not family(cases[spec]).ensembles:
                     continue
                 members[(spec, s)] = [(nominal_label(cases[spec], s), t)] + [
                     (lab, Target(spec, s, tuple(a.overrides) + ov, results_dir=rdir))
                     for lab, ov in ensemble_overrides(cases[spec], s, a.seeds)]
-            skipped = sorted({spec for spec in a.case if cases[spec].geometry.kind != "chute"})
+            skipped = sorted({spec for spec in a.case if not family(cases[spec]).ensembles})
             if skipped:
                 print(f"note: --seeds applies to chute cases; no ensemble for {', '.join(skipped)}", flush=True)
         # the report holds every result it analyses: their outputs together must fit (before anything runs)
@@ -274,7 +275,8 @@ def main(argv=None) -> int:
             paths[key] = t.path if state == "done" else None
             if state != "done":
                 notes[key] = (state, why)
-        if cases[spec].geometry.kind == "chute" and not a.no_external:   # other codes' results (cases/external.py)
+        fam = family(cases[spec])     # its analysis and report (compare/families.py)
+        if fam.imports and not a.no_external:   # other codes' results (cases/external.py)
             imported = imported_results(rdir, cases[spec])
             for s, p in imported.items():
                 paths[s] = p
@@ -283,10 +285,7 @@ def main(argv=None) -> int:
                 warnings[s] = f"STALE import shown: {why}"
         progress = say(labels[spec])
         progress(f"reading and analysing {sum(p is not None for p in paths.values())} result(s)")
-        if cases[spec].geometry.kind == "bodies":     # drum, mixer, sphere pairs: compare/report_bodies.py
-            cr = report_bodies.bodies_case_report(labels[spec], paths, notes, settings, case=cases[spec])
-        else:
-            cr = report.case_report_from_paths(labels[spec], paths, notes, settings)
+        cr = fam.case_report(labels[spec], paths, notes, settings, cases[spec])
         for s, w in warnings.items():
             cr.entries[s].warning = w
         for s in solvers:
@@ -294,8 +293,7 @@ def main(argv=None) -> int:
                 progress(f"ensemble of {len(members[(spec, s)])} {report.NAMES[s]} runs")
                 report.attach_members(cr, s, [(lab, t.path if t.state()[0] == "done" else None)
                                               for lab, t in members[(spec, s)]], settings)
-        page = (report_bodies.build_bodies_report(cr, out, progress) if cases[spec].geometry.kind == "bodies"
-                else report.build_case_report(cr, out, progress))
+        page = fam.build(cr, out, progress)
         from granbench.cases.outputs import write_output
         write_output(page.parent / MADE_BY, json.dumps({"command": shlex.join(["granbench", "report", *argv_used]),
                                                         "what": what}, indent=1) + "\n", option="--out")

@@ -283,6 +283,8 @@ def test_calibrate_runs_short_flows_through_the_runner_and_caches_them(tmp_path,
     assert [f["theta_deg"] for f in doc["flows"]] == [22.0, 26.0, 30.0]
     assert all(f["status"] in ("accelerating", "decelerating", "stopped", "steady", "too thin") for f in doc["flows"])
     assert (tmp_path / "rep" / "mu_I.png").stat().st_size > 10_000 and (tmp_path / "rep" / "index.html").exists()
+    md = (tmp_path / "rep" / "index.md").read_text()           # the one page renderer writes both pages
+    assert "## Flows" in md and "no fit" in md and "![mu\\_I](mu_I.png)" in md, md
     assert doc["provenance"]["case_hash"] == load_case("chute_40").content_hash
     speeds = [f["mean_speed_m_s"] for f in doc["flows"]]
     assert speeds[0] < speeds[1] < speeds[2]                  # a steeper incline drives the layer faster

@@ -40,7 +40,7 @@ def test_report_from_two_synthetic_files(tmp_path, pair):
     for p in folder.glob("fig_*.png"):
         assert p.read_bytes()[:8] == b"\x89PNG\r\n\x1a\n" and p.stat().st_size > 10_000
     h = page.read_text()
-    assert len(re.findall(r"<img [^>]*src='data:image/png;base64,", h)) == 10
+    assert len(re.findall(r"<img [^>]*src=[\"']data:image/png;base64,", h)) == 10
     assert "The founding paper&#x27;s observations, measured" in h or "The founding paper's observations" in h
     assert "src='fig_" not in h  # self-contained: no external image
     for needle in ("Metrics", "Provenance", "DEM vs MPM discrepancy", "Case summary", "cut-off 20 Hz",
@@ -226,7 +226,7 @@ def test_case_text_is_inert_in_markdown_and_html(tmp_path, case_text):
     md_files = [page.with_name("report.md"), tmp_path / "out" / "index.md"]
     for f in [page, tmp_path / "out" / "index.html"]:
         h = f.read_text()
-        assert "<script" not in h and "&lt;script&gt;" in h and "href='javascript" not in h, f
+        assert "<script" not in h and "&lt;script&gt;" in h and not re.search(r"href=[\"']javascript", h), f
     for f in md_files:
         md = f.read_text()
         assert "<script" not in md and "**bold**" not in md and "[link](" not in md, f
@@ -264,8 +264,8 @@ def test_index_lists_every_report_in_the_folder(tmp_path, pair):
     report.build_index([cr], tmp_path)
     md = (tmp_path / "index.md").read_text()
     html_ = (tmp_path / "index.html").read_text()
-    assert "(chute_40__small/report.md)" in md and "- [chute\\_40](chute_40/report.md) (not rebuilt" in md
-    assert "href='chute_40/report.html'" in html_
+    assert "(chute_40__small/report.md)" in md and "- [chute\\_40](chute_40/report.md) ([HTML](chute_40/report.html)) (not rebuilt" in md
+    assert 'href="chute_40/report.html"' in html_
 
 
 # ---------------------------------------------------------------- issue 13, items 4 and 5

@@ -39,7 +39,7 @@ def _pngs_open(folder, names):
 
 def _page_checks(page, n_figs, needles):
     h = page.read_text()
-    assert len(re.findall(r"<img [^>]*src='data:image/png;base64,", h)) == n_figs
+    assert len(re.findall(r"<img [^>]*src=[\"']data:image/png;base64,", h)) == n_figs
     assert "src='fig_" not in h
     for needle in ("Case summary", "Metrics", "Provenance", "SYNTHETIC") + tuple(needles):
         assert needle in h, needle
