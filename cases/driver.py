@@ -35,7 +35,7 @@ turns it into one result file. Run semantics, in order:
 The model protocol (duck-typed; ``tests/fakes/fake_solver.py`` is a minimal one):
 
 ``solver`` (str), ``version`` (str)
-    the solver's name ("dem", "mpm") and source version.
+    the solver's registered name (cases/solvers.py) and source version.
 ``time_step`` (:class:`TimeStep`), ``dt`` (float, s)
     the step chosen and why; ``dt`` is the step in use now (adaptive solvers change it).
 ``time`` (float, s), ``steps`` (int)
@@ -69,6 +69,10 @@ The model protocol (duck-typed; ``tests/fakes/fake_solver.py`` is a minimal one)
     (:data:`CACHE_FOLDER`), where a model may keep what it prepares and can reuse (DEM: settled
     packings, each with its own checksum and key); ``granbench clean`` removes it
     (:func:`remove_cache`).
+``share_cores(slot)`` (optional)
+    called between advances when the machine-wide run registry (:class:`cases.cores.RunSlot`)
+    says the run's fair share of the cores may have changed (``slot.due()``): the model sets its
+    thread count to ``slot``'s share (DEM: numba threads; results are bitwise the same for any count).
 ``final_attrs(loop_wall_s)`` → dict, ``summary()`` → str
     root attributes added at completion, and one closing log line.
 """

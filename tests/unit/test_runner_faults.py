@@ -324,15 +324,25 @@ def test_a_killed_runner_s_leftovers_go_before_the_next_worker_starts(tmp_path, 
     t.folder.mkdir(parents=True)
     stem = t.path.stem
     left = [t.folder / f"{stem}.partial.h5.tmp", t.folder / f"{stem}.partial.h5"]
+    planted = b"a killed worker's unstamped file"
     for p in left:
-        p.write_bytes(b"a killed worker's unstamped file")
+        p.write_bytes(planted)
     kept = t.folder / f"{stem}.incomplete.h5"
     kept.write_bytes(b"kept")
     first = []
 
+    def _planted(p):
+        try:
+            return p.read_bytes() == planted
+        except FileNotFoundError:
+            return False
+
     def on_line(tt, line):
+        # the new worker opens its own NAME.partial.h5.tmp soon after its first line: on a loaded machine
+        # that file may exist by the time the line is read, so a leftover is a file still holding the
+        # planted bytes (failed once in CI that way)
         if not first:
-            first.append([p.name for p in left if p.exists()])
+            first.append([p.name for p in left if _planted(p)])
     assert execute.run_target(t, on_line=on_line)["status"] == "done"
     assert first == [[]], f"still there while the new worker ran: {first}"
     assert not any(p.exists() for p in left)
