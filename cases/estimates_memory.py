@@ -24,7 +24,7 @@ from .mechanics import estimated_particle_count
 #  * MPM, per material point: the packed point array of mpm.sim.MpmSim (2d + 2d² + 4 floats),
 #    held three times (Taichi array, the host copy of export_state and its columns), the slab
 #    index (2 int32) and the point ids (int64); per grid node 1 + 2d floats; nodes per axis
-#    ceil(extent/dx) + 7 (pad 3 each side), extent as in mpm/solver.py (_geometry).
+#    ceil(extent/dx) + 7 (pad 3 each side), extent as in mpm/model_setup.py (_geometry).
 #  * snapshots: reading a result back (cases.results.read_result, the reports) loads every
 #    snapshot: (end_time / snapshot_interval + 1) × points × the row of cases.results.SNAPSHOT_FIELDS
 #    the solver writes (DEM 104 B: position, velocity, ω, mass, volume, radius, id; MPM 144 B:
@@ -92,7 +92,7 @@ def dem_memory_estimate(case) -> dict:
 def mpm_point_and_node_counts(case) -> tuple[int, int]:
     """(material points, grid nodes) of the MPM model: the sample box filled with
     ``particles_per_cell`` points per cell per direction (mpm.sim.fill_box), and the grid over
-    the chute up to twice the sample or wall height, padded by 3 cells (mpm/solver.py)."""
+    the chute up to twice the sample or wall height, padded by 3 cells (mpm/model_setup.py)."""
     g, n = case.geometry, case.numerics.mpm
     dx, dim = n.cell_size_m, n.dim
     h = dx / n.particles_per_cell
