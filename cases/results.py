@@ -1,7 +1,9 @@
 """The result file: one HDF5 file per solver run (DESIGN.md §4).
 
 Names, units and the schema version are defined here once; both solvers write
-through :class:`ResultWriter` and compare reads through :func:`read_result`.
+through :class:`ResultWriter` and compare reads through :func:`read_result`. This
+module is the writer; the names are :mod:`cases.results_layout`'s and the reader
+:mod:`cases.results_read`'s, both re-exported here.
 
 Layout::
 
@@ -48,167 +50,26 @@ import datetime as _dt
 import hashlib
 import json
 import os
-import re
 import subprocess
 import time
-from dataclasses import dataclass, field
 from pathlib import Path
-from typing import Any
 
 import h5py
 import numpy as np
 
 from . import environment
-from . import integrity
-from .loader import CaseError, case_from_json
-from .schema import Case
-from .walls import REPORTED, wall
-
-SCHEMA_VERSION = "1.0"
-SUPPORTED_VERSIONS = ("1.0",)
-
-G_PROVENANCE = "provenance"
-G_TIMESERIES = "timeseries"
-G_SNAPSHOTS = "snapshots"
-
-# the walls whose forces a result file carries, in column order, and their frame:
-# wall → (outward normal: from the grains into the wall, tangent for the tangential
-# component), both from the one wall registry :mod:`cases.walls`
-WALLS: tuple[str, ...] = REPORTED
-WALL_FRAME: dict[str, tuple[tuple, tuple]] = {w: (wall(w).normal_out, wall(w).tangent) for w in WALLS}
-
-# column → (unit, doc, trailing shape or None for scalar, required)
-TIMESERIES: dict[str, tuple[str, str, Any, bool]] = {
-    "time_s": ("s", "end of the output interval, time since release", None, True),
-    "kinetic_energy_J": ("J", "translational kinetic energy", None, True),
-    "kinetic_energy_rot_J": ("J", "rotational kinetic energy (DEM)", None, False),
-    "front_x_m": ("m", "largest x of any grain/point (flow front)", None, True),
-    "mass_lost_kg": ("kg", "cumulative mass removed after leaving the domain", None, True),
-    "wall_pressure_Pa": ("Pa", "normal pressure on the retaining wall per height bin, interval mean", "bins", False),
-    "max_overlap_ratio": ("1", "largest overlap / smaller diameter over the interval (DEM)", None, False),
-    "neighbour_rebuilds": ("1", "cumulative neighbour-list rebuilds (DEM)", None, False),
-    "contacts": ("1", "number of active contacts at the end of the interval (DEM)", None, False),
-    "max_cfl": ("1", "largest dt·(c_p + |v|)/dx over the interval (MPM)", None, False),
-}
-TIMESERIES["tracked_position_m"] = ("m", "position of each tracked (free) grain of a sphere_pairs case", "tracked",
-                                    False)
-TIMESERIES["tracked_velocity_m_s"] = ("m/s", "velocity of each tracked (free) grain of a sphere_pairs case",
-                                      "tracked", False)
-for _w in WALLS:
-    # required in a chute case (geometry.kind = "chute"), absent in a bodies case
-    TIMESERIES[f"force_{_w}_N"] = ("N", f"force by the grains on the {_w} wall, vector, interval mean", 3, True)
-WALL_COLUMNS = tuple(f"force_{w}_N" for w in WALLS)
-
-# per-body columns of a bodies case (geometry.kind = "bodies"): body_<name>_<quantity>, one set per
-# body of the case (cases.schema.Body), all required there; the torque is about the body's centre
-# (its rotation centre: cases.schema.Body.centre), the power is what the body gives the grains
-BODY_COLUMNS: dict[str, tuple[str, str, Any]] = {
-    "force_N": ("N", "force by the grains on the body, vector, interval mean", 3),
-    "torque_Nm": ("N·m", "torque of the grains' forces on the body about its centre, vector, interval mean", 3),
-    "power_W": ("W", "power the body gives the grains, Σ F_body→grain · v_body, interval mean", None),
-}
-
-
-def body_column(body: str, quantity: str) -> str:
-    """``body_<name>_<quantity>`` (quantity a key of :data:`BODY_COLUMNS`)."""
-    if quantity not in BODY_COLUMNS:
-        raise KeyError(f"unknown body quantity {quantity!r}; known: {', '.join(BODY_COLUMNS)}")
-    return f"body_{body}_{quantity}"
-
-
-def column_spec(key: str, body_names=()) -> tuple | None:
-    """(unit, doc, trailing shape, required) of a time-series column, or None if unknown
-    (body columns are known for the names in ``body_names``)."""
-    if key in TIMESERIES:
-        return TIMESERIES[key]
-    for q, (unit, doc, shape) in BODY_COLUMNS.items():
-        for b in body_names:
-            if key == f"body_{b}_{q}":
-                return unit, doc, shape, True
-    return None
-DERIVED_TIMESERIES = {}
-for _w in WALLS:
-    DERIVED_TIMESERIES[f"force_{_w}_normal_N"] = ("N", f"normal force on the {_w} wall (compression > 0)")
-    DERIVED_TIMESERIES[f"force_{_w}_tangential_N"] = ("N", f"tangential force on the {_w} wall along t")
-
-# snapshot field → (unit, doc, trailing shape, required)
-SNAPSHOT_FIELDS: dict[str, tuple[str, str, tuple, bool]] = {
-    "position_m": ("m", "point position in the chute frame", (3,), True),
-    "velocity_m_s": ("m/s", "point velocity", (3,), True),
-    "mass_kg": ("kg", "point mass", (), True),
-    "volume_m3": ("m³", "point volume (DEM: sphere solid volume; MPM: current material volume)", (), True),
-    "radius_m": ("m", "sphere radius (DEM)", (), False),
-    "angular_velocity_rad_s": ("rad/s", "angular velocity (DEM)", (3,), False),
-    "stress_Pa": ("Pa", "Cauchy stress, tension positive (MPM)", (3, 3), False),
-    "id": ("1", "stable point identifier", (), False),
-    "colour": ("1", "grain colour for the mixing index (0, 1; −1: none) (DEM lattice cases)", (), False),
-}
+from .loader import case_from_json
+from .results_layout import (BODY_COLUMNS, DERIVED_TIMESERIES, DIGEST_ATTR,  # noqa: F401 (re-exported)
+                             EXTERNAL_NAME, EXTERNAL_PREFIX, G_PROVENANCE, G_SNAPSHOTS, G_TIMESERIES,
+                             RECORDED_ATTRS, SCHEMA_VERSION, SNAPSHOT_FIELDS, SUPPORTED_VERSIONS, TIMESERIES,
+                             UNSEALED_PREFIX, WALL_COLUMNS, WALL_FRAME, WALLS, body_column, check_solver,
+                             column_spec, is_external, is_physics_attr, physics_attrs)
+from .results_read import (RERUN, UNCHECKED, IncompleteResultError, Result,  # noqa: F401 (re-exported)
+                           ResultFormatError, Snapshot, attrs_digest, read_result, read_root_attrs,
+                           verify_result)
 
 _CHUNK_ROWS = 256
 CHECKSUM = {"fletcher32": True}          # on every dataset the writer creates
-DIGEST_ATTR = "integrity_sha256"          # root attribute: digest of attributes + layout (see attrs_digest)
-
-RECORDED_ATTRS = frozenset({"start_time", "end_time", "wall_seconds", "git_commit", DIGEST_ATTR})
-"""Root attributes that say when, where and how fast a run was made — recorded, never part of what
-two runs must agree on (with the ``env_*``, ``target_*``, thread-count and timing attributes:
-:func:`is_physics_attr`)."""
-
-
-def is_physics_attr(name: str) -> bool:
-    """Whether a root attribute (or a key inside a JSON attribute) is part of a run's answer. Not:
-    clock times and wall seconds, rates (``*_per_s``), thread counts, the environment (``env_*``,
-    cases.environment), the runner's stamps (``target_*``), the git commit, the digest, and a packing's
-    cache bookkeeping (``cached``, ``cache_key``). Two runs of one target in one environment agree
-    bitwise on every physics attribute and dataset, whatever the thread count (tests/regression/
-    test_determinism.py)."""
-    return not (name in RECORDED_ATTRS or name.startswith(("env_", "target_")) or "wall_s" in name
-                or name.endswith("per_s") or "threads" in name or name in ("cached", "cache_key"))
-
-
-def physics_attrs(attrs) -> dict:
-    """The physics attributes of a result's root ``attrs`` (:func:`is_physics_attr`); a JSON object
-    attribute (e.g. ``dem_packing``) keeps only its physics keys."""
-    out = {}
-    for k in attrs:
-        if not is_physics_attr(k):
-            continue
-        v = attrs[k]
-        if isinstance(v, (str, bytes)):
-            text = v.decode() if isinstance(v, bytes) else v
-            if text.startswith("{"):
-                try:
-                    obj = json.loads(text)
-                except ValueError:
-                    obj = None
-                if isinstance(obj, dict):
-                    v = {kk: vv for kk, vv in obj.items() if is_physics_attr(kk)}
-        out[k] = v.tolist() if isinstance(v, np.ndarray) else v
-    return out
-UNSEALED_PREFIX = "target_"               # root attributes stamped after close, outside the digest
-
-
-# a result's solver: a registered solver's name (cases/solvers.py), or "external:<name>" for the results
-# of another code or an experiment imported through cases/external.py (name: lower-case letters,
-# digits, "_" and "-")
-EXTERNAL_PREFIX = "external:"
-EXTERNAL_NAME = re.compile(r"^[a-z0-9][a-z0-9_-]{0,63}$")
-
-
-def is_external(solver: str) -> bool:
-    """Whether ``solver`` names an imported result (``external:<name>``)."""
-    return isinstance(solver, str) and solver.startswith(EXTERNAL_PREFIX)
-
-
-def check_solver(solver: str) -> str:
-    """``solver`` if it is a registered solver or ``external:<name>`` with a valid name, else ValueError."""
-    from .solvers import names
-    if solver in names():
-        return solver
-    if is_external(solver) and EXTERNAL_NAME.match(solver[len(EXTERNAL_PREFIX):]):
-        return solver
-    own = ", ".join(repr(n) for n in names())
-    raise ValueError(f"solver must be a registered one ({own}) or 'external:<name>' (name: 1-64 of a-z, 0-9, '_', "
-                     f"'-', starting with a letter or digit), got {solver!r}")
 
 
 def _project(F: np.ndarray, d: np.ndarray) -> np.ndarray:
@@ -218,122 +79,6 @@ def _project(F: np.ndarray, d: np.ndarray) -> np.ndarray:
     if np.isnan(F).any():
         F = np.where(np.isnan(F) & (d == 0), 0.0, F)
     return F @ d
-
-
-class ResultFormatError(ValueError):
-    """A file is not a granbench result of a supported schema version."""
-
-
-class IncompleteResultError(ResultFormatError):
-    """A result file whose run did not complete (read it with allow_incomplete=True)."""
-
-
-def _attr_value_bytes(v) -> bytes:
-    if isinstance(v, bytes):
-        v = v.decode(errors="surrogateescape")
-    if isinstance(v, np.ndarray):
-        return f"{v.dtype.str}{v.shape}".encode() + np.ascontiguousarray(v).tobytes()
-    if isinstance(v, np.generic):
-        v = v.item()
-    return f"{type(v).__name__}:{v!r}".encode(errors="surrogateescape")
-
-
-def attrs_digest(f: h5py.File) -> str:
-    """SHA-256 of every attribute (root ones but ``target_*`` and the digest itself) and of the
-    layout (object names, dataset shapes and dtypes) of an open result file. Dataset values are
-    covered by their fletcher32 checksums instead."""
-    h = hashlib.sha256()
-
-    def attrs(obj, root=False):
-        for k in sorted(obj.attrs):
-            if root and (k == DIGEST_ATTR or k.startswith(UNSEALED_PREFIX)):
-                continue
-            h.update(k.encode() + b"=" + _attr_value_bytes(obj.attrs[k]) + b";")
-
-    attrs(f, root=True)
-    names = []
-    f.visit(names.append)
-    for name in sorted(names):
-        obj = f[name]
-        if isinstance(obj, h5py.Dataset):
-            h.update(f"D {name} {obj.shape} {obj.dtype.str};".encode())
-        else:
-            h.update(f"G {name};".encode())
-        attrs(obj)
-    return h.hexdigest()
-
-
-def read_root_attrs(path, provenance=("case_json",)) -> dict | None:
-    """A result file's root attributes, cheaply (no dataset is read), plus each ``/provenance``
-    attribute named in ``provenance`` as ``"_<name>"`` (None where absent); None if the file
-    cannot be read. For the runner's staleness checks and the import finder, not for analysis
-    (:func:`read_result` checks the integrity)."""
-    def text(v):
-        return v.decode() if isinstance(v, bytes) else v
-    try:
-        with h5py.File(path, "r") as f:
-            a = {k: text(v) for k, v in f.attrs.items()}
-            if G_PROVENANCE in f:
-                for k in provenance:
-                    a["_" + k] = text(f[G_PROVENANCE].attrs.get(k))
-            return a
-    except Exception:  # noqa: BLE001 — OSError, KeyError, RuntimeError…: whatever a damaged file raises
-        return None
-
-
-def verify_result(path) -> str | None:
-    """None when the file at ``path`` reads back whole: its structure passes
-    :func:`cases.integrity.hdf5_refusal` (checked first, before any value is read: no soft or
-    external links, no HDF5 external storage or virtual datasets, numeric dtypes, sizes in
-    proportion to the file), every dataset carries a fletcher32 checksum and reads back (HDF5
-    checks it) and the attribute digest matches; otherwise why not, one line: "refused: …",
-    "damaged: …", "written without checksums (…)" for a file of an older writer (never read as
-    data: rerun it), "not sealed (…)" for one its writer never closed."""
-    path = Path(path)
-    if not path.is_file():   # a FIFO would block the open, a device is no result
-        return "damaged: no such file" if not path.exists() else "refused: not a regular file"
-    try:
-        with h5py.File(path, "r") as f:
-            bad = integrity.hdf5_refusal(f)
-            if bad:
-                return f"refused: {bad}"
-            unchecked = integrity.unchecked_datasets(f)
-            if unchecked:
-                return f"{UNCHECKED} (dataset /{unchecked[0]} has no fletcher32 checksum){RERUN}"
-            data = {name: f[name][()] for name in integrity.dataset_names(f)}  # OSError on a checksum mismatch
-            stored = f.attrs.get(DIGEST_ATTR)
-            if stored is None:
-                return f"not sealed (no integrity digest: the writer never closed it){RERUN}"
-            stored = stored.decode() if isinstance(stored, bytes) else str(stored)
-            if attrs_digest(f) != stored:
-                return "damaged: the attribute digest does not match (an attribute or the layout changed)"
-            try:
-                cj = json.loads(f[G_PROVENANCE].attrs["case_json"])
-                bodies = tuple(b["name"] for b in cj.get("bodies", ()))
-            except (KeyError, TypeError, ValueError):
-                return "damaged: no readable /provenance case_json"
-            ts = {k: data[f"{G_TIMESERIES}/{k}"] for k in f[G_TIMESERIES]}
-            snaps = [(float(f[G_SNAPSHOTS][k].attrs["time_s"]), {n: data[f"{G_SNAPSHOTS}/{k}/{n}"]
-                                                                 for n in f[G_SNAPSHOTS][k]})
-                     for k in sorted(f[G_SNAPSHOTS])]
-            bad = _layout_problem(ts, snaps, f[G_TIMESERIES].attrs.get("wall_pressure_edges_m"), bodies)
-            if bad:
-                return f"damaged: {bad}"
-    except Exception as e:  # noqa: BLE001 — whatever HDF5 raises on a damaged file
-        return f"damaged: {type(e).__name__}: {e}"
-    return None
-
-
-UNCHECKED = "written without checksums"
-RERUN = ": never read as data; rerun it"
-
-
-def _layout_problem(ts: dict, snaps: list, edges, bodies: tuple) -> str | None:
-    """:func:`cases.integrity.layout_problem` with this module's columns and snapshot fields."""
-    return integrity.layout_problem(
-        ts, snaps, snapshot_fields=SNAPSHOT_FIELDS, edges=edges,
-        column_spec=lambda k: column_spec(k, bodies) or ((*DERIVED_TIMESERIES[k], None, False)
-                                                          if k in DERIVED_TIMESERIES else None))
 
 
 def package_source_hash(folder: Path | str, digits: int = 16) -> str:
@@ -585,134 +330,3 @@ def _json_default(o):
     if isinstance(o, Path):
         return str(o)
     raise TypeError(f"not JSON-serialisable: {type(o).__name__}")
-
-
-# --------------------------------------------------------------------- reading
-@dataclass(frozen=True)
-class Snapshot:
-    time_s: float
-    fields: dict  # name → array
-
-    def __getitem__(self, k):
-        return self.fields[k]
-
-
-@dataclass(frozen=True)
-class Result:
-    """A result file in memory: attributes, case, time series and snapshots.
-
-    ``case`` is the validated :class:`cases.schema.Case` rebuilt from the stored
-    canonical JSON (through the loader's validation, so angles are in radians
-    through ``case.geometry.inclination_rad`` etc.); its ``source`` is the result
-    file and its ``overrides`` those the run was given.
-    """
-
-    path: Path
-    attrs: dict
-    case: Case
-    numerics: dict
-    extra: dict
-    timeseries: dict
-    snapshots: tuple
-    wall_pressure_edges_m: np.ndarray | None = None
-    units: dict = field(default_factory=dict)
-
-    @property
-    def solver(self) -> str:
-        return self.attrs["solver"]
-
-    @property
-    def completed(self) -> bool:
-        return bool(self.attrs["completed"])
-
-    @property
-    def channel_width_m(self) -> float:
-        return float(self.attrs["channel_width_m"])
-
-    @property
-    def time_s(self) -> np.ndarray:
-        return self.timeseries["time_s"]
-
-
-def read_result(path, allow_incomplete: bool = False) -> Result:
-    """Read a result file. Refuses unknown schema versions; an incomplete file
-    raises :class:`IncompleteResultError` unless ``allow_incomplete``; a damaged
-    one (a dataset checksum or the attribute digest not matching, a broken
-    structure) raises :class:`ResultFormatError` naming the file: ``FILE: damaged (…)``.
-    Nothing is read as data before it is checked (DESIGN §4, :mod:`cases.integrity`): a file
-    with a soft or external link, HDF5 external storage, a virtual dataset or a non-numeric
-    dataset is refused before any value is read (``FILE: refused (…)``); a file without
-    checksums (an older writer's, or a crafted one) or without its integrity digest is never read
-    (``FILE: written without checksums …: rerun it``); the values read must fit the declared
-    layout (dtypes, shapes, one row per time, finite ordered times)."""
-    path = Path(path)
-    if path.exists() and not path.is_file():
-        raise ResultFormatError(f"{path}: refused (not a regular file)")
-    try:
-        f = h5py.File(path, "r")
-    except OSError as e:
-        raise ResultFormatError(f"{path}: not a readable HDF5 file ({e})") from None
-    try:
-        with f:
-            return _read(path, f, allow_incomplete)
-    except ResultFormatError:
-        raise
-    except (OSError, KeyError, ValueError, TypeError, RuntimeError) as e:
-        raise ResultFormatError(f"{path}: damaged ({type(e).__name__}: {e})") from None
-
-
-def _read(path: Path, f: h5py.File, allow_incomplete: bool) -> Result:
-    a = {k: (v.decode() if isinstance(v, bytes) else v) for k, v in f.attrs.items()}
-    ver = a.get("schema_version")
-    if ver not in SUPPORTED_VERSIONS:
-        raise ResultFormatError(f"{path}: schema version {ver!r} is not supported "
-                                f"(this reader knows {', '.join(SUPPORTED_VERSIONS)})")
-    bad = integrity.hdf5_refusal(f)   # before any value is read
-    if bad:
-        raise ResultFormatError(f"{path}: refused ({bad}); nothing of it was read")
-    unchecked = integrity.unchecked_datasets(f)
-    if unchecked:
-        raise ResultFormatError(f"{path}: {UNCHECKED} (dataset /{unchecked[0]} has no fletcher32 checksum: an "
-                                f"older writer's file, or not one of ours){RERUN}")
-    if not bool(a.get("completed", False)) and not allow_incomplete:
-        raise IncompleteResultError(f"{path}: the run did not complete ({a.get('failure') or 'no close'}); "
-                                    "pass allow_incomplete=True to read what it wrote")
-    if G_PROVENANCE not in f or "case_json" not in f[G_PROVENANCE].attrs:
-        raise ResultFormatError(f"{path}: no /{G_PROVENANCE} case_json (not a granbench result file)")
-    prov = f[G_PROVENANCE].attrs
-    case = _read_case(path, prov)
-    stored = a.pop(DIGEST_ATTR, None)
-    if stored is None:
-        raise ResultFormatError(f"{path}: not sealed (no integrity digest: its writer never closed it){RERUN}")
-    if attrs_digest(f) != str(stored):
-        raise ResultFormatError(f"{path}: damaged (the attribute digest does not match: an attribute "
-                                "or the layout changed after the file was closed)")
-    ts_g = f[G_TIMESERIES]
-    ts = {k: ts_g[k][()] for k in ts_g}  # an OSError here is a fletcher32 checksum mismatch
-    edges = ts_g.attrs.get("wall_pressure_edges_m")
-    snaps = []
-    for k in sorted(f[G_SNAPSHOTS]):
-        g = f[G_SNAPSHOTS][k]
-        snaps.append(Snapshot(float(g.attrs["time_s"]), {n: g[n][()] for n in g}))
-    bad = _layout_problem(ts, [(s.time_s, s.fields) for s in snaps], edges, tuple(b.name for b in case.bodies))
-    if bad:
-        raise ResultFormatError(f"{path}: damaged ({bad})")
-    units = {k: ts_g[k].attrs["unit"] for k in ts_g}
-    return Result(path=path, attrs=a, case=case,
-                  numerics=json.loads(prov["numerics_json"]), extra=json.loads(prov["extra_json"]),
-                  timeseries=ts, snapshots=tuple(snaps), wall_pressure_edges_m=edges, units=units)
-
-
-def _read_case(path: Path, prov) -> Case:
-    """The validated Case of a result file's provenance; ResultFormatError naming the file."""
-    def text(v):
-        return v.decode() if isinstance(v, bytes) else v
-    try:
-        ov = json.loads(text(prov.get("overrides_json", "[]")))
-        overrides = tuple(ov) if isinstance(ov, list) and all(isinstance(o, str) for o in ov) else ()
-    except (TypeError, ValueError):
-        overrides = ()
-    try:
-        return case_from_json(text(prov["case_json"]), path, overrides)
-    except CaseError as e:
-        raise ResultFormatError(f"{e} (the case stored in /{G_PROVENANCE} case_json does not validate)") from None
