@@ -12,6 +12,7 @@ from __future__ import annotations
 
 import math
 from dataclasses import dataclass, field
+from types import SimpleNamespace
 
 import numpy as np
 import pandas as pd
@@ -170,10 +171,21 @@ def analyse_bodies_run(result, settings: BodiesSettings | None = None) -> Bodies
             m["reaction_over_drive"] = ax.mean / ta.mean if ta.mean else math.nan
             m["reaction_body"] = name
             break
-    # ---- drum: moment balance and angle of repose from the snapshots
     snaps = result.snapshots
-    times = _snap_times(result)
-    if kind == "drum" and snaps:
+    x = SimpleNamespace(an=an, m=m, result=result, case=case, st=st, win=win, t=t, ts=ts, snaps=snaps,
+                        times=_snap_times(result), d50=d50, g_vec=g_vec, drive=drive)
+    for measure in FAMILY_MEASURES[kind]:      # the family's own measures, in this order (metrics.csv rows)
+        measure(x)
+    return an
+
+
+# ------------------------------------------------------------------ each family's measures
+def _drum_measures(x) -> None:
+    """The drum's moment balance and dynamic angle of repose, from the snapshots in the steady window."""
+    an, m, case, st, win = x.an, x.m, x.case, x.st, x.win
+    snaps, times, d50, g_vec = x.snaps, x.times, x.d50, x.g_vec
+    # ---- drum: moment balance and angle of repose from the snapshots
+    if snaps:
         drum = drum_body(case)
         c = np.asarray(drum.centre, float)
         rows, rep = [], []
@@ -202,6 +214,12 @@ def analyse_bodies_run(result, settings: BodiesSettings | None = None) -> Bodies
         m["repose_snapshots"] = int(len(rp))
         idx = np.nonzero(inw)[0]
         an.section_snapshot = int(idx[-1]) if len(idx) else len(snaps) - 1
+
+
+def _lacey_measures(x) -> None:
+    """The Lacey mixing index over time (lattice cases with colours), at the start, in the window, at the end."""
+    an, m, case, st, win = x.an, x.m, x.case, x.st, x.win
+    snaps, d50, drive = x.snaps, x.d50, x.drive
     # ---- Lacey mixing index over time (lattice cases with colours)
     if snaps and "colour" in snaps[0].fields and (snaps[0]["colour"] >= 0).any():
         origin = lattice_origin(case)
@@ -216,8 +234,13 @@ def analyse_bodies_run(result, settings: BodiesSettings | None = None) -> Bodies
         m["lacey_end"] = float(an.lacey["lacey"].iloc[-1])
         inw = win.contains(an.lacey.time_s.to_numpy())
         m["lacey_window"] = float(an.lacey["lacey"][inw].mean()) if inw.any() else math.nan
+
+
+def _pair_measures(x) -> None:
+    """Each sphere pair's bounces, rebound ratios and their errors against e_n²."""
+    an, m, case, t, ts, g_vec = x.an, x.m, x.case, x.t, x.ts, x.g_vec
     # ---- sphere pairs
-    if kind == "sphere_pair" and "tracked_position_m" in ts:
+    if "tracked_position_m" in ts:
         tp = np.asarray(ts["tracked_position_m"], float)
         tv = np.asarray(ts["tracked_velocity_m_s"], float) if "tracked_velocity_m_s" in ts else None
         t_c = case.contact.contact_time_s
@@ -228,7 +251,11 @@ def analyse_bodies_run(result, settings: BodiesSettings | None = None) -> Bodies
                                    -float(g_vec[2]))
             an.pairs.append((j, e, ba))
             m.update(_pair_metrics(j, e, ba, t_c))
-    return an
+
+
+FAMILY_MEASURES = {"drum": (_drum_measures, _lacey_measures), "mixer": (_lacey_measures,),
+                   "bodies": (_lacey_measures,), "sphere_pair": (_lacey_measures, _pair_measures)}
+"""Family (cases/families.py) → its measures beyond the torques, in the order they run."""
 
 
 def _gravity_bound(b: B.Bounce, e, t_c) -> float:

@@ -34,20 +34,27 @@ if TYPE_CHECKING:  # the annotations only (report_bodies imports this module)
     from .report_bodies import BodiesCaseReport
 
 
+_KEYS = {"drum": ("drive_torque_Nm", "drive_torque_std_Nm", "moment_balance_Nm", "repose_deg", "repose_std_deg",
+                 "froude"),
+         "mixer": ("drive_torque_Nm", "drive_torque_std_Nm", "reaction_torque_Nm", "lacey_start", "lacey_end",
+                   "froude"),
+         "bodies": ("drive_torque_Nm", "drive_torque_std_Nm")}
+
+
+def _key_pairs(m) -> dict:
+    return {k: v for k, v in m.items() if k.startswith("pair")}
+
+
+KEY_FIGURES = {"drum": lambda m: {k: m.get(k, math.nan) for k in _KEYS["drum"]},
+               "mixer": lambda m: {k: m.get(k, math.nan) for k in _KEYS["mixer"]},
+               "bodies": lambda m: {k: m.get(k, math.nan) for k in _KEYS["bodies"]},
+               "sphere_pair": _key_pairs}
+"""Family → its key figures of one result's metrics (the index page's cells are made of them)."""
+
+
 def key_figures(cr: BodiesCaseReport) -> dict:
-    keys = {"drum": ("drive_torque_Nm", "drive_torque_std_Nm", "moment_balance_Nm", "repose_deg", "repose_std_deg",
-                     "froude"),
-            "mixer": ("drive_torque_Nm", "drive_torque_std_Nm", "reaction_torque_Nm", "lacey_start", "lacey_end",
-                      "froude"),
-            "bodies": ("drive_torque_Nm", "drive_torque_std_Nm")}
-    out = {}
-    for e in cr.available:
-        m = e.analysis.metrics
-        if cr.kind == "sphere_pair":
-            out[e.solver] = {k: v for k, v in m.items() if k.startswith("pair")}
-        else:
-            out[e.solver] = {k: m.get(k, math.nan) for k in keys.get(cr.kind, keys["bodies"])}
-    return out
+    pick = KEY_FIGURES[cr.kind]
+    return {e.solver: pick(e.analysis.metrics) for e in cr.available}
 
 
 def _g(v, spec=".3g") -> str:
@@ -62,31 +69,43 @@ def _pm(mean, std, spec=".3g") -> str:
     return f"{_g(mean, spec)} ± {_g(std, '.2g')}"
 
 
+def _cell_drum(k, e) -> str:
+    return (f"drive torque {_pm(k['drive_torque_Nm'], k['drive_torque_std_Nm'])} N·m "
+            f"(moment balance {_g(k['moment_balance_Nm'])} N·m); angle of repose "
+            f"{_pm(k['repose_deg'], k['repose_std_deg'])}°; Fr {_g(k['froude'])}")
+
+
+def _cell_mixer(k, e) -> str:
+    return (f"blade drive torque {_pm(k['drive_torque_Nm'], k['drive_torque_std_Nm'])} N·m; "
+            f"Lacey index {_g(k['lacey_start'], '.2f')} → {_g(k['lacey_end'], '.2f')}")
+
+
+def _cell_pairs(k, e) -> str:
+    parts = []
+    for j, en, ba in e.analysis.pairs:
+        r1 = k.get(f"pair{j}_ratio_first", math.nan)
+        parts.append(f"pair {j}: h1/h0 {_g(r1, '.4g')} vs e_n² {en * en:.4g} "
+                     f"({_g(k.get(f'pair{j}_ratio_first_error_pct', math.nan), '+.2g')} %)")
+    return "; ".join(parts)
+
+
+def _cell_bodies(k, e) -> str:
+    return f"drive torque {_g(k.get('drive_torque_Nm', math.nan))} N·m"
+
+
+INDEX_CELLS = {"drum": _cell_drum, "mixer": _cell_mixer, "sphere_pair": _cell_pairs, "bodies": _cell_bodies}
+"""Family → its cell of the index page, from one result's key figures."""
+
+
 def index_cells(cr: BodiesCaseReport) -> dict:
     out = {}
     kf = key_figures(cr)
+    cell = INDEX_CELLS[cr.kind]
     for s, e in cr.entries.items():
         if e.analysis is None:
             out[s] = e.status
             continue
-        k = kf.get(s, {})
-        if cr.kind == "drum":
-            txt = (f"drive torque {_pm(k['drive_torque_Nm'], k['drive_torque_std_Nm'])} N·m "
-                   f"(moment balance {_g(k['moment_balance_Nm'])} N·m); angle of repose "
-                   f"{_pm(k['repose_deg'], k['repose_std_deg'])}°; Fr {_g(k['froude'])}")
-        elif cr.kind == "mixer":
-            txt = (f"blade drive torque {_pm(k['drive_torque_Nm'], k['drive_torque_std_Nm'])} N·m; "
-                   f"Lacey index {_g(k['lacey_start'], '.2f')} → {_g(k['lacey_end'], '.2f')}")
-        elif cr.kind == "sphere_pair":
-            parts = []
-            for j, en, ba in e.analysis.pairs:
-                r1 = k.get(f"pair{j}_ratio_first", math.nan)
-                parts.append(f"pair {j}: h1/h0 {_g(r1, '.4g')} vs e_n² {en * en:.4g} "
-                             f"({_g(k.get(f'pair{j}_ratio_first_error_pct', math.nan), '+.2g')} %)")
-            txt = "; ".join(parts)
-        else:
-            txt = f"drive torque {_g(k.get('drive_torque_Nm', math.nan))} N·m"
-        out[s] = txt + (" (stale)" if e.warning else "")
+        out[s] = cell(kf.get(s, {}), e) + (" (stale)" if e.warning else "")
     return out
 
 
@@ -135,8 +154,8 @@ def bodies_case_frame(case: Case) -> pd.DataFrame:
 
 
 def _metric_rows(cr: BodiesCaseReport) -> list[tuple[str, str]]:
+    """(metric, what it is) of the metrics table, in table order: the family's (:data:`METRIC_ROWS`)."""
     case = cr.case
-    kind = cr.kind
     rot = [b.name for b in _rotating(case)]
     drv = rot[0] if rot else "body"
     torque = [("drive_torque_Nm", f"steady drive torque −T·â of the {drv} (filtered, window mean)"),
@@ -147,44 +166,58 @@ def _metric_rows(cr: BodiesCaseReport) -> list[tuple[str, str]]:
               ("power_over_torque_omega", "power / (ω × drive torque), 1 expected"),
               ("window_start_s", "steady window from"), ("window_end_s", "steady window to"),
               ("full_speed_reached", "full speed reached before the end")]
-    if kind == "drum":
-        return torque[:4] + [
-            ("moment_balance_Nm", "moment balance −M g (x_cm − x_c) (window snapshots, mean)"),
-            ("moment_balance_std_Nm", "its standard deviation over the snapshots"),
-            ("torque_over_balance", "drive torque / moment balance, 1 expected"),
-            ("mass_centre_offset_m", "bed mass-centre offset x_cm − x_c (window mean)"),
-            ("bed_mass_kg", "bed mass in the model (last snapshot)"),
-            ("repose_deg", "dynamic angle of repose (window mean)"),
-            ("repose_std_deg", "its standard deviation over the snapshots"),
-            ("repose_snapshots", "snapshots in the window"), ("froude", "Froude number ω²R/g"),
-            ("omega_rad_s", "angular velocity ω"), ("radius_m", "drum radius R")] + torque[4:] + [
-            ("lacey_end", "Lacey mixing index at the end"), ("mass_lost_kg", "mass lost from the domain"),
-            ("points", "points (DEM grains / MPM material points)")]
-    if kind == "mixer":
-        return torque[:3] + [
-            ("reaction_torque_Nm", "torque on the fixed vessel about its axis T·â (window mean)"),
-            ("reaction_over_drive", "vessel torque / blade drive torque, 1 in a steady state")] + torque[4:6] + [
-            ("lacey_start", "Lacey mixing index when the blades start"),
-            ("lacey_window", "Lacey mixing index, steady-window mean"), ("lacey_end", "Lacey mixing index at the end"),
-            ("froude", "Froude number ω²R/g at the blade tip"), ("omega_rad_s", "angular velocity ω"),
-            ("radius_m", "blade tip radius R")] + torque[6:] + [
-            ("mass_lost_kg", "mass lost from the domain"), ("points", "grains")]
-    if kind == "sphere_pair":
-        rows = [("contact_time_s", "contact duration t_c of the case")]
-        for j in range(case.preparation.pairs):
-            rows += [(f"pair{j}_e_n", f"pair {j}: e_n of its contact"), (f"pair{j}_e_n2", f"pair {j}: e_n²"),
-                     (f"pair{j}_bounces", f"pair {j}: bounces measured"),
-                     (f"pair{j}_h0_m", f"pair {j}: drop height h_0 (first apex)"),
-                     (f"pair{j}_ratio_first", f"pair {j}: first rebound ratio h_1/h_0"),
-                     (f"pair{j}_ratio_first_error_pct", f"pair {j}: its error against e_n²"),
-                     (f"pair{j}_bounces_compared", f"pair {j}: bounces whose gravity bound is < "
-                                                   f"{100 * CONTACT_SCALE_LIMIT:g} % of e_n²"),
-                     (f"pair{j}_ratio_error_max_pct", f"pair {j}: largest |error| of h_k/h_(k−1) over those"),
-                     (f"pair{j}_velocity_ratio_first", f"pair {j}: first speed ratio v_out/v_in"),
-                     (f"pair{j}_velocity_ratio_error_pct", f"pair {j}: its error against e_n"),
-                     (f"pair{j}_contact_duration_s", f"pair {j}: mean contact duration (from the flights' roots)")]
-        return rows
+    return METRIC_ROWS[cr.kind](case, torque)
+
+
+def _rows_drum(case, torque):
+    return torque[:4] + [
+        ("moment_balance_Nm", "moment balance −M g (x_cm − x_c) (window snapshots, mean)"),
+        ("moment_balance_std_Nm", "its standard deviation over the snapshots"),
+        ("torque_over_balance", "drive torque / moment balance, 1 expected"),
+        ("mass_centre_offset_m", "bed mass-centre offset x_cm − x_c (window mean)"),
+        ("bed_mass_kg", "bed mass in the model (last snapshot)"),
+        ("repose_deg", "dynamic angle of repose (window mean)"),
+        ("repose_std_deg", "its standard deviation over the snapshots"),
+        ("repose_snapshots", "snapshots in the window"), ("froude", "Froude number ω²R/g"),
+        ("omega_rad_s", "angular velocity ω"), ("radius_m", "drum radius R")] + torque[4:] + [
+        ("lacey_end", "Lacey mixing index at the end"), ("mass_lost_kg", "mass lost from the domain"),
+        ("points", "points (DEM grains / MPM material points)")]
+
+
+def _rows_mixer(case, torque):
+    return torque[:3] + [
+        ("reaction_torque_Nm", "torque on the fixed vessel about its axis T·â (window mean)"),
+        ("reaction_over_drive", "vessel torque / blade drive torque, 1 in a steady state")] + torque[4:6] + [
+        ("lacey_start", "Lacey mixing index when the blades start"),
+        ("lacey_window", "Lacey mixing index, steady-window mean"), ("lacey_end", "Lacey mixing index at the end"),
+        ("froude", "Froude number ω²R/g at the blade tip"), ("omega_rad_s", "angular velocity ω"),
+        ("radius_m", "blade tip radius R")] + torque[6:] + [
+        ("mass_lost_kg", "mass lost from the domain"), ("points", "grains")]
+
+
+def _rows_pairs(case, torque):
+    rows = [("contact_time_s", "contact duration t_c of the case")]
+    for j in range(case.preparation.pairs):
+        rows += [(f"pair{j}_e_n", f"pair {j}: e_n of its contact"), (f"pair{j}_e_n2", f"pair {j}: e_n²"),
+                 (f"pair{j}_bounces", f"pair {j}: bounces measured"),
+                 (f"pair{j}_h0_m", f"pair {j}: drop height h_0 (first apex)"),
+                 (f"pair{j}_ratio_first", f"pair {j}: first rebound ratio h_1/h_0"),
+                 (f"pair{j}_ratio_first_error_pct", f"pair {j}: its error against e_n²"),
+                 (f"pair{j}_bounces_compared", f"pair {j}: bounces whose gravity bound is < "
+                                               f"{100 * CONTACT_SCALE_LIMIT:g} % of e_n²"),
+                 (f"pair{j}_ratio_error_max_pct", f"pair {j}: largest |error| of h_k/h_(k−1) over those"),
+                 (f"pair{j}_velocity_ratio_first", f"pair {j}: first speed ratio v_out/v_in"),
+                 (f"pair{j}_velocity_ratio_error_pct", f"pair {j}: its error against e_n"),
+                 (f"pair{j}_contact_duration_s", f"pair {j}: mean contact duration (from the flights' roots)")]
+    return rows
+
+
+def _rows_bodies(case, torque):
     return torque + [("mass_lost_kg", "mass lost from the domain"), ("points", "points")]
+
+
+METRIC_ROWS = {"drum": _rows_drum, "mixer": _rows_mixer, "sphere_pair": _rows_pairs, "bodies": _rows_bodies}
+"""Family → its metrics table rows (given the case and the drive-torque rows every family with a drive has)."""
 
 
 REL_DIFF = {"drive_torque_Nm", "moment_balance_Nm", "repose_deg", "drive_torque_per_length_Nm_m", "drive_power_W",

@@ -98,40 +98,115 @@ def bodies_case_report(label: str, paths: dict, notes: dict | None = None, setti
 
 
 # ------------------------------------------------------------------ page text
+def _head_drum(e, n, m) -> list[str]:
+    return [f"{n} drive torque {_pm(m.get('drive_torque_Nm', math.nan), m.get('drive_torque_std_Nm', math.nan))}"
+            " N·m against the moment balance "
+            f"{_g(m.get('moment_balance_Nm', math.nan))} N·m (ratio {_g(m.get('torque_over_balance', math.nan))}),"
+            f" dynamic angle of repose {_pm(m.get('repose_deg', math.nan), m.get('repose_std_deg', math.nan))}°"]
+
+
+def _head_mixer(e, n, m) -> list[str]:
+    return [f"{n} blade drive torque {_pm(m.get('drive_torque_Nm', math.nan), m.get('drive_torque_std_Nm', math.nan))}"
+            " N·m, Lacey mixing index "
+            f"{_g(m.get('lacey_start', math.nan), '.2f')} when the blades start → "
+            f"{_g(m.get('lacey_end', math.nan), '.2f')} at the end"]
+
+
+def _head_pairs(e, n, m) -> list[str]:
+    return [f"{n} pair {j} (e_n {en:.3g}, e_n² {en * en:.4g}): {len(ba.bounces)} bounces, first ratio "
+            f"h_1/h_0 {_g(m.get(f'pair{j}_ratio_first', math.nan), '.5g')} (error "
+            f"{_g(m.get(f'pair{j}_ratio_first_error_pct', math.nan), '+.2g')} %), largest |error| "
+            f"{_g(m.get(f'pair{j}_ratio_error_max_pct', math.nan), '.2g')} % over the "
+            f"{m.get(f'pair{j}_bounces_compared', 0)} bounces whose gravity bound is below "
+            f"{100 * CONTACT_SCALE_LIMIT:g} %" for j, en, ba in e.analysis.pairs]
+
+
+def _head_bodies(e, n, m) -> list[str]:
+    return [f"{n} drive torque {_g(m.get('drive_torque_Nm', math.nan))} N·m"]
+
+
+HEADLINES = {"drum": ("Steady state (filtered, window mean)", _head_drum, True),
+             "mixer": ("Steady state (filtered, window mean)", _head_mixer, True),
+             "sphere_pair": ("Rebound heights against e_n²", _head_pairs, False),
+             "bodies": ("Steady state", _head_bodies, False)}
+"""Family → (the headline's title, its sentence per solver, whether the Froude number closes it)."""
+
+
 def headline(cr: BodiesCaseReport) -> str:
+    title, part, froude = HEADLINES[cr.kind]
     parts = []
-    kind = cr.kind
     for e in cr.available:
-        m, n = e.analysis.metrics, NAMES[e.solver]
-        if kind == "drum":
-            parts.append(f"{n} drive torque {_pm(m.get('drive_torque_Nm', math.nan), m.get('drive_torque_std_Nm', math.nan))}"
-                         " N·m against the moment balance "
-                         f"{_g(m.get('moment_balance_Nm', math.nan))} N·m (ratio {_g(m.get('torque_over_balance', math.nan))}),"
-                         f" dynamic angle of repose {_pm(m.get('repose_deg', math.nan), m.get('repose_std_deg', math.nan))}°")
-        elif kind == "mixer":
-            parts.append(f"{n} blade drive torque {_pm(m.get('drive_torque_Nm', math.nan), m.get('drive_torque_std_Nm', math.nan))}"
-                         " N·m, Lacey mixing index "
-                         f"{_g(m.get('lacey_start', math.nan), '.2f')} when the blades start → "
-                         f"{_g(m.get('lacey_end', math.nan), '.2f')} at the end")
-        elif kind == "sphere_pair":
-            for j, en, ba in e.analysis.pairs:
-                parts.append(f"{n} pair {j} (e_n {en:.3g}, e_n² {en * en:.4g}): {len(ba.bounces)} bounces, first ratio "
-                             f"h_1/h_0 {_g(m.get(f'pair{j}_ratio_first', math.nan), '.5g')} (error "
-                             f"{_g(m.get(f'pair{j}_ratio_first_error_pct', math.nan), '+.2g')} %), largest |error| "
-                             f"{_g(m.get(f'pair{j}_ratio_error_max_pct', math.nan), '.2g')} % over the "
-                             f"{m.get(f'pair{j}_bounces_compared', 0)} bounces whose gravity bound is below "
-                             f"{100 * CONTACT_SCALE_LIMIT:g} %")
-        else:
-            parts.append(f"{n} drive torque {_g(m.get('drive_torque_Nm', math.nan))} N·m")
+        parts += part(e, NAMES[e.solver], e.analysis.metrics)
     if not parts:
         return ""
-    head = {"drum": "Steady state (filtered, window mean)", "mixer": "Steady state (filtered, window mean)",
-            "sphere_pair": "Rebound heights against e_n²", "bodies": "Steady state"}[kind]
     tail = ""
-    if kind in ("drum", "mixer"):
+    if froude:
         fr = next((e.analysis.metrics.get("froude") for e in cr.available), math.nan)
         tail = f"; Froude number ω²R/g = {_g(fr)}"
-    return f"{head}: " + "; ".join(parts) + tail + "."
+    return f"{title}: " + "; ".join(parts) + tail + "."
+
+
+def _note_torque(cr) -> list[str]:
+    if not cr.available:
+        return []
+    w = cr.available[0].analysis.window
+    return [f"Drive torque: −T·â, T the torque of the grains' forces on the body about its centre, â its "
+            f"unit axis: what a motor must supply. Filter: {cr.settings.filter.describe()}. Steady window: {w.rule}."]
+
+
+def _note_drum(cr) -> list[str]:
+    case, st = cr.case, cr.settings
+    notes = ["Moment balance: in the steady state the drum's torque on the bed balances gravity's, so the "
+             "drive torque equals −â·Σ m_i (x_i − c) × g = −M g (x_cm − x_c) for the axis along +y (the drum "
+             "turning at ω > 0 lifts its wall at x < 0, x_cm < x_c, the torque is positive).",
+             f"Dynamic angle of repose: the points projected onto the plane normal to the axis; per column of "
+             f"{st.column_diameters:g} d50 the highest grain top z + r (MPM: the highest material point); a "
+             f"least-squares line over the central {st.central_fraction:g} of the surface; angle = atan|slope|, "
+             "mean ± standard deviation over the snapshots in the steady window."]
+    for s, d in descriptors().items():   # a continuum model's thickness (MPM plane strain)
+        mp = cr.entries.get(s)
+        if d.kind != "continuum" or mp is None or mp.analysis is None:
+            continue
+        W = mp.analysis.result.channel_width_m
+        L = drum_body(case).length_m
+        notes.append(f"{d.label} forces, torques and masses are those of its model thickness {W:g} m "
+                     + ("(= the drum length: its torques compare directly with DEM's)" if abs(W - L) < 1e-12 else
+                        f"(the drum is {L:g} m long: compare the per-unit-width rows)") + ".")
+    return notes
+
+
+def _note_lacey(cr) -> list[str]:
+    st = cr.settings
+    if not any(e.analysis.lacey is not None for e in cr.available):
+        return []
+    return [f"Lacey mixing index M = (σ0² − σ²)/(σ0² − σr²) after {B.LACEY_CITATION}: σ0² = p(1 − p), "
+            f"σr² = p(1 − p)/n̄, σ² = Σ n_i (φ_i − p)²/Σ n_i the grain-weighted variance of the colour-1 "
+            f"fraction φ_i over cubic cells of {st.cell_diameters:g} d50 holding ≥ {st.min_cell_count} grains "
+            "(n̄ their mean count, p the overall fraction); the grid is anchored at the middle of the lattice "
+            "box, where the colours divide at t = 0, so the unmixed state gives M = 0."]
+
+
+def _note_froude(cr) -> list[str]:
+    return ["Froude number ω²R/g: centrifugal over gravitational acceleration at radius R (the drum wall; "
+            "the mixer's blade tip)."]
+
+
+def _note_bounces(cr) -> list[str]:
+    return ["Bounces: the gap z − z_f − 2r of each free sphere above its fixed partner; each flight (samples "
+            "with gap > 0) is fitted by a least-squares parabola; its vertex is the apex h_k, its roots give "
+            "the contact times; speeds at gap 0 from the nearest velocity samples carried ballistically. "
+            "The visco-elastic contact restitutes e_n exactly without gravity, so h_k/h_(k−1) = e_n² up to "
+            "gravity acting during the contact: its impulse changes the rebound speed by at most g t_c, "
+            "so |h_k/h_(k−1) ÷ e_n² − 1| ≤ 2 g t_c/(e_n v_in); bounces where that bound exceeds "
+            f"{100 * CONTACT_SCALE_LIMIT:g} % are flagged and left out of the largest-error figure. e_n of "
+            "pair j ≥ 1: the mean-restitution rule of cases.derived.contact_parameters for its material."]
+
+
+NOTES = {"drum": (_note_torque, _note_drum, _note_lacey, _note_froude),
+         "mixer": (_note_torque, _note_lacey, _note_froude),
+         "bodies": (_note_torque, _note_lacey),
+         "sphere_pair": (_note_lacey, _note_bounces)}
+"""Family → the notes of its page after the source, in page order."""
 
 
 def _notes(cr: BodiesCaseReport) -> list[str]:
@@ -139,8 +214,6 @@ def _notes(cr: BodiesCaseReport) -> list[str]:
     notes = []
     if case is None:
         return notes
-    kind = cr.kind
-    st = cr.settings
     rec = case.reference.reconstructed
     notes.append(f"Source: {case.reference.citation}. Measured there: {case.reference.measured}.")
     if rec:
@@ -148,45 +221,8 @@ def _notes(cr: BodiesCaseReport) -> list[str]:
     for e in cr.available:
         if e.analysis.result.extra.get("synthetic"):
             notes.append(f"{NAMES[e.solver]} result is SYNTHETIC (compare/synthetic_bodies.py), not a solver run.")
-    if kind in ("drum", "mixer", "bodies") and cr.available:
-        w = cr.available[0].analysis.window
-        notes.append(f"Drive torque: −T·â, T the torque of the grains' forces on the body about its centre, â its "
-                     f"unit axis: what a motor must supply. Filter: {st.filter.describe()}. Steady window: {w.rule}.")
-    if kind == "drum":
-        notes.append("Moment balance: in the steady state the drum's torque on the bed balances gravity's, so the "
-                     "drive torque equals −â·Σ m_i (x_i − c) × g = −M g (x_cm − x_c) for the axis along +y (the drum "
-                     "turning at ω > 0 lifts its wall at x < 0, x_cm < x_c, the torque is positive).")
-        notes.append(f"Dynamic angle of repose: the points projected onto the plane normal to the axis; per column of "
-                     f"{st.column_diameters:g} d50 the highest grain top z + r (MPM: the highest material point); a "
-                     f"least-squares line over the central {st.central_fraction:g} of the surface; angle = atan|slope|, "
-                     "mean ± standard deviation over the snapshots in the steady window.")
-        for s, d in descriptors().items():   # a continuum model's thickness (MPM plane strain)
-            mp = cr.entries.get(s)
-            if d.kind != "continuum" or mp is None or mp.analysis is None:
-                continue
-            W = mp.analysis.result.channel_width_m
-            L = drum_body(case).length_m
-            notes.append(f"{d.label} forces, torques and masses are those of its model thickness {W:g} m "
-                         + ("(= the drum length: its torques compare directly with DEM's)" if abs(W - L) < 1e-12 else
-                            f"(the drum is {L:g} m long: compare the per-unit-width rows)") + ".")
-    if any(e.analysis.lacey is not None for e in cr.available):
-        notes.append(f"Lacey mixing index M = (σ0² − σ²)/(σ0² − σr²) after {B.LACEY_CITATION}: σ0² = p(1 − p), "
-                     f"σr² = p(1 − p)/n̄, σ² = Σ n_i (φ_i − p)²/Σ n_i the grain-weighted variance of the colour-1 "
-                     f"fraction φ_i over cubic cells of {st.cell_diameters:g} d50 holding ≥ {st.min_cell_count} grains "
-                     "(n̄ their mean count, p the overall fraction); the grid is anchored at the middle of the lattice "
-                     "box, where the colours divide at t = 0, so the unmixed state gives M = 0.")
-    if kind in ("drum", "mixer"):
-        notes.append("Froude number ω²R/g: centrifugal over gravitational acceleration at radius R (the drum wall; "
-                     "the mixer's blade tip).")
-    if kind == "sphere_pair":
-        notes.append("Bounces: the gap z − z_f − 2r of each free sphere above its fixed partner; each flight (samples "
-                     "with gap > 0) is fitted by a least-squares parabola; its vertex is the apex h_k, its roots give "
-                     "the contact times; speeds at gap 0 from the nearest velocity samples carried ballistically. "
-                     "The visco-elastic contact restitutes e_n exactly without gravity, so h_k/h_(k−1) = e_n² up to "
-                     "gravity acting during the contact: its impulse changes the rebound speed by at most g t_c, "
-                     "so |h_k/h_(k−1) ÷ e_n² − 1| ≤ 2 g t_c/(e_n v_in); bounces where that bound exceeds "
-                     f"{100 * CONTACT_SCALE_LIMIT:g} % are flagged and left out of the largest-error figure. e_n of "
-                     "pair j ≥ 1: the mean-restitution rule of cases.derived.contact_parameters for its material.")
+    for note in NOTES[cr.kind]:
+        notes += note(cr)
     return notes
 
 

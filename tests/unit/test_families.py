@@ -54,3 +54,13 @@ def test_compare_takes_analysis_report_and_baselines_from_the_family():
     assert "peak_kN_m" in baseline.metrics_for(chute)
     with pytest.raises(ValueError, match="no baseline metrics for a case of the 'sphere_pair' family"):
         baseline.metrics_for(pair)
+
+
+def test_every_bodies_family_supplies_each_part_of_its_report():
+    """A family's measures, figures, headline, notes, metrics rows, key figures and index cell come from
+    tables keyed by the family; a family missing from one would fail at its first report."""
+    from granbench.compare import bodies_analysis, bodies_figures, bodies_tables, report_bodies
+    fams = set(families.FAMILIES) - {"chute"}
+    for table in (bodies_analysis.FAMILY_MEASURES, bodies_figures.KIND_FIGURES, report_bodies.HEADLINES,
+                  report_bodies.NOTES, bodies_tables.METRIC_ROWS, bodies_tables.KEY_FIGURES, bodies_tables.INDEX_CELLS):
+        assert set(table) == fams, (table, fams)
