@@ -309,7 +309,7 @@ def _check_settings(result, settings):
     want = _family(result).settings_type
     if not isinstance(settings, want):
         _refuse("Run.metrics", "settings", settings, f"None (the report's settings) or a {want.__module__}."
-                f"{want.__name__} (this is a {result.case.family} case)")
+                f"{want.__name__} (this is a {result.case.geometry.kind} case of the {result.case.family} family)")
 
 
 def _metrics_frame(m: dict, units: dict) -> tuple[pd.DataFrame, dict]:
