@@ -20,9 +20,9 @@ Three kinds, each enforced in one place:
   the commands with the constants here.
 
 Per-step costs: each solver's cost model (its descriptor's ``step_cost``: dem/estimates.py,
-mpm/estimates.py, with the measurements they were fitted to). The model is within a factor 1.6 of every run it was fitted to but one (an MPM run
-on a loaded machine, 1.9× slower than the model); a machine with more cores is faster, which only
-makes the limit safer. Nothing a run holds grows with its step count (MPM keeps one dt per output
+mpm/estimates.py, with the measurements they were fitted to). The model is within a factor 1.6
+of every run it was fitted to but one (an MPM run on a loaded machine, 1.9× slower than the
+model); a machine with more cores is faster, which only makes the limit safer. Nothing a run holds grows with its step count (MPM keeps one dt per output
 interval), so the steps enter the time estimate, not the memory one.
 """
 

@@ -234,6 +234,10 @@ class Target:
         r = self.case.run
         if self.solver in r.solvers:
             return None
+        d, kind = descriptor(self.solver), self.case.geometry.kind
+        if kind not in d.families:     # a registered solver of other families: not in the case's default list
+            return (f"{self.case.label}: {d.label} does not run {kind} cases (it runs "
+                    f"{', '.join(d.families)} cases: its descriptor)")
         return f"{self.case.label}: the case is not run with {solver_label(self.solver)}: {r.solver_notes}"
 
     def check_memory(self, max_memory_GB: float | None = None):

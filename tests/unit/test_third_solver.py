@@ -58,7 +58,9 @@ def test_the_registry_lists_the_third_solver(world):
     # a family it does not run (bodies) leaves it out of the case's default solvers, without a note
     assert "[numerics.fake]" not in gb("show", "drum:small").stdout
     bad = gb("run", "drum:small", "--solver", "fake", ok=False)
-    assert bad.returncode == 2 and "not run with FAKE" in bad.stderr, bad.stderr
+    assert bad.returncode == 2 and "FAKE does not run bodies cases (it runs chute cases" in bad.stderr, bad.stderr
+    st = gb("status", "drum:small", "--solver", "both").stdout       # dem and mpm listed, fake excluded and why
+    assert "excluded drum:small / fake" in st and "FAKE does not run bodies cases" in st and "drum:small / mpm" in st, st
 
 
 def test_run_status_report_sweep_baseline(world):
