@@ -47,8 +47,9 @@ MAX_SNAPSHOTS = 10_000           # run.end_time_s / output.snapshot_interval_s +
 # numerics keys that are execution resources, not part of a result's identity: results are the
 # same for any value (DEM: bitwise across thread counts, tests/unit/test_dem_kernels.py; MPM: P2G
 # by slab colouring and serial wall sums, tests/unit/test_case_limits.py), so Case.solver_hash
-# leaves them out and changing them never makes a new target
-EXECUTION_KEYS = ("threads", "max_memory_GB", "max_steps", "max_hours")
+# leaves them out and changing them never makes a new target; every solver's numerics block declares
+# them (cases/solvers.py checks a descriptor's block against this one tuple)
+EXECUTION_KEYS = solvers.EXECUTION_KEYS
 
 # keys added after results and baselines were stored: at these values they are left out of the
 # canonical JSON and so out of every hash (a chute case written before they existed keeps its keys)

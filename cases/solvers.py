@@ -41,7 +41,8 @@ SOLVER_BLOCKS = ("contact", "continuum")
 :attr:`SolverDescriptor.reads`; the others never enter its key. Every other block is shared."""
 
 FAMILIES = ("chute", "bodies")
-"""The case families (``geometry.kind``) a solver may run."""
+"""The frames (``geometry.kind``: the chute, or a vessel of bodies) a solver may run; a
+descriptor's ``families``. (The experiments within them, drum, mixer, …, are cases/families.py's.)"""
 
 KINDS = ("discrete", "continuum")
 """What a solver's points are: grains (with a radius, at the grain density) or material points of a
@@ -56,8 +57,9 @@ class SolverDescriptor:
     """One solver, as its package describes it.
 
     Identity and display: ``name`` (registry key, the prefix of its result files, ``--solver``),
-    ``label`` (tables, legends: "DEM"), ``method`` (one line of what it models), ``kind`` ("discrete": its points are grains with a
-    radius; "continuum": material points of a continuum at the bulk density), ``order`` (tables
+    ``label`` (tables, legends: "DEM"), ``method`` (one line of what it models), ``kind``
+    ("discrete": its points are grains with a radius; "continuum": material points of a continuum
+    at the bulk density), ``order`` (tables
     and figures list solvers by it; the lowest one present is the reference of relative
     differences), ``color`` and ``variant_colors`` (matplotlib colours of its results and of
     another variant's runs), ``marker`` and ``linestyle`` (sweep plots).
