@@ -52,6 +52,11 @@ EXECUTION_KEYS = ("threads", "max_memory_GB", "max_steps", "max_hours")
 """Keys every numerics block declares: execution resources, outside every hash (cases.schema)."""
 
 
+class SolverRegistryError(RuntimeError):
+    """An entry point of :data:`GROUP` that cannot be loaded or does not name a valid descriptor
+    (a broken or hostile plug-in): the command line says so in one line and exits 2."""
+
+
 @dataclass(frozen=True, kw_only=True)
 class SolverDescriptor:
     """One solver, as its package describes it.
@@ -160,10 +165,12 @@ def descriptors() -> dict[str, SolverDescriptor]:
         module, _, attr = value.partition(":")
         try:
             d = getattr(importlib.import_module(module), attr or "DESCRIPTOR")
-        except (ImportError, AttributeError) as e:
-            raise RuntimeError(f"solver {name!r}: entry point {value!r} of {GROUP!r} cannot be loaded: {e}") from e
+        except (ImportError, AttributeError, ValueError) as e:   # ValueError: a descriptor that fails its checks
+            raise SolverRegistryError(f"solver {name!r}: entry point {value!r} of {GROUP!r} cannot be loaded: "
+                                      f"{type(e).__name__}: {e}") from e
         if not isinstance(d, SolverDescriptor) or d.name != name:
-            raise RuntimeError(f"solver {name!r}: entry point {value!r} must name a SolverDescriptor called {name!r}")
+            raise SolverRegistryError(f"solver {name!r}: entry point {value!r} of {GROUP!r} must name a "
+                                      f"SolverDescriptor called {name!r}, not {type(d).__name__}")
         out[name] = d
     return dict(sorted(out.items(), key=lambda kv: (kv[1].order, kv[0])))
 

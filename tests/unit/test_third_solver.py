@@ -95,3 +95,17 @@ def test_no_production_file_names_the_third_solver():
     assert not hits, hits
     toml = (ROOT / "pyproject.toml").read_text()
     assert "fake" not in toml.lower()
+
+
+@pytest.mark.parametrize("value, says", [("nosuch.module:DESCRIPTOR", "No module named 'nosuch'"),
+                                         ("os:sep", "must name a SolverDescriptor called 'evil', not str")])
+def test_a_broken_plugin_entry_point_is_one_error_line(tmp_path, value, says):
+    dist = tmp_path / "evil-1.0.dist-info"
+    dist.mkdir()
+    (dist / "METADATA").write_text("Metadata-Version: 2.1\nName: evil\nVersion: 1.0\n")
+    (dist / "entry_points.txt").write_text(f"[granbench.solvers]\nevil = {value}\n")
+    env = dict(os.environ, PYTHONPATH=os.pathsep.join([str(tmp_path), str(ROOT)]))
+    p = subprocess.run([sys.executable, "-m", "granbench.cli", "show", "chute_40:small"], capture_output=True,
+                       text=True, env=env, cwd=tmp_path, timeout=300)
+    assert p.returncode == 2 and "Traceback" not in p.stderr, p.stderr
+    assert p.stderr.startswith("error: solver 'evil': entry point") and says in p.stderr, p.stderr
