@@ -81,9 +81,9 @@ def settled_bed(n, seed=0, log=print):
         how = f"poured from a jittered lattice, settled {sysm.time:.3f} s"
     st = sysm.state
     log(f"bed n={n}: {how} in {time.perf_counter() - t0:.1f} s wall")
-    packing.save_cached(key, {"n": n, "how": how}, pos=st["pos"], radius=st["radius"],
-                        vel=st["vel"], omega=st["omega"])
-    return st["pos"].copy(), st["radius"].copy(), st["vel"].copy(), st["omega"].copy(), side
+    packing.save_cached(key, {"n": n, "how": how}, pos=st.pos, radius=st.radius,
+                        vel=st.vel, omega=st.omega)
+    return st.pos.copy(), st.radius.copy(), st.vel.copy(), st.omega.copy(), side
 
 
 def run_bench(n, steps, threads=0, json_out=False, log=print, driver="compiled", seconds=5.0, repeat=1, busy=0):
@@ -131,7 +131,7 @@ def run_bench(n, steps, threads=0, json_out=False, log=print, driver="compiled",
         "particle_steps_per_cpu_s": summarize([w["rate_cpu"] for w in wins])["median"],
         "load_avg_1min": max(load0, load_avg()), "jit_and_setup_s": t_jit,
         "contacts_per_particle": s.contacts_per_particle(),
-        "pairs_per_particle": s.state["pair_i"].shape[0] / n,
+        "pairs_per_particle": s.state.pair_i.shape[0] / n,
         "rebuilds_per_1000_steps": summarize([w["rebuilds_per_1000_steps"] for w in wins])["median"],
         "state_bytes_per_particle": s.nbytes() / n,
         "peak_rss_MiB": rss1 / 1024.0,

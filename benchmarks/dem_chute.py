@@ -89,7 +89,7 @@ def phase_profile(system, steps: int) -> dict:
     (:data:`PHASES`) plus "total". The fused driver (:func:`dem.stepper.advance`) does the kick
     inside the gather pass, so "kick" is what that fusion saves; Python's call overhead (a few µs
     per call) is inside each phase."""
-    from granbench.dem import contact, integrate
+    from granbench.dem import accumulate, integrate, pairs
     acc = dict.fromkeys(PHASES, 0.0)
 
     def timed(name, f):
@@ -100,14 +100,14 @@ def phase_profile(system, steps: int) -> dict:
             return out
         return g
 
-    saved = [(integrate, "kick_drift"), (integrate, "kick"), (contact, "pair_forces"), (contact, "gather_walls")]
+    saved = [(integrate, "kick_drift"), (integrate, "kick"), (pairs, "pair_forces"), (accumulate, "gather")]
     orig = {(mod, name): getattr(mod, name) for mod, name in saved}
     rebuild = system.rebuild
     try:
         integrate.kick_drift = timed("kick + drift", orig[(integrate, "kick_drift")])
         integrate.kick = timed("kick", orig[(integrate, "kick")])
-        contact.pair_forces = timed("pair forces", orig[(contact, "pair_forces")])
-        contact.gather_walls = timed("walls, gravity, gather", orig[(contact, "gather_walls")])
+        pairs.pair_forces = timed("pair forces", orig[(pairs, "pair_forces")])
+        accumulate.gather = timed("walls, gravity, gather", orig[(accumulate, "gather")])
         system.rebuild = timed("neighbour rebuild", rebuild)
         t0 = time.perf_counter()
         system.step_python(int(steps))

@@ -1,13 +1,9 @@
 """Prescribed motion of boundary primitives, stepped inside the compiled loop (numba).
 
 The same formulas as :mod:`cases.bodies` (speed factor, travel, Rodrigues rotation), written
-for numba; tests/unit/test_bodies.py checks them against those. Arrays, per primitive w:
-
-* ``m_ref[w]`` (5, 3): the t = 0 pose — point, normal, u, v, centre;
-* ``m_par[w]`` (10,): motion code (0 fixed, 1 rotation, 2 translation), unit axis (3),
-  ω (rad/s), velocity V (3, m/s), start time (s), ramp time (s);
-* outputs: the current pose ``w_point``, ``w_normal``, ``w_u``, ``w_v`` (nw, 3) and
-  ``w_kin[w]`` (3, 3) = linear velocity, angular velocity vector, current centre.
+for numba; tests/unit/test_bodies.py checks them against those. Input: :class:`dem.records.Motion`
+(the t = 0 pose and each primitive's motion, by name); output: the current pose and velocities in
+:class:`dem.records.Walls`.
 """
 
 from __future__ import annotations
@@ -53,33 +49,36 @@ def _rot(x, y, z, ax, ay, az, c, s):
 
 
 @njit(cache=True)
-def update_poses(t, m_ref, m_par, w_point, w_normal, w_u, w_v, w_kin):
-    """Set every moving primitive's pose and velocities at time ``t`` (s); fixed ones are left alone."""
-    for w in range(m_par.shape[0]):
-        code = int(m_par[w, 0])
+def update_poses(t, motion, walls):
+    """Set every moving primitive's pose and velocities at time ``t`` (s): :class:`dem.records.Motion`
+    (the t = 0 pose and the motion) → :class:`dem.records.Walls` (point, normal, u, v, lin_vel,
+    ang_vel, centre); fixed ones are left alone."""
+    for w in range(motion.code.shape[0]):
+        code = motion.code[w]
         if code == 0:
             continue
-        sf = speed_factor(t, m_par[w, 8], m_par[w, 9])
-        tr = travel(t, m_par[w, 8], m_par[w, 9])
+        sf = speed_factor(t, motion.start[w], motion.ramp[w])
+        tr = travel(t, motion.start[w], motion.ramp[w])
         if code == 1:
-            ax, ay, az, om = m_par[w, 1], m_par[w, 2], m_par[w, 3], m_par[w, 4]
+            ax, ay, az, om = motion.axis[w, 0], motion.axis[w, 1], motion.axis[w, 2], motion.omega[w]
             th = om * tr
             s, c = sin_cos(th)
-            cx, cy, cz = m_ref[w, 4, 0], m_ref[w, 4, 1], m_ref[w, 4, 2]
-            x, y, z = _rot(m_ref[w, 0, 0] - cx, m_ref[w, 0, 1] - cy, m_ref[w, 0, 2] - cz, ax, ay, az, c, s)
-            w_point[w, 0], w_point[w, 1], w_point[w, 2] = cx + x, cy + y, cz + z
-            w_normal[w, 0], w_normal[w, 1], w_normal[w, 2] = _rot(m_ref[w, 1, 0], m_ref[w, 1, 1], m_ref[w, 1, 2],
-                                                                  ax, ay, az, c, s)
-            w_u[w, 0], w_u[w, 1], w_u[w, 2] = _rot(m_ref[w, 2, 0], m_ref[w, 2, 1], m_ref[w, 2, 2], ax, ay, az, c, s)
-            w_v[w, 0], w_v[w, 1], w_v[w, 2] = _rot(m_ref[w, 3, 0], m_ref[w, 3, 1], m_ref[w, 3, 2], ax, ay, az, c, s)
+            rc, rp, rn, ru, rv = motion.ref_centre, motion.ref_point, motion.ref_normal, motion.ref_u, motion.ref_v
+            cx, cy, cz = rc[w, 0], rc[w, 1], rc[w, 2]
+            x, y, z = _rot(rp[w, 0] - cx, rp[w, 1] - cy, rp[w, 2] - cz, ax, ay, az, c, s)
+            walls.point[w, 0], walls.point[w, 1], walls.point[w, 2] = cx + x, cy + y, cz + z
+            walls.normal[w, 0], walls.normal[w, 1], walls.normal[w, 2] = _rot(rn[w, 0], rn[w, 1], rn[w, 2],
+                                                                              ax, ay, az, c, s)
+            walls.u[w, 0], walls.u[w, 1], walls.u[w, 2] = _rot(ru[w, 0], ru[w, 1], ru[w, 2], ax, ay, az, c, s)
+            walls.v[w, 0], walls.v[w, 1], walls.v[w, 2] = _rot(rv[w, 0], rv[w, 1], rv[w, 2], ax, ay, az, c, s)
             for k in range(3):
-                w_kin[w, 0, k] = 0.0
-                w_kin[w, 1, k] = sf * om * m_par[w, 1 + k]
-                w_kin[w, 2, k] = m_ref[w, 4, k]
+                walls.lin_vel[w, k] = 0.0
+                walls.ang_vel[w, k] = sf * om * motion.axis[w, k]
+                walls.centre[w, k] = rc[w, k]
         else:
             for k in range(3):
-                d = m_par[w, 5 + k] * tr
-                w_point[w, k] = m_ref[w, 0, k] + d
-                w_kin[w, 0, k] = sf * m_par[w, 5 + k]
-                w_kin[w, 1, k] = 0.0
-                w_kin[w, 2, k] = m_ref[w, 4, k] + d
+                d = motion.velocity[w, k] * tr
+                walls.point[w, k] = motion.ref_point[w, k] + d
+                walls.lin_vel[w, k] = sf * motion.velocity[w, k]
+                walls.ang_vel[w, k] = 0.0
+                walls.centre[w, k] = motion.ref_centre[w, k] + d

@@ -138,9 +138,9 @@ def periodic_x(case):
 
 
 def _cpar(case):
-    """(7, M, M) contact parameters per pair of grain materials (cases.derived.contact_parameters)."""
-    p = contact_parameters(case.contact, case.grain_materials)
-    return np.stack([p[k] for k in ("kn_c", "kn_m", "ks_c", "ks_m", "gn", "gt", "mu")])
+    """The contact parameters per pair of grain materials by name ((M, M) arrays,
+    cases.derived.contact_parameters), for dem.records.law_from."""
+    return contact_parameters(case.contact, case.grain_materials)
 
 
 # ------------------------------------------------------------------ preparation
@@ -184,19 +184,19 @@ def prepare_random_settle(case, dt, log=print, progress=None, cache=None):
     st = sysm.state
     if sysm.scalars["lost_count"]:
         raise RuntimeError(f"{sysm.scalars['lost_count']} grains left the sample box while settling")
-    h = packing.surface_height(st["pos"], st["radius"], (0.0, -W / 2), (L, W / 2), m.d_max_m)
+    h = packing.surface_height(st.pos, st.radius, (0.0, -W / 2), (L, W / 2), m.d_max_m)
     porosity = 1.0 - v_solid / (L * W * h)
-    info = dict(n=int(len(rad)), height_m=h, top_m=float((st["pos"][:, 2] + st["radius"]).max()),
+    info = dict(n=int(len(rad)), height_m=h, top_m=float((st.pos[:, 2] + st.radius).max()),
                 porosity=porosity, target_mass_kg=target, mass_kg=v_solid * m.grain_density_kg_m3,
                 settle_time_s=t_settle, settle_steps=int(sysm.steps), placement_height_m=h_place,
                 settle_wall_s=time.perf_counter() - t0, packing_version=packing.PACKING_VERSION)
     hist = sysm.history()
     roll = dict(rhist=hist[4], whist_roll=hist[5]) if len(hist) == 6 else {}
-    packing.save_cached(key, info, cache, inputs, pos=st["pos"], radius=st["radius"], vel=st["vel"],
-                        omega=st["omega"], pstart=hist[0], pair_j=hist[1], hist=hist[2], whist=hist[3], **roll)
+    packing.save_cached(key, info, cache, inputs, pos=st.pos, radius=st.radius, vel=st.vel,
+                        omega=st.omega, pstart=hist[0], pair_j=hist[1], hist=hist[2], whist=hist[3], **roll)
     log(f"packing: {info['n']} grains settled in {t_settle:.3f} s ({info['settle_wall_s']:.1f} s wall), "
         f"height {h:.4f} m (box {H} m), porosity {porosity:.3f} (target {m.porosity})")
-    return (st["pos"].copy(), st["radius"].copy(), st["vel"].copy(), st["omega"].copy(), hist,
+    return (st.pos.copy(), st.radius.copy(), st.vel.copy(), st.omega.copy(), hist,
             dict(info, cached=False, cache_key=key))
 
 
@@ -355,7 +355,7 @@ class DemModel:
         zero = np.zeros(3)
         kt, kr = sysm.kinetic_energy()
         st = sysm.state
-        a = st["active"] & (st["inv_mass"] > 0)
+        a = st.active & (st.inv_mass > 0)
         if self.case.geometry.is_chute:
             r = dict(force_base_N=f[widx["base"]], force_lateral_left_N=f[widx["lateral_left"]],
                      force_lateral_right_N=f[widx["lateral_right"]],
@@ -367,11 +367,11 @@ class DemModel:
                 r[body_column(name, "torque_Nm")] = timp[ks].sum(axis=0) / div if ks else zero
                 r[body_column(name, "power_W")] = float(work[ks].sum()) / div if ks else 0.0
             if self.tracked is not None:
-                r["tracked_position_m"] = st["pos"][self.tracked].copy()
-                r["tracked_velocity_m_s"] = st["vel"][self.tracked].copy()
+                r["tracked_position_m"] = st.pos[self.tracked].copy()
+                r["tracked_velocity_m_s"] = st.vel[self.tracked].copy()
         r.update(time_s=sysm.time,
                  kinetic_energy_J=kt, kinetic_energy_rot_J=kr,
-                 front_x_m=float((st["pos"][a, 0] + st["radius"][a]).max()) if a.any() else float("nan"),
+                 front_x_m=float((st.pos[a, 0] + st.radius[a]).max()) if a.any() else float("nan"),
                  mass_lost_kg=sysm.scalars["lost_mass"], max_overlap_ratio=ovl,
                  neighbour_rebuilds=sysm.scalars["rebuilds"], contacts=sysm.contacts_per_particle() * a.sum() / 2)
         if self.nb:
@@ -384,9 +384,9 @@ class DemModel:
 
     def snapshot(self):
         st = self.sysm.state
-        a = st["active"]
-        out = dict(position_m=st["pos"][a], velocity_m_s=st["vel"][a], mass_kg=self.true_mass[a],
-                   volume_m3=self.volume[a], radius_m=st["radius"][a], angular_velocity_rad_s=st["omega"][a],
+        a = st.active
+        out = dict(position_m=st.pos[a], velocity_m_s=st.vel[a], mass_kg=self.true_mass[a],
+                   volume_m3=self.volume[a], radius_m=st.radius[a], angular_velocity_rad_s=st.omega[a],
                    id=self.ids[a])
         if self.colour is not None:
             out["colour"] = self.colour[a]

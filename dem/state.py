@@ -55,12 +55,12 @@ def read_state(system, path, same=()) -> tuple[dict, dict, dict]:
 def _max_bytes(system) -> int:
     """The most a state of ``system`` may hold: its own arrays and a pair list of at most 64 pairs per
     grain (a grain touches at most about a dozen others), plus 1 MiB."""
-    fixed = sum(a.nbytes for k, a in system.state.items() if k not in PAIR_ARRAYS)
+    fixed = sum(a.nbytes for k, a in system.state.arrays().items() if k not in PAIR_ARRAYS)
     return int(fixed + 64 * max(system.n, 1) * (4 + 4 + 48 + 8) + (1 << 20))
 
 
 def _check_state(system, z: dict, same) -> tuple[dict, dict, dict]:
-    ref = system.state
+    ref = system.state.arrays()
     want = set(ref) | {"scalars"}
     if set(z) != want:
         missing, unknown = sorted(want - set(z)), sorted(set(z) - want)
@@ -72,7 +72,7 @@ def _check_state(system, z: dict, same) -> tuple[dict, dict, dict]:
         if k in PAIR_ARRAYS or k == "active":
             continue
         need_array(z, k, a.dtype, a.shape, finite=act if k in ACTIVE_ROWS else None)
-    need_index("mat", z["mat"], 0, system.cpar.shape[1])
+    need_index("mat", z["mat"], 0, system.law.kn_c.shape[0])
     for k in same:
         if not np.array_equal(z[k], ref[k]):
             raise IntegrityError(f"array {k!r} differs from the case's own (a state of another packing)")
@@ -156,7 +156,7 @@ def check_packing(data: dict, n_walls: int, spring: bool, r_range: tuple[float, 
 def save_state(system, path, extra=None):
     """Dump the loop state (arrays + scalars + walls' active flags) to ``path`` (.npz)."""
     st = system.state
-    np.savez(path, scalars=json.dumps(dict(system.scalars, **(extra or {}))), **st)
+    np.savez(path, scalars=json.dumps(dict(system.scalars, **(extra or {}))), **st.arrays())
 
 
 def load_state(system, path, same=(), check_extra=None):

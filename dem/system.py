@@ -1,10 +1,10 @@
-"""A DEM system: the time-loop state (a dict of numpy arrays + scalars) and the
-plain-Python step loop around the numba kernels.
+"""A DEM system: the time-loop state (:class:`dem.records.State`, arrays by name, + scalars) and
+the plain-Python step loop around the numba kernels.
 
-Used by the solver (dem.solver), the packing preparation, the benchmark and the
-tests. Everything the loop needs to continue lives in ``System.state`` (arrays)
-and ``System.scalars``, so that a checkpoint is a dump of both
-(:func:`dem.solver.save_state`).
+Used by the solver (dem.solver), the packing preparation, the benchmark and the tests. Everything
+the loop needs to continue lives in ``System.state`` (arrays) and ``System.scalars``, so that a
+checkpoint is a dump of both (:func:`dem.state.save_state`). The kernels take the typed records of
+:mod:`dem.records`, built over those arrays by :meth:`System.records`.
 """
 
 from __future__ import annotations
@@ -18,12 +18,15 @@ from granbench.cases import detmath
 from granbench.cases.bodies import MOTION_CODES, plane_axes
 from granbench.cases.driver import BlowUp
 
-from . import bodies, contact, integrate, neighbours, stepper
+from . import accumulate, bodies, integrate, neighbours, pairs, stepper
+from .records import (CONTACT_LAWS, ROLLING_MODELS, SHAPES, Motion, Pairs, State, Step, Sums, Walls,  # noqa: F401
+                      law_from)
 
 
 @dataclass
 class Wall:
-    """A contact primitive: a plane or rectangular panel, or the inside of a cylinder shell.
+    """A contact primitive: a plane or rectangular panel, the inside of a cylinder shell, or the
+    outside of a sphere (``shape = "sphere"``: centre ``point``, radius ``radius``).
 
     Panel (``shape = "panel"``): ``normal`` points into the domain (the side the grains are on;
     both sides with ``two_sided``); ``u``/``v`` are in-plane axes, with the panel limits along
@@ -80,10 +83,6 @@ def box_walls(lo, hi, friction_base, friction_side, top=False):
     return w
 
 
-CONTACT_LAWS = ("linear", "hertz_mindlin")                         # index = the kernels' ``law``
-ROLLING_MODELS = ("none", "constant_torque", "elastic_plastic")     # index = the kernels' ``rmodel``
-
-
 class DemBlowUp(BlowUp):
     """The integration produced NaN, an overlap beyond the bound or an absurd speed."""
 
@@ -102,8 +101,9 @@ class System:
                  bounds=None, nchunk=None, health=None, rolling_friction=0.0, fixed=None, history=None,
                  periodic_x=None, rolling_model="none", rolling_damping=0.0, contact_model="linear"):
         """Contact parameters: either ``kn, ks, beta, mu`` (one stiffness-form material) or
-        ``cpar`` (7, M, M) = (kn_c, kn_m, ks_c, ks_m, gn, gt, mu) per pair of grain materials
-        (:func:`cases.derived.contact_parameters`) with ``mat`` (N,) each grain's material.
+        ``cpar``: :func:`cases.derived.contact_parameters`' named (M, M) arrays (kn_c, kn_m, ks_c,
+        ks_m, gn, gt, mu) per pair of grain materials, or the same stacked in that order into one
+        (7, M, M) table (:func:`dem.records.law_from`), with ``mat`` (N,) each grain's material.
         ``periodic_x = (x0, L)``: periodic along x over [x0, x0 + L): a grain leaving one side
         re-enters the other (wrapped at each neighbour rebuild; between rebuilds it may lie up to
         skin/2 outside), pairs act across the seam by minimum image, and contacts keep their
@@ -112,10 +112,10 @@ class System:
 
         ``contact_model``: "linear" or "hertz_mindlin" (then ``cpar`` rows 0 and 2 hold (4/3) E* and
         8 G*, Pa, and rows 4, 5 the Tsuji dashpot factors: :func:`cases.derived.contact_parameters`).
-        Rolling resistance (dem.contact.rolling_torque): ``rolling_model`` "none" | "constant_torque"
+        Rolling resistance (dem.law.rolling_torque): ``rolling_model`` "none" | "constant_torque"
         | "elastic_plastic" with μ_r = ``rolling_friction`` (a non-zero μ_r with "none" is refused)
         and, for "elastic_plastic", η_r = ``rolling_damping`` (0 ≤ η_r < 1). The type-C rolling
-        springs live in ``state["rhist"]`` (pairs) and ``state["whist_roll"]`` (walls), carried like
+        springs live in ``state.rhist`` (pairs) and ``state.whist_roll`` (walls), carried like
         the tangential springs; with the other models those arrays are empty."""
         if contact_model not in CONTACT_LAWS:
             raise ValueError(f"contact_model must be one of {', '.join(CONTACT_LAWS)}, got {contact_model!r}")
@@ -130,7 +130,7 @@ class System:
             raise ValueError(f"rolling_damping must lie in [0, 1), got {rolling_damping!r}")
         if rolling_damping and rolling_model != "elastic_plastic":
             raise ValueError(f"rolling_damping = {rolling_damping!r} needs rolling_model = 'elastic_plastic'")
-        self.law = CONTACT_LAWS.index(contact_model)
+        self.law_code = CONTACT_LAWS.index(contact_model)
         self.rmodel = ROLLING_MODELS.index(rolling_model)
         self.mu_r = float(rolling_friction)
         self.eta_r = float(rolling_damping)
@@ -151,16 +151,17 @@ class System:
             inv_inertia = np.where(fixed, 0.0, inv_inertia)
         if cpar is None:
             cpar = np.array([kn, 0.0, ks, 0.0, 2.0 * beta, 2.0 * beta, mu], float).reshape(7, 1, 1)
-        self.cpar = np.ascontiguousarray(cpar, dtype=np.float64)
+        self.law = law_from(cpar, self.law_code, self.rmodel, self.mu_r, self.eta_r)
+        nmat = self.law.kn_c.shape[0]
         mat = np.zeros(n, np.int64) if mat is None else np.ascontiguousarray(mat, dtype=np.int64)
-        if mat.shape != (n,) or (n and (mat.min() < 0 or mat.max() >= self.cpar.shape[1])):
-            raise ValueError(f"grain materials must be {n} indices below {self.cpar.shape[1]}")
+        if mat.shape != (n,) or (n and (mat.min() < 0 or mat.max() >= nmat)):
+            raise ValueError(f"grain materials must be {n} indices below {nmat}")
         self.walls = list(walls)
         nw = len(self.walls)
         spring = self.rmodel == 2          # type C keeps a rolling spring per contact
         nchunk = int(nchunk or max(1, min(256, n // 64)))
         self.nchunk = nchunk
-        self.state = dict(
+        self.state = State(
             pos=pos,
             vel=np.zeros((n, 3)) if vel is None else np.ascontiguousarray(vel, dtype=np.float64).copy(),
             omega=np.zeros((n, 3)) if omega is None else np.ascontiguousarray(omega, dtype=np.float64).copy(),
@@ -215,74 +216,96 @@ class System:
             # contact springs of a previous system with the same particles and walls (and the rolling
             # springs when both are type C)
             h_pstart, h_pair_j, h_hist, h_whist = history[:4]
+            st = self.state
             neighbours.carry_history(np.asarray(h_pstart, np.int64), np.asarray(h_pair_j, np.int32),
-                                     np.asarray(h_hist, float), self.state["pstart"], self.state["pair_j"],
-                                     self.state["hist"])
-            self.state["whist"][:] = h_whist
+                                     np.asarray(h_hist, float), st.pstart, st.pair_j, st.hist)
+            st.whist[:] = h_whist
             if spring and len(history) == 6 and len(history[4]):
                 neighbours.carry_history(np.asarray(h_pstart, np.int64), np.asarray(h_pair_j, np.int32),
-                                         np.asarray(history[4], float), self.state["pstart"], self.state["pair_j"],
-                                         self.state["rhist"])
-                self.state["whist_roll"][:] = history[5]
+                                         np.asarray(history[4], float), st.pstart, st.pair_j, st.rhist)
+                st.whist_roll[:] = history[5]
         self.compute_forces(dt_hist=0.0, acc_weight=0.0)
 
     def history(self):
         """(pstart, pair_j, hist, whist): the contact springs, to hand to a new System; with the
         type-C rolling model also (rhist, whist_roll), the rolling springs."""
         s = self.state
-        out = (s["pstart"].copy(), s["pair_j"].copy(), s["hist"].copy(), s["whist"].copy())
+        out = (s.pstart.copy(), s.pair_j.copy(), s.hist.copy(), s.whist.copy())
         if self.rmodel == 2:
-            out += (s["rhist"].copy(), s["whist_roll"].copy())
+            out += (s.rhist.copy(), s.whist_roll.copy())
         return out
 
     def rebuild_gather(self):
         """Recreate the per-particle gather lists from the stored pair list (after a restore)."""
         s = self.state
-        self._gstart, self._gidx = neighbours._gather_csr(self.n, s["pstart"], s["pair_i"], s["pair_j"])
-        npair = s["pair_i"].shape[0]
+        self._gstart, self._gidx = neighbours._gather_csr(self.n, s.pstart, s.pair_i, s.pair_j)
+        npair = s.pair_i.shape[0]
         self._pforce = np.zeros((npair, 3))
         self._ptorque = np.zeros((npair, 3))
         self._prtorque = np.zeros((npair if self.rmodel else 0, 3))
 
+    # ------------------------------------------------------------ records
+    def records(self):
+        """(grains, pairs, primitives, sums, step): the :mod:`dem.records` views over the current
+        arrays, for the kernels (rebuilt after each neighbour rebuild, which replaces the pair arrays)."""
+        s = self.state
+        pr = Pairs(s.pair_i, s.pair_j, s.hist, s.rhist, self._pforce, self._ptorque, self._prtorque,
+                   self._gstart, self._gidx)
+        prim = self.primitives._replace(active=s.w_active, hist=s.whist, rhist=s.whist_roll)
+        sums = Sums(s.wall_acc, s.wall_tacc, s.wall_pacc, s.p_acc, self.pwall, self.nbins, self._chunk_disp,
+                    self._chunk_ovl, self._wall_ovl)
+        step = Step(self.dt, 0.5 * self.skin, float(self.health.max_overlap_fraction), self.period_x,
+                    self.any_moving, s.gravity)
+        return s.grains(), pr, prim, sums, step
+
     # ------------------------------------------------------------ set-up
     def _set_wall_arrays(self):
+        """The primitives' record (:class:`dem.records.Walls`, current pose) and their motion
+        (:class:`dem.records.Motion`, t = 0 pose) from :attr:`walls`."""
         nw = len(self.walls)
-        self.w_point = np.zeros((nw, 3))
-        self.w_normal = np.zeros((nw, 3))
-        self.w_u = np.zeros((nw, 3))
-        self.w_v = np.zeros((nw, 3))
-        self.w_lim = np.zeros((nw, 4))
-        self.w_mu = np.zeros(nw)
-        self.w_flags = np.zeros((nw, 4), np.int64)   # shape (0 panel, 1 cylinder), two-sided, moving, moments
-        self.w_rad = np.zeros(nw)
-        self.w_kin = np.zeros((nw, 3, 3))            # linear velocity, angular velocity, centre
-        self.m_ref = np.zeros((nw, 5, 3))            # t = 0 pose: point, normal, u, v, centre
-        self.m_par = np.zeros((nw, 10))              # code, axis (3), ω, V (3), start, ramp
+        v3 = lambda: np.zeros((nw, 3))  # noqa: E731
+        v1 = lambda: np.zeros(nw)  # noqa: E731
+        i1 = lambda: np.zeros(nw, np.int64)  # noqa: E731
+        pr = Walls(point=v3(), normal=v3(), u=v3(), v=v3(), umin=v1(), umax=v1(), vmin=v1(), vmax=v1(),
+                   radius=v1(), mu=v1(), shape=i1(), two_sided=i1(), moving=i1(), moments=i1(),
+                   active=self.state.w_active, lin_vel=v3(), ang_vel=v3(), centre=v3(),
+                   hist=self.state.whist, rhist=self.state.whist_roll)
+        mo = Motion(code=i1(), axis=v3(), omega=v1(), velocity=v3(), start=v1(), ramp=v1(), ref_point=v3(),
+                    ref_normal=v3(), ref_u=v3(), ref_v=v3(), ref_centre=v3())
         for k, w in enumerate(self.walls):
             n, u, v = w.axes()
-            self.w_point[k] = w.point
-            self.w_normal[k] = n
-            self.w_u[k] = u
-            self.w_v[k] = v
-            self.w_lim[k] = (w.umin, w.umax, w.vmin, w.vmax)
-            self.w_mu[k] = w.friction
+            pr.point[k] = w.point
+            pr.normal[k] = n
+            pr.u[k] = u
+            pr.v[k] = v
+            pr.umin[k], pr.umax[k], pr.vmin[k], pr.vmax[k] = w.umin, w.umax, w.vmin, w.vmax
+            pr.mu[k] = w.friction
             code = MOTION_CODES[w.motion]
-            self.w_flags[k] = ({"panel": 0, "cylinder": 1}[w.shape], int(w.two_sided), int(code != 0),
-                               int(w.body >= 0 or code != 0))
-            self.w_rad[k] = w.radius
+            if w.shape not in SHAPES:
+                raise ValueError(f"wall {w.name!r}: shape {w.shape!r} is not one of {', '.join(SHAPES)}")
+            pr.shape[k] = SHAPES.index(w.shape)
+            pr.two_sided[k] = int(w.two_sided)
+            pr.moving[k] = int(code != 0)
+            pr.moments[k] = int(w.body >= 0 or code != 0)
+            pr.radius[k] = w.radius
             centre = np.asarray(w.centre if w.centre is not None else w.point, float)
-            self.w_kin[k, 2] = centre
-            self.m_ref[k] = (self.w_point[k], n, u, v, centre)
+            pr.centre[k] = centre
+            mo.ref_point[k], mo.ref_normal[k], mo.ref_u[k], mo.ref_v[k], mo.ref_centre[k] = pr.point[k], n, u, v, centre
             ax = np.asarray(w.axis, float)
-            ax = ax / detmath.norm3(ax)
-            self.m_par[k] = (code, *ax, w.omega, *np.asarray(w.velocity, float), w.start, w.ramp)
-        self.any_moving = bool(self.w_flags[:, 2].any()) if nw else False
+            mo.code[k] = code
+            mo.axis[k] = ax / detmath.norm3(ax)
+            mo.omega[k] = w.omega
+            mo.velocity[k] = np.asarray(w.velocity, float)
+            mo.start[k] = w.start
+            mo.ramp[k] = w.ramp
+        self.primitives = pr
+        self.motion = mo
+        self.any_moving = bool(pr.moving.any()) if nw else False
 
     def update_poses(self, t=None):
         """Moving primitives to their pose at ``t`` (default: the system time)."""
         if self.any_moving:
-            bodies.update_poses(self.time if t is None else float(t), self.m_ref, self.m_par, self.w_point,
-                                self.w_normal, self.w_u, self.w_v, self.w_kin)
+            bodies.update_poses(self.time if t is None else float(t), self.motion, self.primitives)
 
     def wall_index(self, name):
         return [w.name for w in self.walls].index(name)
@@ -290,7 +313,7 @@ class System:
     # ------------------------------------------------------------ views
     @property
     def n(self):
-        return self.state["pos"].shape[0]
+        return self.state.pos.shape[0]
 
     @property
     def time(self):
@@ -302,31 +325,32 @@ class System:
 
     def kinetic_energy(self):
         s = self.state
-        a = s["active"] & (s["inv_mass"] > 0)
-        kt = 0.5 * float(np.sum(s["mass"][a] * np.einsum("ij,ij->i", s["vel"][a], s["vel"][a])))
+        a = s.active & (s.inv_mass > 0)
+        kt = 0.5 * float(np.sum(s.mass[a] * np.einsum("ij,ij->i", s.vel[a], s.vel[a])))
         with np.errstate(divide="ignore"):
-            inertia = np.where(s["inv_inertia"] > 0, 1.0 / np.where(s["inv_inertia"] > 0, s["inv_inertia"], 1.0), 0.0)
-        kr = 0.5 * float(np.sum(inertia[a] * np.einsum("ij,ij->i", s["omega"][a], s["omega"][a])))
+            inertia = np.where(s.inv_inertia > 0, 1.0 / np.where(s.inv_inertia > 0, s.inv_inertia, 1.0), 0.0)
+        kr = 0.5 * float(np.sum(inertia[a] * np.einsum("ij,ij->i", s.omega[a], s.omega[a])))
         return kt, kr
 
     def active_mass(self):
         """Mass of the active, movable grains, kg."""
         s = self.state
-        a = s["active"] & (s["inv_mass"] > 0)
-        return float(s["mass"][a].sum())
+        a = s.active & (s.inv_mass > 0)
+        return float(s.mass[a].sum())
 
     def contacts_per_particle(self):
         """Mean number of particle-particle contacts per active particle (2 × contacts / N)."""
         s = self.state
-        i, j = s["pair_i"], s["pair_j"]
-        d = s["pos"][j] - s["pos"][i]
-        touching = np.einsum("ij,ij->i", d, d) < (s["radius"][i] + s["radius"][j]) ** 2
-        na = max(1, int(s["active"].sum()))
+        i, j = s.pair_i, s.pair_j
+        d = s.pos[j] - s.pos[i]
+        touching = np.einsum("ij,ij->i", d, d) < (s.radius[i] + s.radius[j]) ** 2
+        na = max(1, int(s.active.sum()))
         return 2.0 * float(touching.sum()) / na
 
     def nbytes(self):
         """Bytes held by the loop state (arrays), for the memory-per-particle figure."""
-        arrays = list(self.state.values()) + [self._pforce, self._ptorque, self._prtorque, self._gstart, self._gidx]
+        arrays = list(self.state.arrays().values()) + [self._pforce, self._ptorque, self._prtorque, self._gstart,
+                                                        self._gidx]
         return int(sum(a.nbytes for a in arrays if isinstance(a, np.ndarray)))
 
     # ------------------------------------------------------------ neighbours
@@ -336,43 +360,43 @@ class System:
             return 0
         s = self.state
         lo, hi = self.bounds
-        p = s["pos"]
+        p = s.pos
         ax = slice(1, 3) if self.period is not None else slice(0, 3)     # periodic x: no bound along x
-        out = s["active"] & (np.any(p[:, ax] < np.asarray(lo)[ax], axis=1) | np.any(p[:, ax] > np.asarray(hi)[ax], axis=1)
-                             | ~np.isfinite(p).all(axis=1))
+        out = s.active & (np.any(p[:, ax] < np.asarray(lo)[ax], axis=1) | np.any(p[:, ax] > np.asarray(hi)[ax], axis=1)
+                          | ~np.isfinite(p).all(axis=1))
         k = int(out.sum())
         if k:
-            self.scalars["lost_mass"] += float(s["mass"][out].sum())
+            self.scalars["lost_mass"] += float(s.mass[out].sum())
             self.scalars["lost_count"] += k
-            s["active"][out] = False
-            s["vel"][out] = 0.0
-            s["omega"][out] = 0.0
-            s["force"][out] = 0.0
-            s["torque"][out] = 0.0
-            s["whist"][out] = 0.0
+            s.active[out] = False
+            s.vel[out] = 0.0
+            s.omega[out] = 0.0
+            s.force[out] = 0.0
+            s.torque[out] = 0.0
+            s.whist[out] = 0.0
             if self.rmodel == 2:
-                s["whist_roll"][out] = 0.0
+                s.whist_roll[out] = 0.0
         return k
 
     def rebuild(self):
         s = self.state
         self.remove_outside()
-        if not np.isfinite(s["pos"][s["active"]]).all():
+        if not np.isfinite(s.pos[s.active]).all():
             raise DemBlowUp(f"non-finite particle position at t = {self.time:.6g} s (step {self.steps})")
         if self.period is not None:     # back into [x0, x0 + L): the same grain, the same pairs and springs
             x0, L = self.period
-            s["pos"][:, 0] = x0 + np.mod(s["pos"][:, 0] - x0, L)
-        pstart, pair_i, pair_j, gstart, gidx = neighbours.build_pairs(s["pos"], s["radius"], s["active"], self.skin,
+            s.pos[:, 0] = x0 + np.mod(s.pos[:, 0] - x0, L)
+        pstart, pair_i, pair_j, gstart, gidx = neighbours.build_pairs(s.pos, s.radius, s.active, self.skin,
                                                                       period=self.period)
         hist = np.zeros((pair_i.shape[0], 3))
-        if s["hist"].shape[0]:
-            neighbours.carry_history(s["pstart"], s["pair_j"], s["hist"], pstart, pair_j, hist)
+        if s.hist.shape[0]:
+            neighbours.carry_history(s.pstart, s.pair_j, s.hist, pstart, pair_j, hist)
         if self.rmodel == 2:    # the rolling springs by the same key
             rhist = np.zeros((pair_i.shape[0], 3))
-            if s["rhist"].shape[0]:
-                neighbours.carry_history(s["pstart"], s["pair_j"], s["rhist"], pstart, pair_j, rhist)
-            s["rhist"] = rhist
-        s.update(pstart=pstart, pair_i=pair_i, pair_j=pair_j, hist=hist)
+            if s.rhist.shape[0]:
+                neighbours.carry_history(s.pstart, s.pair_j, s.rhist, pstart, pair_j, rhist)
+            s.rhist = rhist
+        s.update(dict(pstart=pstart, pair_i=pair_i, pair_j=pair_j, hist=hist))
         self._gstart, self._gidx = gstart, gidx
         npair = pair_i.shape[0]
         if self._pforce.shape[0] != npair:
@@ -380,30 +404,22 @@ class System:
             self._ptorque = np.zeros((npair, 3))
         if self.rmodel and self._prtorque.shape[0] != npair:
             self._prtorque = np.zeros((npair, 3))
-        s["pos_build"][:] = s["pos"]
+        s.pos_build[:] = s.pos
         self._chunk_disp[:] = 0.0
         self.scalars["rebuilds"] += 1
 
     # ------------------------------------------------------------ forces
     def compute_forces(self, dt_hist, acc_weight):
-        s = self.state
+        """Forces and torques of the current state (no step); ``dt_hist`` (s) the springs' increment,
+        ``acc_weight`` (s) the weight of this evaluation in the wall sums. Returns the largest overlap/d."""
         self.update_poses()
+        g, pr, prim, sums, step = self.records()
         ovl_p = 0.0
-        if s["pair_i"].shape[0]:
-            contact.pair_forces(s["pos"], s["vel"], s["omega"], s["radius"], s["mass"], s["mat"], self.cpar,
-                                s["pair_i"], s["pair_j"], s["hist"], self._pforce, self._ptorque,
-                                dt_hist, self._chunk_ovl, self.period_x, self.law, self.rmodel, self.mu_r,
-                                self.eta_r, self.dt, s["rhist"], self._prtorque)
+        if pr.i.shape[0]:
+            pairs.pair_forces(g, pr, self.law, dt_hist, self.dt, self._chunk_ovl, self.period_x)
             ovl_p = self._chunk_ovl.max()
-        contact.gather_walls(s["pos"], s["vel"], s["omega"], s["radius"], s["mass"], s["mat"], self.cpar,
-                             s["active"], s["force"], s["torque"], self._gstart, self._gidx, s["pair_i"],
-                             self._pforce, self._ptorque,
-                             self.w_point, self.w_normal, self.w_u, self.w_v, self.w_lim, self.w_mu,
-                             s["w_active"], s["whist"], self.w_flags, self.w_rad, self.w_kin, s["gravity"],
-                             dt_hist, self.nchunk, s["wall_acc"], s["wall_tacc"], s["wall_pacc"], acc_weight,
-                             self.pwall, self.nbins, s["p_acc"], self._wall_ovl,
-                             s["inv_mass"], s["inv_inertia"], self.dt, 0, s["pos_build"], self._chunk_disp,
-                             self.law, self.rmodel, self.mu_r, self.eta_r, self._prtorque, s["whist_roll"])
+        accumulate.gather(g, pr, prim, self.law, sums, step.gravity, dt_hist, acc_weight, self.dt,
+                          accumulate.FORCES_ONLY)
         o = max(ovl_p, self._wall_ovl.max())
         if o > self.scalars["max_overlap"]:
             self.scalars["max_overlap"] = float(o)
@@ -412,21 +428,12 @@ class System:
     # ------------------------------------------------------------ stepping
     def step(self, nsteps=1):
         """Advance ``nsteps`` velocity-Verlet steps (compiled driver, dem.stepper)."""
-        s = self.state
         remaining = int(nsteps)
         drifted = False
         while remaining > 0:
-            done, status, o = stepper.advance(
-                remaining, drifted, self.time, s["pos"], s["vel"], s["omega"], s["force"], s["torque"], s["radius"],
-                s["mass"], s["mat"], self.cpar, s["inv_mass"], s["inv_inertia"], s["active"], s["pos_build"],
-                s["pair_i"], s["pair_j"], s["hist"], self._pforce, self._ptorque, self._gstart, self._gidx,
-                self.w_point, self.w_normal, self.w_u, self.w_v, self.w_lim, self.w_mu, s["w_active"], s["whist"],
-                self.w_flags, self.w_rad, self.w_kin, self.m_ref, self.m_par,
-                s["gravity"], self.dt, 0.5 * self.skin, self.nchunk,
-                s["wall_acc"], s["wall_tacc"], s["wall_pacc"], s["p_acc"], self.pwall, self.nbins,
-                self._chunk_disp, self._chunk_ovl, self._wall_ovl, self.health.max_overlap_fraction,
-                self.any_moving, self.period_x, self.law, self.rmodel, self.mu_r, self.eta_r,
-                s["rhist"], self._prtorque, s["whist_roll"])
+            g, pr, prim, sums, step = self.records()
+            done, status, o = stepper.advance(remaining, drifted, self.time, g, pr, prim, self.motion, self.law,
+                                              sums, step)
             remaining -= done
             self.scalars["steps"] += done
             self.scalars["time"] += done * self.dt
@@ -446,16 +453,13 @@ class System:
         s = self.state
         dt = self.dt
         for _ in range(int(nsteps)):
-            integrate.kick_drift(s["pos"], s["vel"], s["omega"], s["force"], s["torque"],
-                                 s["inv_mass"], s["inv_inertia"], s["active"], dt, s["pos_build"],
-                                 self._chunk_disp)
+            integrate.kick_drift(s.grains(), dt, self._chunk_disp)
             if not self._chunk_disp.max() <= 0.5 * self.skin:
                 self.rebuild()
             self.scalars["time"] += dt  # the forces of this step are those at its end time
             o = self.compute_forces(dt, dt)
             self.scalars["time"] -= dt
-            integrate.kick(s["vel"], s["omega"], s["force"], s["torque"], s["inv_mass"], s["inv_inertia"],
-                           s["active"], dt, self.nchunk)
+            integrate.kick(s.grains(), dt, self.nchunk)
             self.scalars["steps"] += 1
             self.scalars["time"] += dt
             self.scalars["acc_time"] += dt
@@ -465,9 +469,9 @@ class System:
     def check_health(self):
         """NaN and speed checks (call every output): raises DemBlowUp."""
         s = self.state
-        a = s["active"]
-        v = s["vel"][a]
-        if not (np.isfinite(v).all() and np.isfinite(s["pos"][a]).all() and np.isfinite(s["omega"][a]).all()):
+        a = s.active
+        v = s.vel[a]
+        if not (np.isfinite(v).all() and np.isfinite(s.pos[a]).all() and np.isfinite(s.omega[a]).all()):
             raise DemBlowUp(f"NaN/inf in the particle state at t = {self.time:.6g} s (step {self.steps})")
         if v.size:
             vmax = float(np.sqrt(np.einsum("ij,ij->i", v, v).max()))
@@ -481,14 +485,14 @@ class System:
         (angular impulse about each primitive's centre (nw, 3) N·m·s, work each primitive did
         on the grains (nw,) J). Resets the accumulators."""
         s = self.state
-        imp = s["wall_acc"].sum(axis=0)
-        pimp = s["p_acc"].sum(axis=0)[: self.nbins]
-        timp = s["wall_tacc"].sum(axis=0)
-        work = s["wall_pacc"].sum(axis=0)
+        imp = s.wall_acc.sum(axis=0)
+        pimp = s.p_acc.sum(axis=0)[: self.nbins]
+        timp = s.wall_tacc.sum(axis=0)
+        work = s.wall_pacc.sum(axis=0)
         t = self.scalars["acc_time"]
         o = self.scalars["max_overlap"]
-        for k in ("wall_acc", "p_acc", "wall_tacc", "wall_pacc"):
-            s[k][:] = 0.0
+        for a in (s.wall_acc, s.p_acc, s.wall_tacc, s.wall_pacc):
+            a[:] = 0.0
         self.scalars["acc_time"] = 0.0
         self.scalars["max_overlap"] = 0.0
         return (imp, pimp, t, o, timp, work) if moments else (imp, pimp, t, o)

@@ -802,7 +802,7 @@ def test_a_bad_dem_state_changes_nothing_in_the_system(dem_master, tmp_path):
     m.cache_folder = src / ".packings"
     m.prepare(None, False)
     m.release()
-    before = {k: v.copy() for k, v in m.sysm.state.items()}, dict(m.sysm.scalars)
+    before = {k: v.copy() for k, v in m.sysm.state.arrays().items()}, dict(m.sysm.scalars)
     shutil.copyfile(next(src.glob("r.ckpt.*.state.npz")), tmp_path / "s.npz")
     with np.load(tmp_path / "s.npz") as z:
         arrays = {k: z[k] for k in z.files}
@@ -810,7 +810,7 @@ def test_a_bad_dem_state_changes_nothing_in_the_system(dem_master, tmp_path):
     np.savez(tmp_path / "s.npz", **arrays)
     with pytest.raises(CheckpointError, match="pair_j"):
         m.load_state(tmp_path / "s.npz")
-    assert all(np.array_equal(m.sysm.state[k], v, equal_nan=True) for k, v in before[0].items())
+    assert all(np.array_equal(getattr(m.sysm.state, k), v, equal_nan=True) for k, v in before[0].items())
     assert m.sysm.scalars == before[1]
 
 

@@ -4,7 +4,7 @@ without changing what they compute, and puts its module attributes back."""
 import numpy as np
 
 from granbench.benchmarks.dem_chute import PHASES, phase_profile
-from granbench.dem import contact, integrate
+from granbench.dem import accumulate, integrate, pairs
 from granbench.dem.system import System, box_walls
 
 
@@ -20,16 +20,16 @@ def _bed(seed=3):
 
 def test_profile_times_every_phase_and_leaves_the_physics_alone():
     a, b = _bed(), _bed()
-    before = {k: getattr(m, k) for m, k in ((integrate, "kick_drift"), (integrate, "kick"),
-                                            (contact, "pair_forces"), (contact, "gather_walls"))}
+    before = {(m, k): getattr(m, k) for m, k in ((integrate, "kick_drift"), (integrate, "kick"),
+                                                 (pairs, "pair_forces"), (accumulate, "gather"))}
     prof = phase_profile(a, 400)
     b.step_python(400)
     for k in ("pos", "vel", "omega", "force"):
-        np.testing.assert_array_equal(a.state[k], b.state[k])      # the same kernels, the same order
+        np.testing.assert_array_equal(getattr(a.state, k), getattr(b.state, k))      # the same kernels, the same order
     assert set(prof) == set(PHASES) | {"total"}
     assert all(prof[k] > 0 for k in ("kick + drift", "pair forces", "walls, gravity, gather", "kick"))
     assert sum(prof[k] for k in PHASES) <= prof["total"]
     assert a.scalars["rebuilds"] == b.scalars["rebuilds"]
-    for (k, f) in before.items():
-        assert getattr(integrate if k.startswith("kick") else contact, k) is f
+    for (m, k), f in before.items():
+        assert getattr(m, k) is f
     assert "rebuild" not in vars(a)                              # the instance's wrapper is gone

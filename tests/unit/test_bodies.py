@@ -35,7 +35,7 @@ def _edit(text, old, new):
 
 # ------------------------------------------------------------------ refused inputs, each naming the key
 BAD = [
-    ("unknown-body-kind", DRUM, 'kind = "cylinder"', 'kind = "sphere"', ("bodies[0].kind", "'sphere'", "must be one of")),
+    ("unknown-body-kind", DRUM, 'kind = "cylinder"', 'kind = "cone"', ("bodies[0].kind", "'cone'", "must be one of")),
     ("zero-axis", DRUM, "axis = [0.0, 1.0, 0.0]", "axis = [0.0, 0.0, 0.0]", ("bodies[0].axis", "zero vector")),
     ("axis-not-a-vector", DRUM, "axis = [0.0, 1.0, 0.0]", "axis = [0.0, 1.0]", ("bodies[0].axis", "three numbers")),
     ("axis-nan", DRUM, "axis = [0.0, 1.0, 0.0]", "axis = [0.0, nan, 0.0]", ("bodies[0].axis", "finite")),
@@ -144,14 +144,14 @@ def test_numba_poses_match_the_python_formulas():
         ang = b.angular_velocity_rad_s * B.travel(t, b.start_time_s, b.ramp_time_s)
         for k, p in enumerate(prims):
             w = 2 + k  # vessel shell and its bottom come first
-            assert np.allclose(s.w_point[w], B.rotate(p.point, np.array(b.centre), b.axis, ang), atol=1e-15)
-            assert np.allclose(s.w_normal[w], B.rotate(p.normal, np.zeros(3), b.axis, ang), atol=1e-15)
-            assert np.allclose(s.w_u[w], B.rotate(p.u, np.zeros(3), b.axis, ang), atol=1e-15)
+            assert np.allclose(s.primitives.point[w], B.rotate(p.point, np.array(b.centre), b.axis, ang), atol=1e-15)
+            assert np.allclose(s.primitives.normal[w], B.rotate(p.normal, np.zeros(3), b.axis, ang), atol=1e-15)
+            assert np.allclose(s.primitives.u[w], B.rotate(p.u, np.zeros(3), b.axis, ang), atol=1e-15)
             om = B.speed_factor(t, b.start_time_s, b.ramp_time_s) * b.angular_velocity_rad_s * B.unit(b.axis)
-            assert np.allclose(s.w_kin[w, 1], om, atol=1e-15)
+            assert np.allclose(s.primitives.ang_vel[w], om, atol=1e-15)
             # velocity of a blade point from the kernel's (ω, centre) = the Python body_velocity
-            x = s.w_point[w] + 0.01 * s.w_u[w]
-            v = s.w_kin[w, 0] + np.cross(s.w_kin[w, 1], x - s.w_kin[w, 2])
+            x = s.primitives.point[w] + 0.01 * s.primitives.u[w]
+            v = s.primitives.lin_vel[w] + np.cross(s.primitives.ang_vel[w], x - s.primitives.centre[w])
             assert np.allclose(v, B.body_velocity(b, x, t)[0], atol=1e-15)
     # translation
     assert DB.travel(2.0, 1.0, 0.5) == B.travel(2.0, 1.0, 0.5)

@@ -57,7 +57,7 @@ from numpy._core._multiarray_umath import __cpu_features__
 import numba
 s = _reference_system()
 s.step(3000)
-np.savez(sys.argv[2], **{k: s.state[k] for k in ("pos", "vel", "omega", "hist")})
+np.savez(sys.argv[2], **{k: getattr(s.state, k) for k in ("pos", "vel", "omega", "hist")})
 v3 = __cpu_features__["X86_V3"] if "X86_V3" in __cpu_features__ else __cpu_features__.get("AVX2")
 print(json.dumps({"libm": libm, "avx2_dispatch": bool(v3),
                   "numba_cpu": numba.config.CPU_NAME or "host"}))

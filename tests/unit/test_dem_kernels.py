@@ -38,13 +38,13 @@ def test_forces_match_pure_python_loop(seed):
                dt=dt, skin=0.003, vel=vel, omega=om)
     st = s.state
     # give every listed pair and wall contact a random (non-tangent) spring: tests the rotation
-    st["hist"][:] = rng.normal(0, 2e-5, st["hist"].shape)
-    st["whist"][:] = rng.normal(0, 2e-5, st["whist"].shape)
-    hp = {(int(i), int(j)): st["hist"][p].copy() for p, (i, j) in enumerate(zip(st["pair_i"], st["pair_j"]))}
-    wh = st["whist"].copy()
+    st.hist[:] = rng.normal(0, 2e-5, st.hist.shape)
+    st.whist[:] = rng.normal(0, 2e-5, st.whist.shape)
+    hp = {(int(i), int(j)): st.hist[p].copy() for p, (i, j) in enumerate(zip(st.pair_i, st.pair_j))}
+    wh = st.whist.copy()
     s.take_wall_impulse()
     s.compute_forces(dt_hist=dt, acc_weight=1.0)
-    F, T, nh, nwh, WF = reference.forces(st["pos"], st["vel"], st["omega"], st["radius"], st["mass"], hp,
+    F, T, nh, nwh, WF = reference.forces(st.pos, st.vel, st.omega, st.radius, st.mass, hp,
                                          [(np.array(w.point), w.normal, w.friction) for w in walls],
                                          wh, KN, KS, BETA, MU, g, dt)
     ncontact = len(nh)
@@ -53,12 +53,12 @@ def test_forces_match_pure_python_loop(seed):
     caps = [np.linalg.norm(h) * KS for h in nh.values()]
     assert min(caps) < max(caps)
     scale = np.abs(F).max()
-    np.testing.assert_allclose(st["force"], F, rtol=0, atol=1e-12 * scale)
-    np.testing.assert_allclose(st["torque"], T, rtol=0, atol=1e-12 * np.abs(T).max())
-    for p, (i, j) in enumerate(zip(st["pair_i"], st["pair_j"])):
+    np.testing.assert_allclose(st.force, F, rtol=0, atol=1e-12 * scale)
+    np.testing.assert_allclose(st.torque, T, rtol=0, atol=1e-12 * np.abs(T).max())
+    for p, (i, j) in enumerate(zip(st.pair_i, st.pair_j)):
         want = nh.get((int(i), int(j)), np.zeros(3))
-        np.testing.assert_allclose(st["hist"][p], want, rtol=0, atol=1e-15)
-    np.testing.assert_allclose(st["whist"], nwh, rtol=0, atol=1e-15)
+        np.testing.assert_allclose(st.hist[p], want, rtol=0, atol=1e-15)
+    np.testing.assert_allclose(st.whist, nwh, rtol=0, atol=1e-15)
     imp, _, _, _ = s.take_wall_impulse()
     np.testing.assert_allclose(imp, WF, rtol=0, atol=1e-12 * scale)
 
@@ -77,7 +77,7 @@ s = System(pos, rad, density=2650.0, kn=4e5, ks=1e5, beta=0.3, mu=1.3, walls=box
            gravity=(0,0,-9.81), dt=6e-6, skin=0.0038, nchunk=16)
 s.step(3000)
 import sys
-np.save(sys.stdout.buffer, np.concatenate([s.state['pos'].ravel(), s.state['omega'].ravel(), s.take_wall_impulse()[0].ravel()]))
+np.save(sys.stdout.buffer, np.concatenate([s.state.pos.ravel(), s.state.omega.ravel(), s.take_wall_impulse()[0].ravel()]))
 """
     out = subprocess.run([sys.executable, "-c", code], capture_output=True, check=True).stdout
     return out
@@ -111,9 +111,9 @@ def test_history_survives_rebuilds():
         s.step(10)
         s.rebuild()                                      # pair list rebuilt, history carried by key
     assert s.scalars["rebuilds"] > 400
-    assert abs(s.state["vel"][1, 0]) < 1e-6             # stuck on its neighbour
-    assert np.abs(s.state["hist"]).max() > 0
-    assert abs(s.state["pos"][1, 0] - s.state["pos"][0, 0]) < 1e-4
+    assert abs(s.state.vel[1, 0]) < 1e-6             # stuck on its neighbour
+    assert np.abs(s.state.hist).max() > 0
+    assert abs(s.state.pos[1, 0] - s.state.pos[0, 0]) < 1e-4
 
 
 def test_forced_rebuilds_change_nothing():
@@ -132,7 +132,7 @@ def test_forced_rebuilds_change_nothing():
             s.step(1)
             if force_rebuild:
                 s.rebuild()
-        return s.state["pos"].copy(), s.state["omega"].copy(), s.scalars["rebuilds"]
+        return s.state.pos.copy(), s.state.omega.copy(), s.scalars["rebuilds"]
     a, wa, ra = run(False)
     b, wb, rb = run(True)
     assert rb > 10 * ra

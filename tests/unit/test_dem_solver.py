@@ -59,8 +59,8 @@ def test_save_and_load_state_continue_bitwise(tmp_path):
     assert extra == {"cursor": 7}
     a.step(1500)
     b.step(1500)
-    assert np.array_equal(a.state["pos"], b.state["pos"])
-    assert np.array_equal(a.state["omega"], b.state["omega"])
+    assert np.array_equal(a.state.pos, b.state.pos)
+    assert np.array_equal(a.state.omega, b.state.omega)
     assert a.scalars == b.scalars
 
 

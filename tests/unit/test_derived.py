@@ -195,7 +195,7 @@ def test_dem_bytes_per_grain_against_system_nbytes():
     s = System(pos, rng.uniform(0.0047, 0.0094, n), density=2650.0, kn=4e5, ks=1e5, beta=0.3, mu=1.3,
                walls=walls, gravity=(0, 0, -9.81), dt=6e-6, skin=0.0038, nchunk=16)
     s.step(5)
-    pairs = s.state["pair_i"].shape[0]
+    pairs = s.state.pair_i.shape[0]
     # the solver's own per-grain arrays (true mass, volume, id: 24 B) are not in System.nbytes
     predicted = n * (d.DEM_GRAIN_BYTES - 24 + d.DEM_WALL_SPRING_BYTES * len(walls)) + pairs * d.DEM_PAIR_BYTES
     assert s.nbytes() == pytest.approx(predicted, rel=0.05)

@@ -31,7 +31,7 @@ def test_settled_bed_base_force_equals_weight():
     s.take_wall_impulse()
     s.step(int(0.05 / dt))
     imp, _, t, _ = s.take_wall_impulse()
-    weight = float(s.state["mass"].sum()) * G
+    weight = float(s.state.mass.sum()) * G
     f_base = -imp[0, 2] / t
     # the interval-mean base force differs from the weight by the change of the
     # bed's vertical momentum over the interval / interval: with KE/m < 1e-6 J/kg

@@ -64,20 +64,20 @@ def test_body_contacts_match_the_plain_twin():
     rad = np.full(len(pos), r)
     kn, ks, beta = 200.0, 100.0, 0.3
     s = _system(pos, rad, walls, kn=kn, ks=ks, beta=beta, vel=vel)
-    s.state["omega"][:] = om
+    s.state.omega[:] = om
     s.scalars["time"] = t
     s.take_wall_impulse()
     s.compute_forces(dt_hist=0.0, acc_weight=1.0)
     imp, _, _, _, timp, work = s.take_wall_impulse(moments=True)
-    F, T, WF, WT, WP = reference.body_contacts(pos, vel, om, rad, s.state["mass"], walls, t, kn, ks, beta)
+    F, T, WF, WT, WP = reference.body_contacts(pos, vel, om, rad, s.state.mass, walls, t, kn, ks, beta)
     # the compiled forces include the (zero) gravity and no pair contacts (the grains are apart)
-    assert s.state["pair_i"].shape[0] == 0 or np.all(np.linalg.norm(
-        pos[s.state["pair_i"]] - pos[s.state["pair_j"]], axis=1) > 2 * r)
+    assert s.state.pair_i.shape[0] == 0 or np.all(np.linalg.norm(
+        pos[s.state.pair_i] - pos[s.state.pair_j], axis=1) > 2 * r)
     touching = np.linalg.norm(F, axis=1) > 0
     assert touching.sum() >= 12, "most planted grains must touch a body"
     scale = np.abs(F).max()
-    assert np.allclose(s.state["force"], F, rtol=1e-12, atol=1e-12 * scale)
-    assert np.allclose(s.state["torque"], T, rtol=1e-12, atol=1e-12 * scale * r)
+    assert np.allclose(s.state.force, F, rtol=1e-12, atol=1e-12 * scale)
+    assert np.allclose(s.state.torque, T, rtol=1e-12, atol=1e-12 * scale * r)
     assert np.allclose(imp, WF, rtol=1e-12, atol=1e-12 * scale)
     assert np.allclose(timp, WT, rtol=1e-12, atol=1e-12 * scale * 0.02)
     assert np.allclose(work, WP, rtol=1e-12, atol=1e-12 * scale * 0.01)
@@ -117,7 +117,7 @@ def test_locked_sphere_is_carried_up_to_atan_mu(mu):
     angles, rates = [], []
     while s.time < t_end:
         s.step(100)
-        x, v = s.state["pos"][0], s.state["vel"][0]
+        x, v = s.state.pos[0], s.state.vel[0]
         angles.append(_angle_from_bottom(x))
         rates.append((x[2] * v[0] - x[0] * v[2]) / (x[0] ** 2 + x[2] ** 2))   # dφ/dt, rad/s
     angles, rates = np.array(angles), np.array(rates)
@@ -144,11 +144,11 @@ def test_free_sphere_rolls_in_place_instead_of_climbing():
     angles = []
     while s.time < 3.5:
         s.step(500)
-        angles.append(_angle_from_bottom(s.state["pos"][0]))
+        angles.append(_angle_from_bottom(s.state.pos[0]))
     assert np.abs(angles).max() < 1.5
     # and it rolls on the wall without slip: its contact point moves with the wall (the spin itself
     # rocks with the centre, ω_s r = ωR − v_centre)
-    x, v, w = s.state["pos"][0], s.state["vel"][0], s.state["omega"][0]
+    x, v, w = s.state.pos[0], s.state.vel[0], s.state.omega[0]
     n = x / np.linalg.norm(x)
     v_contact = v + np.cross(w, r * n)
     v_wall = np.cross([0.0, omega, 0.0], x + r * n)
@@ -181,7 +181,7 @@ def test_blade_hit_restitutes_the_relative_normal_speed():
     def normal_speed():
         """Speed of the sphere relative to the blade along the blade's normal, at the blade point
         closest to the sphere's centre (m/s); positive: moving away from the blade's front."""
-        x, v = s.state["pos"][0], s.state["vel"][0]
+        x, v = s.state.pos[0], s.state.vel[0]
         phi_b = omega * s.time
         ub = np.array([math.cos(phi_b), math.sin(phi_b), 0.0])
         nb = np.array([-math.sin(phi_b), math.cos(phi_b), 0.0])

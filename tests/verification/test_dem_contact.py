@@ -47,7 +47,7 @@ def _collide(beta, wall, steps_per_tc=2000, v0=1.0):
     c = dashpot_coefficient(beta, meff, KN)
 
     def overlap_and_rate():
-        p, v = s.state["pos"], s.state["vel"]
+        p, v = s.state.pos, s.state.vel
         if wall:
             return R - p[0, 2], -v[0, 2]
         return 2 * R - (p[1, 0] - p[0, 0]), v[0, 0] - v[1, 0]
@@ -71,7 +71,7 @@ def _collide(beta, wall, steps_per_tc=2000, v0=1.0):
         prev = (t, d, f)
         if t_end is not None and d < 0:
             break
-    v = s.state["vel"]
+    v = s.state.vel
     if wall:
         e = v[0, 2] / v0
     else:
@@ -104,17 +104,17 @@ def test_restitution_converges_first_order():
 
 def _elastic_energy(s):
     st = s.state
-    a = st["active"]
-    p, r = st["pos"], st["radius"]
+    a = st.active
+    p, r = st.pos, st.radius
     e = 0.0
     d = np.sqrt(((p[:, None, :] - p[None, :, :]) ** 2).sum(-1))
     ov = (r[:, None] + r[None, :]) - d
     np.fill_diagonal(ov, 0.0)
     e += 0.5 * KN * 0.5 * float(np.sum(np.clip(ov, 0, None) ** 2))
     for k, w in enumerate(s.walls):
-        if not st["w_active"][k]:
+        if not st.w_active[k]:
             continue
-        sd = (p - np.asarray(w.point)) @ s.w_normal[k]
+        sd = (p - np.asarray(w.point)) @ s.primitives.normal[k]
         dl = np.where((sd > 0) & (sd < r) & a, r - sd, 0.0)
         e += 0.5 * KN * float(np.sum(dl ** 2))
     return e
@@ -139,9 +139,9 @@ def test_energy_conserved_without_damping_and_friction():
     for _ in range(5000):
         s.step(20)
         st = s.state
-        i, j = st["pair_i"], st["pair_j"]
-        d = np.linalg.norm(st["pos"][j] - st["pos"][i], axis=1)
-        now = {(a, b) for a, b, ok in zip(i, j, d < st["radius"][i] + st["radius"][j]) if ok}
+        i, j = st.pair_i, st.pair_j
+        d = np.linalg.norm(st.pos[j] - st.pos[i], axis=1)
+        now = {(a, b) for a, b, ok in zip(i, j, d < st.radius[i] + st.radius[j]) if ok}
         collisions += len(now - touching)
         touching = now
     e1 = sum(s.kinetic_energy()) + _elastic_energy(s)
@@ -152,7 +152,7 @@ def test_energy_conserved_without_damping_and_friction():
     # contact onset, random sign); 1e-3 is the bound, measured ~1e-5.
     assert abs(e1 - e0) / e0 < 1e-3
     # rotation never starts without friction (n × (−F_n n) is zero up to rounding)
-    assert np.abs(s.state["omega"]).max() < 1e-9
+    assert np.abs(s.state.omega).max() < 1e-9
 
 
 def test_momentum_conserved_to_roundoff():
@@ -172,14 +172,14 @@ def test_momentum_conserved_to_roundoff():
     dt = contact_duration_clamped(KN, m / 2, 0.3) / 30
     s = System(pos, rad, density=RHO, kn=KN, ks=KS, beta=0.3, mu=0.5, walls=[], gravity=(0, 0, 0),
                dt=dt, skin=0.001, vel=vel)
-    mass = s.state["mass"]
-    p0 = (mass[:, None] * s.state["vel"]).sum(0)
-    scale = float((mass * np.linalg.norm(s.state["vel"], axis=1)).sum())
+    mass = s.state.mass
+    p0 = (mass[:, None] * s.state.vel).sum(0)
+    scale = float((mass * np.linalg.norm(s.state.vel, axis=1)).sum())
     s.step(4000)
-    p1 = (mass[:, None] * s.state["vel"]).sum(0)
+    p1 = (mass[:, None] * s.state.vel).sum(0)
     # pair forces are computed once and applied ±: only the rounding of
     # v += dt/2·F/m per particle remains (~1e-16 relative per step)
     assert np.abs(p1 - p0).max() / scale < 1e-12
     # the test is not vacuous: there were collisions that changed the velocities
     assert s.scalars["rebuilds"] > 1
-    assert np.abs(s.state["omega"]).max() > 0
+    assert np.abs(s.state.omega).max() > 0

@@ -75,7 +75,7 @@ def test_normal_force_is_hertz(delta):
     δ = 1e-7 of 2R = 1e-2 carries a relative rounding of ~1e-11): products of the same factors, so
     rtol 1e-12."""
     s = _static_pair(delta)
-    f, x = s.state["force"], s.state["pos"]
+    f, x = s.state.force, s.state.pos
     d = 2 * R - (x[1, 0] - x[0, 0])
     want = 4.0 / 3.0 * ES * math.sqrt(R / 2) * d ** 1.5
     assert f[1, 0] == pytest.approx(want, rel=1e-12) and -f[0, 0] == pytest.approx(want, rel=1e-12)
@@ -83,8 +83,8 @@ def test_normal_force_is_hertz(delta):
     w = System(np.array([[0.0, 0.0, R - delta]]), np.array([R]), density=RHO, cpar=_cpar(0.5),
                walls=[Wall("base", (0, 0, 0), (0, 0, 1), 0.5)], gravity=(0, 0, 0), dt=1e-9, skin=0.2 * R,
                contact_model="hertz_mindlin", nchunk=1)
-    d = R - w.state["pos"][0, 2]
-    assert w.state["force"][0, 2] == pytest.approx(4.0 / 3.0 * 2 * ES * math.sqrt(R) * d ** 1.5, rel=1e-12)
+    d = R - w.state.pos[0, 2]
+    assert w.state.force[0, 2] == pytest.approx(4.0 / 3.0 * 2 * ES * math.sqrt(R) * d ** 1.5, rel=1e-12)
 
 
 def test_force_exponent_and_tangential_stiffness():
@@ -92,20 +92,20 @@ def test_force_exponent_and_tangential_stiffness():
     gives F_t = −k_t v_t dt with k_t = 8 G* √(R* δ) (e = 1: no dashpot; the overlap changes by
     round-off during that step only, the normal does not turn: rtol 1e-9)."""
     ds = np.logspace(-7, -4, 7)
-    fs = [_static_pair(d).state["force"][1, 0] for d in ds]
+    fs = [_static_pair(d).state.force[1, 0] for d in ds]
     slope = np.polyfit(np.log(ds), np.log(fs), 1)[0]
     assert slope == pytest.approx(1.5, abs=1e-9)      # δ's rounding (above) at 1e-7: ~1e-11 in log F
     delta, vt, dt = 1e-5, 1e-3, 1e-7
     s = _static_pair(delta, vt=vt, dt=dt, e=1.0)
     s.step(1)
-    br = s.state["pos"][1] - s.state["pos"][0]
+    br = s.state.pos[1] - s.state.pos[0]
     d, n = 2 * R - np.linalg.norm(br), br / np.linalg.norm(br)
     kt = 8 * GS * math.sqrt(R / 2 * d)
     # the half-step velocity the spring integrates is vt (the first half kick saw no tangential force);
     # the normal has turned by vt dt/2R = 1e-8 rad: compare the tangential part of the force
-    f = s.state["force"][0]
+    f = s.state.force[0]
     ft = f - (f @ n) * n
-    assert s.state["hist"][0, 1] == pytest.approx(vt * dt, rel=1e-9)
+    assert s.state.hist[0, 1] == pytest.approx(vt * dt, rel=1e-9)
     assert ft[1] == pytest.approx(-kt * vt * dt, rel=1e-7)
 
 
@@ -128,7 +128,7 @@ def _impact(v, e, nsub, wall=False):
         s.step(1)
         st = s.state
         t.append(s.time)
-        d.append(R - st["pos"][0, 2] if wall else 2 * R - (st["pos"][1, 0] - st["pos"][0, 0]))
+        d.append(R - st.pos[0, 2] if wall else 2 * R - (st.pos[1, 0] - st.pos[0, 0]))
         if d[-1] < 0 < d[-2]:
             break
         assert len(t) < 4 * nsub
@@ -136,7 +136,7 @@ def _impact(v, e, nsub, wall=False):
     a, b = np.flatnonzero(d > 0)[[0, -1]]
     t0 = t[a - 1] + (t[a] - t[a - 1]) * (-d[a - 1]) / (d[a] - d[a - 1])
     t1 = t[b] + (t[b + 1] - t[b]) * d[b] / (d[b] - d[b + 1])
-    vout = -st["vel"][0, 2] if wall else st["vel"][1, 0] - st["vel"][0, 0]
+    vout = -st.vel[0, 2] if wall else st.vel[1, 0] - st.vel[0, 0]
     return t1 - t0, vout / v if not wall else -vout / v
 
 
@@ -322,7 +322,7 @@ def test_rolling_resistance_with_hertz(model, eta):
     for _ in range(60):          # 0.042 s: it stops at v0/a = 0.036 s
         s.step(50)
         t.append(s.time)
-        v.append(s.state["vel"][0, 0])
+        v.append(s.state.vel[0, 0])
     t, v = np.array(t), np.array(v)
     sel = (np.arange(len(t)) >= 10) & (v > 0.2 * v0)
     assert sel.sum() > 20

@@ -63,7 +63,7 @@ def test_no_contact_missed_between_rebuilds():
     for _ in range(300):
         s.step(5)
         st = s.state
-        listed = set(zip(st["pair_i"].tolist(), st["pair_j"].tolist()))
-        touching = brute_force_pairs(st["pos"], st["radius"], st["active"], 0.0)
+        listed = set(zip(st.pair_i.tolist(), st.pair_j.tolist()))
+        touching = brute_force_pairs(st.pos, st.radius, st.active, 0.0)
         assert touching <= listed
     assert s.scalars["rebuilds"] > 3

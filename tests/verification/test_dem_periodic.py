@@ -60,21 +60,21 @@ def test_contact_and_its_spring_survive_the_seam():
     for _ in range(40):
         a.step(500)
         b.step(500)
-        crossed |= bool((a.state["pos"][:, 0] < 0.5 * L).any())
+        crossed |= bool((a.state.pos[:, 0] < 0.5 * L).any())
         # the same place modulo the period (within what the velocity bound below allows over 0.04 s)
-        np.testing.assert_allclose(np.mod(a.state["pos"][:, 0] - (L - 0.01), L),
-                                   np.mod(b.state["pos"][:, 0] - 5.0, L), rtol=0, atol=1e-9)
-        np.testing.assert_allclose(a.state["pos"][:, 1:], b.state["pos"][:, 1:], rtol=0, atol=1e-9)
+        np.testing.assert_allclose(np.mod(a.state.pos[:, 0] - (L - 0.01), L),
+                                   np.mod(b.state.pos[:, 0] - 5.0, L), rtol=0, atol=1e-9)
+        np.testing.assert_allclose(a.state.pos[:, 1:], b.state.pos[:, 1:], rtol=0, atol=1e-9)
         # forces differ by k_s × 2e-11 m ≈ 2e-6 N at most on grains of 1.4 g over 0.04 s: dv ≤ 6e-5 m/s
-        np.testing.assert_allclose(a.state["vel"], b.state["vel"], rtol=0, atol=6e-5)
-        np.testing.assert_allclose(a.state["omega"], b.state["omega"], rtol=0, atol=6e-5 / R)
-        assert a.state["hist"].shape == b.state["hist"].shape == (1, 3)
+        np.testing.assert_allclose(a.state.vel, b.state.vel, rtol=0, atol=6e-5)
+        np.testing.assert_allclose(a.state.omega, b.state.omega, rtol=0, atol=6e-5 / R)
+        assert a.state.hist.shape == b.state.hist.shape == (1, 3)
         # the spring is a sum of 2e4 increments v_t dt ≈ 1e-7 m computed from positions whose rounding
         # differs between the twins (|x| ≈ 0.1 vs ≈ 5 m: ulp 1.4e-17 vs 8.9e-16 m): ≤ 2e4 × 8.9e-16 ≈ 2e-11 m
-        np.testing.assert_allclose(a.state["hist"], b.state["hist"], rtol=0, atol=2e-11)
+        np.testing.assert_allclose(a.state.hist, b.state.hist, rtol=0, atol=2e-11)
     assert crossed and a.scalars["rebuilds"] > 2                     # it wrapped, through rebuilds
-    assert np.abs(a.state["hist"]).max() > 1e-7                      # a loaded spring, carried over
-    assert (a.state["pos"][:, 0] >= -0.5 * a.skin).all() and (a.state["pos"][:, 0] < L + 0.5 * a.skin).all()
+    assert np.abs(a.state.hist).max() > 1e-7                      # a loaded spring, carried over
+    assert (a.state.pos[:, 0] >= -0.5 * a.skin).all() and (a.state.pos[:, 0] < L + 0.5 * a.skin).all()
 
 
 def _gas(beta, mu_pair, mu_base, seed=2, n=150, L=0.12):
@@ -93,12 +93,12 @@ def _gas(beta, mu_pair, mu_base, seed=2, n=150, L=0.12):
 
 def _energy(s):
     st = s.state
-    m = st["mass"]
-    ke = 0.5 * (m * (st["vel"] ** 2).sum(axis=1)).sum() + 0.5 * ((0.4 * m * R * R) * (st["omega"] ** 2).sum(axis=1)).sum()
-    pe = (m * 9.81 * st["pos"][:, 2]).sum()
+    m = st.mass
+    ke = 0.5 * (m * (st.vel ** 2).sum(axis=1)).sum() + 0.5 * ((0.4 * m * R * R) * (st.omega ** 2).sum(axis=1)).sum()
+    pe = (m * 9.81 * st.pos[:, 2]).sum()
     el = 0.0
-    pos, L = st["pos"], s.period[1]
-    for i, j in zip(st["pair_i"], st["pair_j"]):
+    pos, L = st.pos, s.period[1]
+    for i, j in zip(st.pair_i, st.pair_j):
         d = pos[j] - pos[i]
         d[0] -= L * math.floor(d[0] / L + 0.5)
         dl = 2 * R - np.linalg.norm(d)
@@ -115,13 +115,13 @@ def test_momentum_along_x_is_conserved_across_the_seam():
     grains collide and cross the seam many times (with friction and damping between grains)."""
     s = _gas(beta=0.3, mu_pair=0.5, mu_base=0.0)
     L = s.period[1]
-    p0 = float((s.state["mass"] * s.state["vel"][:, 0]).sum())
-    x_unwrapped = s.state["pos"][:, 0].copy()
+    p0 = float((s.state.mass * s.state.vel[:, 0]).sum())
+    x_unwrapped = s.state.pos[:, 0].copy()
     for _ in range(20):
-        x_before = s.state["pos"][:, 0].copy()
+        x_before = s.state.pos[:, 0].copy()
         s.step(1000)
-        x_unwrapped += np.mod(s.state["pos"][:, 0] - x_before + L / 2, L) - L / 2
-        p = float((s.state["mass"] * s.state["vel"][:, 0]).sum())
+        x_unwrapped += np.mod(s.state.pos[:, 0] - x_before + L / 2, L) - L / 2
+        p = float((s.state.mass * s.state.vel[:, 0]).sum())
         # round-off of summing ~1e-4 N·s momenta over 1e5 contact updates: far below 1e-12 N·s
         assert abs(p - p0) < 1e-12, (p, p0)
     crossed = int(((x_unwrapped < 0) | (x_unwrapped >= L)).sum())

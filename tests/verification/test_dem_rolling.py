@@ -66,9 +66,9 @@ def _trace(s, nsteps, every=1):
     for _ in range(nsteps // every):
         s.step(every)
         t.append(s.time)
-        x.append(s.state["pos"][0, 0])
-        v.append(s.state["vel"][0, 0])
-        w.append(s.state["omega"][0, 1])
+        x.append(s.state.pos[0, 0])
+        v.append(s.state.vel[0, 0])
+        w.append(s.state.omega[0, 1])
     return np.array(t), np.array(x), np.array(v), np.array(w)
 
 
@@ -224,13 +224,13 @@ def test_pair_and_wall_torques_spin_down_a_gear_pair(model, eta):
     w, t = [], []
     for _ in range(40):      # 200 of the ~350 steps to the stop
         s.step(5)
-        w.append(s.state["omega"][:, 2].copy())
+        w.append(s.state.omega[:, 2].copy())
         t.append(s.time)
     w = np.array(w)
     rate = np.polyfit(t[5:], w[5:, 0], 1)[0]
     assert rate == pytest.approx(-MU_R * fn * 1.5 * R / I, rel=1e-6)
     assert np.abs(w[:, 0] + w[:, 1]).max() < 1e-12 * 50.0
-    assert np.abs(s.state["vel"]).max() < 1e-12
+    assert np.abs(s.state.vel).max() < 1e-12
     assert w[-1, 0] > 0          # still spinning at the end: the rate is measured, not the stop
 
 
@@ -243,7 +243,7 @@ def test_type_c_pair_and_wall_springs_make_the_gear_pair_oscillate():
     Velocity Verlet's frequency error is (Ω dt)²/24 = 2e-4 here; the period from the zero crossings
     of ω over 4 periods (linear interpolation) is asserted to rtol 2e-3."""
     s, _ = _gear_pair("elastic_plastic", 0.0)
-    s.state["omega"][:, 2] = (0.5, -0.5)
+    s.state.omega[:, 2] = (0.5, -0.5)
     s.compute_forces(dt_hist=0.0, acc_weight=0.0)
     om = math.sqrt(3.75 * KS / M)
     n = int(4.2 * 2 * math.pi / om / s.dt)
@@ -251,14 +251,14 @@ def test_type_c_pair_and_wall_springs_make_the_gear_pair_oscillate():
     for _ in range(n):
         s.step(1)
         t.append(s.time)
-        w.append(s.state["omega"][0, 2])
+        w.append(s.state.omega[0, 2])
     t, w = np.array(t), np.array(w)
     k = np.flatnonzero((w[:-1] > 0) & (w[1:] <= 0))
     tz = t[k] + (t[k + 1] - t[k]) * w[k] / (w[k] - w[k + 1])
     period = np.diff(tz).mean()
     assert len(tz) >= 4 and period == pytest.approx(2 * math.pi / om, rel=2e-3)
     assert np.abs(w).max() == pytest.approx(0.5, rel=1e-3)       # elastic, undamped: no loss
-    assert np.abs(s.state["rhist"]).max() > 0 and np.abs(s.state["whist_roll"]).max() > 0
+    assert np.abs(s.state.rhist).max() > 0 and np.abs(s.state.whist_roll).max() > 0
 
 
 def test_rolling_torque_against_a_rotating_body_uses_the_relative_spin():
@@ -278,7 +278,7 @@ def test_rolling_torque_against_a_rotating_body_uses_the_relative_spin():
                    rolling_model="constant_torque", rolling_friction=MU_R)
         s.take_wall_impulse()
         s.compute_forces(dt_hist=0.0, acc_weight=1.0)
-        tq = s.state["torque"][0]
+        tq = s.state.torque[0]
         assert tq[1] == pytest.approx(want, rel=1e-12, abs=1e-18) and abs(tq[0]) < 1e-18 and abs(tq[2]) < 1e-18
         _, _, _, _, timp, _ = s.take_wall_impulse(moments=True)
         assert timp[0, 1] == pytest.approx(-want, rel=1e-12, abs=1e-18)
@@ -304,19 +304,19 @@ def _energy(s):
     contact (pairs and walls), ½ |M_k|²/k_r per type-C rolling spring (k_r = k_s R*²)."""
     st = s.state
     kt, kr = s.kinetic_energy()
-    e = kt + kr + float(np.sum(st["mass"] * G * st["pos"][:, 2]))
-    pi, pj = st["pair_i"], st["pair_j"]
-    d = st["pos"][pj] - st["pos"][pi]
-    rs = st["radius"][pi] + st["radius"][pj]
+    e = kt + kr + float(np.sum(st.mass * G * st.pos[:, 2]))
+    pi, pj = st.pair_i, st.pair_j
+    d = st.pos[pj] - st.pos[pi]
+    rs = st.radius[pi] + st.radius[pj]
     e += 0.5 * KN * float(np.sum(np.maximum(rs - np.sqrt((d * d).sum(1)), 0.0) ** 2))
-    e += 0.5 * KS * float(np.sum(st["hist"] ** 2)) + 0.5 * KS * float(np.sum(st["whist"] ** 2))
-    if st["rhist"].shape[0]:
-        rstar = st["radius"][pi] * st["radius"][pj] / rs
-        e += 0.5 * float(np.sum((st["rhist"] ** 2).sum(1) / (KS * rstar ** 2)))
-        e += 0.5 * float(np.sum((st["whist_roll"] ** 2).sum(2) / (KS * st["radius"][:, None] ** 2)))
+    e += 0.5 * KS * float(np.sum(st.hist ** 2)) + 0.5 * KS * float(np.sum(st.whist ** 2))
+    if st.rhist.shape[0]:
+        rstar = st.radius[pi] * st.radius[pj] / rs
+        e += 0.5 * float(np.sum((st.rhist ** 2).sum(1) / (KS * rstar ** 2)))
+        e += 0.5 * float(np.sum((st.whist_roll ** 2).sum(2) / (KS * st.radius[:, None] ** 2)))
     for w in range(len(s.walls)):
-        h = (st["pos"] - s.w_point[w]) @ s.w_normal[w]
-        e += 0.5 * KN * float(np.sum((np.maximum(st["radius"] - h, 0.0) * (h > 0)) ** 2))
+        h = (st.pos - s.primitives.point[w]) @ s.primitives.normal[w]
+        e += 0.5 * KN * float(np.sum((np.maximum(st.radius - h, 0.0) * (h > 0)) ** 2))
     return e
 
 
@@ -339,7 +339,7 @@ def test_rolling_resistance_only_dissipates():
             e.append(_energy(s))
         de = np.diff(e)
         assert de.max() <= 1e-15 * e[0], (model, de.max())
-        assert s.state["pair_i"].shape[0] > 0 and e[-1] < 0.85 * e[0]     # collisions did dissipate (~20 %)
+        assert s.state.pair_i.shape[0] > 0 and e[-1] < 0.85 * e[0]     # collisions did dissipate (~20 %)
         ends[model] = e[-1]
     assert ends["constant_torque"] < ends["none"] and ends["elastic_plastic"] < ends["none"]
 
@@ -392,7 +392,7 @@ def write_reference(path=REFERENCE):
     s.step(REFERENCE_STEPS)
     prov = dict(describe(), steps=REFERENCE_STEPS, git_commit=git_commit())
     np.savez_compressed(path, provenance=np.array(json.dumps(prov)),
-                        **{k: s.state[k] for k in ("pos", "vel", "omega", "hist")})
+                        **{k: getattr(s.state, k) for k in ("pos", "vel", "omega", "hist")})
 
 
 def test_model_none_reproduces_the_stored_reference_within_its_tolerance():
@@ -406,7 +406,7 @@ def test_model_none_reproduces_the_stored_reference_within_its_tolerance():
     with np.load(REFERENCE, allow_pickle=False) as ref:
         made_by = json.loads(str(ref["provenance"]))
         for k in ("pos", "vel", "omega", "hist"):
-            a, b = s.state[k], ref[k]
+            a, b = getattr(s.state, k), ref[k]
             assert a.shape == b.shape, (k, a.shape, b.shape)
             tol = REFERENCE_RTOL * np.abs(b).max()
             err = float(np.abs(a - b).max())
@@ -421,9 +421,9 @@ def test_zero_mu_r_is_bitwise_model_none():
     for model in ("none", "constant_torque", "elastic_plastic"):
         s = _reference_system(rolling_model=model)
         s.step(3000)
-        runs[model] = {k: s.state[k].copy() for k in ("pos", "vel", "omega", "hist")}
+        runs[model] = {k: getattr(s.state, k).copy() for k in ("pos", "vel", "omega", "hist")}
         if model == "elastic_plastic":
-            assert s.state["rhist"].shape == s.state["hist"].shape and not np.abs(s.state["rhist"]).any()
+            assert s.state.rhist.shape == s.state.hist.shape and not np.abs(s.state.rhist).any()
     for model in ("constant_torque", "elastic_plastic"):
         for k, a in runs["none"].items():
             assert np.array_equal(a, runs[model][k]), (model, k)
@@ -442,9 +442,9 @@ def test_type_c_springs_survive_rebuilds_checkpoints_and_the_periodic_seam(tmp_p
     b = _reference_system(rolling_model="elastic_plastic", rolling_friction=0.1, rolling_damping=0.3)
     solver.load_state(b, tmp_path / "c.npz")
     b.step(2000)
-    assert a.scalars["rebuilds"] > 5 and np.abs(a.state["rhist"]).max() > 0
+    assert a.scalars["rebuilds"] > 5 and np.abs(a.state.rhist).max() > 0
     for k in ("pos", "vel", "omega", "hist", "rhist", "whist_roll"):
-        assert np.array_equal(a.state[k], b.state[k]), k
+        assert np.array_equal(getattr(a.state, k), getattr(b.state, k)), k
 
     def rolling_pair(x0, period):
         # two spheres one on top of the other on a plane, rolling along +x together (the pair contact
@@ -462,15 +462,15 @@ def test_type_c_springs_survive_rebuilds_checkpoints_and_the_periodic_seam(tmp_p
     for _ in range(30):
         p.step(100)
         q.step(100)
-        crossed |= p.state["pos"][:, 0].max() < 0.05
-        dx = np.mod(p.state["pos"][:, 0] - q.state["pos"][:, 0] + 5.0, L)
+        crossed |= p.state.pos[:, 0].max() < 0.05
+        dx = np.mod(p.state.pos[:, 0] - q.state.pos[:, 0] + 5.0, L)
         dx = np.where(dx > L / 2, dx - L, dx)
         assert np.abs(dx).max() < 1e-12
         # the overlaps (~1e-7 m) are differences of positions near 0.1 m and 5.1 m: their rounding
         # differs by ~1e-15 m, 1e-8 of δ, and so do the normal forces and the limits μ_r R* F_n
         for k in ("vel", "omega", "rhist", "whist_roll"):
-            np.testing.assert_allclose(p.state[k], q.state[k], rtol=0, atol=1e-6 * max(1e-30, np.abs(q.state[k]).max()))
-    assert crossed and np.abs(q.state["rhist"]).max() > 0 and np.abs(q.state["whist_roll"]).max() > 0
+            np.testing.assert_allclose(getattr(p.state, k), getattr(q.state, k), rtol=0, atol=1e-6 * max(1e-30, np.abs(getattr(q.state, k)).max()))
+    assert crossed and np.abs(q.state.rhist).max() > 0 and np.abs(q.state.whist_roll).max() > 0
 
 
 # ------------------------------------------------------------------ case files

@@ -29,7 +29,7 @@ def _sphere(theta_deg, mu, lock_rotation=False, vel=(0.0, 0.0, 0.0), beta=0.3):
 
 def test_sphere_at_rest_base_force_equals_weight():
     s = _sphere(0.0, 0.466)
-    s.state["pos"][0, 2] += 0.3 * M * G / KN        # start a little off equilibrium: it must settle
+    s.state.pos[0, 2] += 0.3 * M * G / KN        # start a little off equilibrium: it must settle
     s.step(20000)
     s.take_wall_impulse()
     s.step(2000)
@@ -46,7 +46,7 @@ def _fit_acc(s, nsteps, every=50):
     for _ in range(nsteps // every):
         s.step(every)
         t.append(s.time)
-        v.append(s.state["vel"][0, 0])
+        v.append(s.state.vel[0, 0])
     return np.polyfit(t, v, 1)[0]
 
 
@@ -59,7 +59,7 @@ def test_incline_locked_rotation_slides():
     # equilibrium): the only error is the initial loading transient of the fit,
     # measured ~1e-5, so rtol 1e-4.
     assert a == pytest.approx(sliding_acceleration(math.radians(th), mu), rel=1e-4)
-    assert s.state["omega"].max() == 0.0
+    assert s.state.omega.max() == 0.0
 
 
 def test_incline_free_rotation_rolls():
@@ -73,7 +73,7 @@ def test_incline_free_rotation_rolls():
     assert a == pytest.approx(rolling_acceleration(math.radians(th), mu), rel=1e-3)
     assert a == pytest.approx(5.0 / 7.0 * G * 0.5, rel=1e-3)
     # rolls: contact point at rest, v = ω r
-    v, w = s.state["vel"][0, 0], s.state["omega"][0, 1]
+    v, w = s.state.vel[0, 0], s.state.omega[0, 1]
     assert w * R == pytest.approx(v, rel=1e-3)
 
 
@@ -91,7 +91,7 @@ def test_slip_on_flat_ends_at_2v0_over_7mug():
     t_prev, slip_prev, t_end = 0.0, v0, None
     while s.time < 2 * ts:
         s.step(1)
-        slip = s.state["vel"][0, 0] - R * s.state["omega"][0, 1]   # contact-point speed
+        slip = s.state.vel[0, 0] - R * s.state.omega[0, 1]   # contact-point speed
         if t_end is None and slip <= 0.0:
             t_end = t_prev + (s.time - t_prev) * slip_prev / (slip_prev - slip)
         t_prev, slip_prev = s.time, slip
@@ -101,8 +101,8 @@ def test_slip_on_flat_ends_at_2v0_over_7mug():
     s.step(4000)
     # then rolls at 5/7 v0 (no rolling resistance); the residual spring
     # oscillation is damped away: rtol 1e-3
-    assert s.state["vel"][0, 0] == pytest.approx(5.0 / 7.0 * v0, rel=1e-3)
-    assert R * s.state["omega"][0, 1] == pytest.approx(5.0 / 7.0 * v0, rel=1e-3)
+    assert s.state.vel[0, 0] == pytest.approx(5.0 / 7.0 * v0, rel=1e-3)
+    assert R * s.state.omega[0, 1] == pytest.approx(5.0 / 7.0 * v0, rel=1e-3)
 
 
 def _panel(mu=0.0):
