@@ -63,14 +63,14 @@ class Primitive:
     """One contact primitive of a body (module docstring); vectors of shape (3,)."""
 
     body: int
-    shape: str                 # "panel" | "cylinder"
-    point: np.ndarray
-    normal: np.ndarray         # panel: unit normal (into the domain if one-sided); cylinder: unit axis
+    shape: str                 # "panel" | "cylinder" | "sphere" (dem.geometry.SHAPES)
+    point: np.ndarray          # panel: a point of its plane; cylinder: the start of the axis; sphere: the centre
+    normal: np.ndarray         # panel: unit normal (into the domain if one-sided); cylinder: unit axis; sphere: ẑ
     u: np.ndarray
     v: np.ndarray
     lim: tuple                 # panel: (umin, umax, vmin, vmax), ±inf unbounded; cylinder: (0, L, 0, 0)
     two_sided: bool = False
-    radius: float = 0.0        # cylinder: R
+    radius: float = 0.0        # cylinder, sphere: R
 
 
 def body_primitives(b, index: int) -> list[Primitive]:
@@ -85,6 +85,9 @@ def body_primitives(b, index: int) -> list[Primitive]:
         n = unit(np.cross(eu, ev))
         return [Primitive(index, "panel", p0, n, unit(eu), unit(ev), (0.0, float(np.linalg.norm(eu)), 0.0,
                                                                        float(np.linalg.norm(ev))), two_sided=True)]
+    if b.kind == "sphere":     # grains outside; its axes only turn with it (the contact needs none)
+        ez, ex, ey = np.array([0.0, 0.0, 1.0]), np.array([1.0, 0.0, 0.0]), np.array([0.0, 1.0, 0.0])
+        return [Primitive(index, "sphere", p0, ez, ex, ey, (0.0, 0.0, 0.0, 0.0), radius=float(b.radius_m))]
     a = unit(b.axis)
     e1 = reference_direction(a)
     e2 = np.cross(a, e1)
@@ -163,9 +166,11 @@ def clearance(prim: Primitive, pos) -> np.ndarray:
     """Distance (m) from the points ``pos`` (N, 3) to the primitive's surface on the grains' side:
     a sphere of radius r at a point overlaps the primitive when clearance < r. One-sided panels
     give the signed distance (negative: behind the face); a cylinder R − ρ inside its span
-    (+inf outside it)."""
+    (+inf outside it); a sphere |x − c| − R (negative: inside it)."""
     pos = np.atleast_2d(np.asarray(pos, float))
     d = pos - prim.point
+    if prim.shape == "sphere":
+        return np.linalg.norm(d, axis=1) - prim.radius
     if prim.shape == "cylinder":
         s = d @ prim.normal
         rho = np.linalg.norm(d - np.outer(s, prim.normal), axis=1)
@@ -350,7 +355,12 @@ def _shape_panel(b) -> str:
     return f"panel at {tuple(b.point_m)} m, edges {tuple(b.edge_u_m)}, {tuple(b.edge_v_m)} m"
 
 
-SHAPE_TEXT = {"cylinder": _shape_cylinder, "blades": _shape_blades, "plane": _shape_plane, "panel": _shape_panel}
+def _shape_sphere(b) -> str:
+    return f"sphere R {b.radius_m:g} m centred at {tuple(b.point_m)} m"
+
+
+SHAPE_TEXT = {"cylinder": _shape_cylinder, "blades": _shape_blades, "plane": _shape_plane, "panel": _shape_panel,
+              "sphere": _shape_sphere}
 """Body kind → its one-line description (every kind of cases.schema.BODY_KINDS has one: a test checks)."""
 
 

@@ -98,7 +98,7 @@ def _axis_distance(x, centre, axis) -> float:
 def _reach(case, b) -> tuple[float, str]:
     """(R, what): the largest distance (m) from body ``b``'s rotation axis of any of its points that
     a grain can touch (an upper bound: a shell's and a blade's axis ends plus their radius, a
-    panel's corners, a plane's part inside the domain box)."""
+    sphere's centre plus its radius, a panel's corners, a plane's part inside the domain box)."""
     c, ax = b.centre, b.axis
     if b.kind in ("cylinder", "blades"):
         p0 = [float(v) for v in b.point_m]
@@ -106,6 +106,8 @@ def _reach(case, b) -> tuple[float, str]:
         p1 = [p + b.length_m * float(a) / n for p, a in zip(p0, b.axis)]
         r = max(_axis_distance(p0, c, ax), _axis_distance(p1, c, ax)) + b.radius_m
         return r, "the shell" if b.kind == "cylinder" else "the blade tips"
+    if b.kind == "sphere":
+        return _axis_distance(b.point_m, c, ax) + b.radius_m, "the sphere's farthest point"
     if b.kind == "panel":
         p0, u, v = b.point_m, b.edge_u_m, b.edge_v_m
         corners = [[p + i * a + j * w for p, a, w in zip(p0, u, v)] for i in (0, 1) for j in (0, 1)]

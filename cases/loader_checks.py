@@ -16,6 +16,7 @@ from . import bodies, derived, limits, solvers
 from .loader_errors import NO_VALUE, CaseError
 from .loader_keys import _check_name
 from .schema import MAX_SNAPSHOTS, MAX_TIMESERIES_ROWS, Case
+from .schema_blocks import BODY_KEYS
 
 MAX_BODIES = 64
 
@@ -201,10 +202,8 @@ def _chute_checks(file, c: Case):
 
 _CHUTE_KEYS = ("chute_length_m", "chute_width_m", "gate_x_m", "sample_height_m",
                "retaining_wall", "wall_x_m", "wall_height_m")
-# which optional body keys each kind reads (the rest must be absent)
-_BODY_KEYS = {"plane": {"normal"}, "panel": {"edge_u_m", "edge_v_m"},
-              "cylinder": {"axis", "radius_m", "length_m", "caps"},
-              "blades": {"axis", "radius_m", "length_m", "count", "hub_radius_m", "phase_deg"}}
+# which optional body keys each kind reads (the rest must be absent): cases.schema_blocks.BODY_KEYS
+_BODY_KEYS = BODY_KEYS
 _SHAPE_KEYS = {"normal", "edge_u_m", "edge_v_m", "axis", "radius_m", "length_m", "caps", "count", "hub_radius_m",
                "phase_deg"}
 _BODY_DEFAULTS = {"caps": "both", "hub_radius_m": 0.0, "phase_deg": 0.0}
@@ -306,6 +305,8 @@ def _bodies_checks(file, c: Case):
         names.append(b.name)
         used = _BODY_KEYS[b.kind]
         for k in sorted(_SHAPE_KEYS - used):
+            if k == "axis" and b.motion == "rotation":
+                continue            # any body may turn: then axis is its rotation axis
             v = getattr(b, k)
             if v is not None and v != _BODY_DEFAULTS.get(k):
                 raise CaseError(file, f"{key}.{k}", v, f"not a key of a {b.kind} body (it reads "

@@ -104,7 +104,13 @@ class Geometry:
         return None if self.wall_x_m is None else self.wall_x_m - self.gate_x_m
 
 
-BODY_KINDS = ("plane", "panel", "cylinder", "blades")
+BODY_KINDS = ("plane", "panel", "cylinder", "blades", "sphere")
+# the optional shape keys each kind reads (the loader refuses the others; the rest of a kind's keys
+# are required unless they have a default)
+BODY_KEYS = {"plane": {"normal"}, "panel": {"edge_u_m", "edge_v_m"},
+             "cylinder": {"axis", "radius_m", "length_m", "caps"},
+             "blades": {"axis", "radius_m", "length_m", "count", "hub_radius_m", "phase_deg"},
+             "sphere": {"radius_m"}}
 MOTIONS = ("fixed", "rotation", "translation")
 
 
@@ -124,6 +130,8 @@ class Body:
       ``axis``: blade k spans radii [hub_radius_m, radius_m] in the direction at angle
       ``phase_deg + 360 k/count`` from the reference direction e1 and ``length_m`` along the axis.
       e1 = the unit part of x̂ perpendicular to the axis (ŷ if the axis is along x).
+    * ``sphere``: a rigid sphere obstacle of ``radius_m`` centred at ``point_m``; grains are outside
+      it. It rotates about ``axis`` through ``centre_m`` or translates like any body.
 
     Motion (a rigid motion from the pose above at t = 0): ``fixed``; ``rotation`` at
     ``angular_velocity_rad_s`` (right-handed about ``axis``) about the axis through ``centre_m``
@@ -134,17 +142,19 @@ class Body:
     """
 
     name: str = spec("1", "body name (letters, digits, _ and -): names its result columns")
-    kind: str = spec("1", "shape: plane, panel, cylinder or blades (the keys each reads: Body docstring)",
+    kind: str = spec("1", "shape: plane, panel, cylinder, blades or sphere (the keys each reads: Body docstring)",
                      choices=BODY_KINDS)
     friction: float = spec("1", "Coulomb friction coefficient grain–body", ge=0)
-    point_m: Vec3 = spec("m", "plane: a point on it; panel: a corner; cylinder, blades: the start of the axis")
+    point_m: Vec3 = spec("m", "plane: a point on it; panel: a corner; cylinder, blades: the start of the axis; "
+                         "sphere: its centre")
     normal: Optional[Vec3] = spec("1", "plane: normal into the domain", default=None, required_if=("kind", "plane"))
     edge_u_m: Optional[Vec3] = spec("m", "panel: first edge from the corner", default=None,
                                     required_if=("kind", "panel"))
     edge_v_m: Optional[Vec3] = spec("m", "panel: second edge from the corner", default=None,
                                     required_if=("kind", "panel"))
     axis: Optional[Vec3] = spec("1", "cylinder, blades: axis direction; rotation: the rotation axis", default=None)
-    radius_m: Optional[float] = spec("m", "cylinder: inner radius; blades: outer (tip) radius", default=None, gt=0)
+    radius_m: Optional[float] = spec("m", "cylinder: inner radius; blades: outer (tip) radius; sphere: its radius",
+                                    default=None, gt=0)
     length_m: Optional[float] = spec("m", "cylinder, blades: extent along the axis from point_m", default=None, gt=0)
     caps: str = spec("1", "cylinder: which ends are closed", default="both", choices=("both", "start", "end", "none"))
     count: Optional[int] = spec("1", "blades: number of blades", default=None, ge=1, le=64,

@@ -1,6 +1,8 @@
 """Slow, obvious twins of the force kernels (pure Python/NumPy), for the tests.
 
-Same contact law as :mod:`dem.contact`, written with vectors and a double loop.
+Same contact law as :mod:`dem.law`, written with vectors and a double loop; the contact geometry of
+:mod:`dem.geometry` written plainly (a sphere obstacle's through :func:`cases.bodies.clearance`, the
+loader's t = 0 overlap test).
 """
 
 from __future__ import annotations
@@ -12,7 +14,7 @@ import numpy as np
 
 def contact_law(delta, n, v, h, meff, kn, ks, beta, mu, dt):
     """Force on body i (normal n from i to the other body, v = relative contact
-    velocity of i) and the updated spring; see dem.contact for the convention."""
+    velocity of i) and the updated spring; see dem.law for the convention."""
     vn = float(v @ n)
     fn = kn * delta + 2 * beta * math.sqrt(meff * kn) * vn
     if fn <= 0:
@@ -80,7 +82,7 @@ def forces(pos, vel, omega, radius, mass, hist_pairs, walls, whist, kn, ks, beta
 
 def body_contacts(pos, vel, omega, radius, mass, walls, t, kn, ks, beta, dt=0.0):
     """Force and torque on each grain from moving body primitives, written plainly (a twin of the
-    wall loop of :func:`dem.contact.gather_walls` for panels, two-sided panels and cylinder shells,
+    primitive loop of :func:`dem.accumulate.gather` for panels, two-sided panels, cylinder shells and spheres,
     with the body's velocity at the contact point), with fresh tangential springs (``dt`` = 0
     gives the dashpot-only tangential force). ``walls``: :class:`dem.system.Wall` in their t = 0
     pose; the pose at ``t`` follows :mod:`cases.bodies` (Rodrigues rotation, travel).
@@ -112,7 +114,13 @@ def body_contacts(pos, vel, omega, radius, mass, walls, t, kn, ks, beta, dt=0.0)
             p, c, nrm, u, v, om, vlin = p0, c0, nrm0, u0, v0, np.zeros(3), np.zeros(3)
         for i in range(n):
             r = pos[i] - p
-            if wall.shape == "cylinder":
+            if wall.shape == "sphere":
+                prim = cb.Primitive(-1, "sphere", p, nrm, u, v, (0.0, 0.0, 0.0, 0.0), radius=wall.radius)
+                gap = float(cb.clearance(prim, pos[i])[0])
+                if gap >= radius[i] or gap + wall.radius == 0.0:
+                    continue
+                nn, dist = -r / np.linalg.norm(r), gap      # the contact point: on its surface, gap from the centre
+            elif wall.shape == "cylinder":
                 s = r @ nrm
                 if not 0.0 <= s <= wall.umax:
                     continue

@@ -94,8 +94,9 @@ def plan(case) -> BodiesPlan:
                 problems.append(f"{tag}: more than {MAX_PLANES} planes (the MPM model's limit)")
             else:
                 planes.append(i)
-        else:  # pragma: no cover - the schema's choices
-            problems.append(f"{tag}: unknown body kind {b.kind!r}")
+        else:   # a kind the MPM model has no contact for (e.g. sphere)
+            problems.append(f"{tag}: the MPM model has no contact with a {b.kind} body (it has one cylinder and "
+                            f"fixed unbounded planes)")
     if n.dim != 2:
         which = f" ({_tag(cyl, case.bodies[cyl])})" if cyl is not None else ""
         problems.insert(0, f"numerics.mpm.dim = {n.dim}: the MPM model of a bodies geometry{which} is 2-D plane "
