@@ -65,6 +65,7 @@ class Workload:
     box_hi: np.ndarray
     density: float = DENSITY
     params: dict = field(default_factory=dict)
+    vel: np.ndarray | None = None      # (N, 3) initial velocities (lj); None = at rest
 
     @property
     def n(self) -> int:
@@ -81,7 +82,8 @@ class Workload:
 
 def generate(seed: int = 0, lx: float = 40.0, ly: float = 20.0, base_nx: int = 38, base_ny: int = 24,
              base_roughness: float = 0.3, base_jitter: float = 0.1, nx: int = 38, ny: int = 19,
-             n_flow: int = 31088, dz: float = 1.05, jitter: float = 0.02, d: float = 1.0) -> Workload:
+             n_flow: int = 31088, dz: float = 0.85, stagger: bool = True, jitter: float = 0.02,
+             d: float = 1.0, surface_velocity: float = 0.0) -> Workload:
     """A deterministic chute workload from rest (lj units, d = 1 unless ``d`` says otherwise).
 
     Base (frozen, like LAMMPS's type-2 group): ``base_nx`` × ``base_ny`` sites of a triangular
@@ -94,20 +96,33 @@ def generate(seed: int = 0, lx: float = 40.0, ly: float = 20.0, base_nx: int = 3
     group bottom bottom``), so those overlaps carry no force. The holes of the lattice are smaller
     than a flowing sphere (circumradius ≈ 0.6 d < 1 d), so nothing falls through.
 
-    Flowing spheres: a simple lattice ``nx`` × ``ny`` per layer (spacings lx/nx, ly/ny, both
-    > d by default: 1.053 d), layers ``dz`` apart from just above the base's highest bump, filled
-    layer by layer until ``n_flow`` are placed (the top layer is partial), each centre moved by
-    up to ±``jitter`` d per coordinate. With the defaults no two flowing spheres touch
-    (smallest in-layer gap 0.053 d − 2 × 0.02 d > 0), and none touches the base. All start at
-    rest: the flow starts from a loose lattice (solid fraction 0.45) that collapses onto the base
-    under gravity and then accelerates down the slope (+x).
+    Flowing spheres: a lattice of ``nx`` × ``ny`` per layer (spacings lx/nx, ly/ny, both > d by
+    default: 1.053 d), layers ``dz`` apart from just above the base's highest bump, every other
+    layer shifted by half a spacing in x and y when ``stagger`` (a body-centred stacking, so that
+    layers can be closer than d: the nearest neighbour in the next layer is √((lx/2nx)² +
+    (ly/2ny)² + dz²) = 1.143 d away at the defaults), filled layer by layer until ``n_flow`` are
+    placed (the top layer is partial), each centre moved by up to ±``jitter`` d per coordinate.
+    With the defaults no two flowing spheres touch (smallest gap: in-layer 0.053 d − 2 × 0.02 d,
+    between layers 0.143 d − 2√3 × 0.02 d, both > 0) and none touches the base. The solid fraction
+    of the lattice is 722 π/6 / (40 × 20 × 0.85) = 0.556, the density of a dense chute flow, and
+    its height (≈ 37.5 d with the base) is that of LAMMPS's data.chute (box z 37.3), so the start
+    does not collapse much; all spheres start at rest and the flow accelerates down the slope (+x).
+
+    ``surface_velocity`` u_s > 0 starts the flowing spheres with a Bagnold profile along +x,
+    u(z) = u_s (1 − (1 − ζ)^{3/2}), ζ = (z − z_base)/(z_top − z_base), instead of at rest (mean
+    KE per sphere ≈ 0.45 u_s²/2; u_s ≈ 10.5 gives the 25 per flowing sphere of LAMMPS's data.chute
+    snapshot). Measured: from rest (u_s = 0) the default lattice slides, then jams at 26° (KE per
+    sphere peaks near 2 at step 27 500 and falls to 0.27 by step 39 000, benchmarks/peer/README.md).
 
     The default counts give LAMMPS's published size: 32 000 atoms, 912 frozen, 31 088 flowing."""
     if base_ny % 2:
         raise ValueError(f"base_ny={base_ny} must be even (the half-spacing row shift must be periodic in y)")
     ax, ay = lx / nx, ly / ny
-    if min(ax, ay) - 2 * jitter < d or dz - 2 * jitter < d:
-        raise ValueError(f"flowing lattice spacings ({ax:.4g}, {ay:.4g}, {dz:.4g}) minus 2×jitter must exceed d={d}")
+    between = math.sqrt((ax / 2) ** 2 + (ay / 2) ** 2 + dz ** 2) - 2 * math.sqrt(3) * jitter if stagger \
+        else dz - 2 * jitter
+    if min(ax, ay) - 2 * jitter <= d or between <= d:
+        raise ValueError(f"flowing lattice spacings ({ax:.4g}, {ay:.4g}, dz {dz:.4g}, stagger {stagger}) "
+                         f"less the jitter must exceed d={d}: spheres would overlap at the start")
     per_layer = nx * ny
     n_layers = -(-int(n_flow) // per_layer)
     rng = np.random.default_rng(seed)
@@ -124,18 +139,29 @@ def generate(seed: int = 0, lx: float = 40.0, ly: float = 20.0, base_nx: int = 3
     # flowing
     z0 = 0.5 * d + base_roughness * d + d + 0.05 * d
     k, j, i = np.meshgrid(np.arange(n_layers), np.arange(ny), np.arange(nx), indexing="ij")
-    flow = np.stack([(i.ravel() + 0.5) * ax, (j.ravel() + 0.5) * ay, z0 + k.ravel() * dz], axis=1)[:int(n_flow)]
+    shift = 0.5 * (k.ravel() % 2) if stagger else 0.0
+    flow = np.stack([(i.ravel() + 0.5 + shift) * ax, (j.ravel() + 0.5 + shift) * ay, z0 + k.ravel() * dz],
+                    axis=1)[:int(n_flow)]
     flow += rng.uniform(-jitter, jitter, flow.shape) * d
+    flow[:, 0] %= lx
+    flow[:, 1] %= ly
     pos = np.concatenate([base, flow])
     frozen = np.zeros(len(pos), bool)
     frozen[:len(base)] = True
     diameter = np.full(len(pos), float(d))
     top = float(pos[:, 2].max()) + d
+    vel = None
+    if surface_velocity:
+        zb, zt = float(base[:, 2].max()), float(flow[:, 2].max())
+        zeta = np.clip((pos[:, 2] - zb) / (zt - zb), 0.0, 1.0)
+        vel = np.zeros_like(pos)
+        vel[:, 0] = np.where(frozen, 0.0, surface_velocity * (1.0 - (1.0 - zeta) ** 1.5))
     params = dict(seed=seed, lx=lx, ly=ly, base_nx=base_nx, base_ny=base_ny, base_roughness=base_roughness,
-                  base_jitter=base_jitter, nx=nx, ny=ny, n_flow=int(n_flow), dz=dz, jitter=jitter, d=d)
+                  base_jitter=base_jitter, nx=nx, ny=ny, n_flow=int(n_flow), dz=dz, stagger=stagger, jitter=jitter,
+                  d=d, surface_velocity=surface_velocity)
     return Workload(pos=pos, diameter=diameter, frozen=frozen, box_lo=np.array([0.0, 0.0, 0.0]),
                     box_hi=np.array([lx, ly, top]), density=DENSITY / d ** 3,
-                    params=params)
+                    params=params, vel=vel)
 
 
 def tiny(seed: int = 0) -> Workload:
@@ -182,6 +208,9 @@ def write_lammps(workload: Workload, folder, steps=30000, thermo_every: int = 10
     for k in range(w.n):
         x, y, z = w.pos[k]
         lines.append(f"{k + 1} {types[k]} {w.diameter[k]:.10g} {w.density:.17g} {x:.17g} {y:.17g} {z:.17g}")
+    if w.vel is not None:                  # atom_style sphere: atom-ID vx vy vz wx wy wz
+        lines += ["", "Velocities", ""]
+        lines += [f"{k + 1} {w.vel[k, 0]:.17g} {w.vel[k, 1]:.17g} {w.vel[k, 2]:.17g} 0 0 0" for k in range(w.n)]
     data = folder / "data.chute"
     data.write_text("\n".join(lines) + "\n")
     runs = _steps_list(steps)
@@ -215,7 +244,7 @@ fix             3 active nve/sphere
 compute         rot all erotate/sphere
 variable        ke_sphere equal ke/{w.n_flow}
 thermo_style    custom step atoms ke c_rot v_ke_sphere
-thermo_modify   norm no
+thermo_modify   norm no flush yes
 thermo          {int(thermo_every)}
 
 """ + "".join(f"run             {s}\n" for s in runs)
@@ -386,7 +415,7 @@ def to_granbench_arrays(workload: Workload, length_m: float = 1.0) -> dict:
     kn = KN * L ** 3                          # keeps kn d/(m g) the same (m ∝ L³, g ∝ L, d ∝ L)
     ks = KT * L ** 3
     m1 = float(DENSITY * math.pi / 6.0 * L ** 3)
-    out = {"pos": w.pos * L, "radius": w.diameter * L / 2.0, "mass": m, "frozen": w.frozen.copy(),
+    out = {"pos": w.pos * L, "vel": (np.zeros_like(w.pos) if w.vel is None else w.vel) * L, "radius": w.diameter * L / 2.0, "mass": m, "frozen": w.frozen.copy(),
            "lx": float(w.box_hi[0] - w.box_lo[0]) * L, "ly": float(w.box_hi[1] - w.box_lo[1]) * L,
            "z_floor": float(w.box_lo[2]) * L,
            "gravity": np.array([g * math.sin(th), 0.0, -g * math.cos(th)]),
@@ -441,6 +470,8 @@ def main(argv=None) -> int:
                        help="run segments, comma-separated: a start-up then timed windows (default 20000,10000)")
         p.add_argument("--thermo", type=int, default=100, help="thermo output every N steps (default 100)")
         p.add_argument("--tiny", action="store_true", help="the small test workload (192 spheres) instead")
+        p.add_argument("--surface-velocity", type=float, default=0.0,
+                       help="start with a Bagnold profile of this surface velocity along +x (default 0: at rest)")
         p.add_argument("--limit-damping", action="store_true",
                        help="add LAMMPS's limit_damping (normal force clamped at zero, like our law)")
     pw = sub.add_parser("write", help="write data.chute and in.chute")
@@ -465,7 +496,7 @@ def main(argv=None) -> int:
         print(res["version"])
         _report(res, 0, a.ke_from, a.ke_to)
         return 0
-    w = tiny(a.seed) if a.tiny else generate(seed=a.seed)
+    w = tiny(a.seed) if a.tiny else generate(seed=a.seed, surface_velocity=a.surface_velocity)
     paths = write_lammps(w, a.folder, a.steps, a.thermo, limit_damping=a.limit_damping)
     print(f"workload: {w.n} spheres ({w.n_flow} flowing, {int(w.frozen.sum())} frozen base), box "
           f"{w.box_hi[0]:g} × {w.box_hi[1]:g}, segments {a.steps}; wrote {paths['data']} and {paths['input']}")

@@ -110,10 +110,11 @@ def test_generator_is_deterministic_and_seeded():
 
 
 def test_no_flowing_sphere_overlaps_another_or_the_base():
-    # Tolerance: none. By construction (lattice spacing 40/38 = 1.0526 d, jitter ±0.02 d per
-    # coordinate) the closest flowing pair is ≥ 1.0526 − 0.04 = 1.0126 d apart, so the start has no
-    # contact at all; the check is exact, on a periodic minimum image in x and y. It is done on a
-    # slab of 4 layers (the lattice repeats the same rule in every layer) to stay cheap.
+    # Tolerance: none, and 0.01 d of margin. By construction (in-layer spacing 40/38 = 1.0526 d,
+    # staggered layers 0.85 d apart: next-layer neighbour at 1.143 d; jitter ±0.02 d per coordinate)
+    # the closest flowing pair is ≥ 1.0526 − 0.04 = 1.0126 d apart, so the start has no contact at
+    # all; the check is exact, on a periodic minimum image in x and y. It is done on a slab of 4
+    # layers (two of each stagger; every layer repeats the same rule) to stay cheap.
     w = L.generate(seed=0)
     flow = w.pos[~w.frozen]
     per_layer = w.params["nx"] * w.params["ny"]
@@ -163,7 +164,7 @@ def test_data_file_reads_back(tmp_path):
     for line in ("pair_style      gran/hooke/history 200000.0 NULL 50.0 NULL 0.5 0\n", "boundary        p p fs",
                  "fix             1 all gravity 1.0 chute 26.0", "fix             2 bottom freeze",
                  "fix             3 active nve/sphere", "neighbor        0.1 bin", "timestep        0.0001",
-                 "comm_modify     vel yes", "neigh_modify    exclude group bottom bottom", "thermo_modify   norm no",
+                 "comm_modify     vel yes", "neigh_modify    exclude group bottom bottom", "thermo_modify   norm no flush yes",
                  f"variable        ke_sphere equal ke/{w.n_flow}", "run             100\nrun             50\n"):
         assert line in script
     assert "limit_damping" not in script
@@ -231,3 +232,18 @@ def test_lammps_runs_the_tiny_workload(tmp_path):
     np.testing.assert_allclose(th["ke_sphere"], 0.5 * t ** 2, rtol=1e-5, atol=1e-12)
     np.testing.assert_allclose(th["ke"], 160 * th["ke_sphere"], rtol=1e-5)
     assert np.all(th["rot"] == 0)
+
+
+def test_bagnold_start_writes_velocities(tmp_path):
+    w = L.generate(seed=0, surface_velocity=10.5)
+    flow = ~w.frozen
+    assert np.all(w.vel[w.frozen] == 0) and np.all(w.vel[:, 1:] == 0)
+    assert 0 <= w.vel[flow, 0].min() and w.vel[flow, 0].max() == pytest.approx(10.5)
+    ke = 0.5 * (w.vel[flow, 0] ** 2).mean()
+    assert ke == pytest.approx(0.5 * 0.45 * 10.5 ** 2, rel=0.05)       # ∫(1 − (1 − ζ)^1.5)² dζ = 0.45
+    paths = L.write_lammps(w, tmp_path, steps=10)
+    text = paths["data"].read_text()
+    vel = text.split("Velocities\n\n")[1].splitlines()
+    assert len(vel) == w.n and vel[-1].split()[0] == str(w.n)
+    assert float(vel[-1].split()[1]) == pytest.approx(w.vel[-1, 0])
+    assert L.read_data_counts(paths["data"])["rows"] == w.n
