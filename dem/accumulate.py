@@ -14,7 +14,7 @@ import math
 
 from numba import njit, prange
 
-from .geometry import primitive_contact
+from .geometry import cylinder_inside, panel, sphere_outside
 from .integrate import drift_one, kick_one
 from .law import contact_law, hertz_stiffness, pair_constants, rolling_torque, wall_rolling_inertia
 
@@ -52,19 +52,22 @@ def gather(grains, pairs, walls, law, sums, gravity, dt_hist, acc_weight, dt, mo
     ``wall_ovl[c]`` ← the chunk's largest primitive overlap / diameter. ``dt_hist`` (s): the
     springs' increment; ``dt`` (s): the integration step.
     """
-    # every array written inside the parallel loop is bound here (dem.records: writes through a field are lost there)
+    # every array used inside the parallel loop is bound to a local here (dem.records: no record inside prange)
     pos, vel, omega, radius, mass = grains.pos, grains.vel, grains.omega, grains.radius, grains.mass
     force, torque, inv_mass, inv_inertia, pb = grains.force, grains.torque, grains.inv_mass, grains.inv_inertia, grains.pos_build
-    whist, wrhist = walls.hist, walls.rhist
+    active, mat = grains.active, grains.mat
+    (w_point, w_normal, w_u, w_v, w_umin, w_umax, w_vmin, w_vmax, w_radius, w_mu, w_shape, w_two, w_moving, w_moments,
+     w_active, w_lin, w_ang, w_centre, whist, wrhist) = walls
     wall_force, wall_torque, wall_power, pressure = sums.wall_force, sums.wall_torque, sums.wall_power, sums.pressure
     wall_ovl, chunk_disp = sums.wall_ovl, sums.chunk_disp
     pi, pforce, ptorque, prtorque, gstart, gidx = pairs.i, pairs.force, pairs.torque, pairs.rtorque, pairs.gstart, pairs.gidx
-    rmodel = law.rolling
+    kn_c, kn_m, ks_c, ks_m, gn_t, gt_t, mu_t = law.kn_c, law.kn_m, law.ks_c, law.ks_m, law.gn, law.gt, law.mu
+    rmodel, hertz, mu_r, eta_r = law.rolling, law.law == 1, law.mu_r, law.eta_r
     n = pos.shape[0]
-    nw = walls.point.shape[0]
-    nchunk = sums.wall_ovl.shape[0]
+    nw = w_point.shape[0]
+    nchunk = wall_ovl.shape[0]
     csize = (n + nchunk - 1) // nchunk
-    one = law.kn_c.shape[0] == 1
+    one = kn_c.shape[0] == 1
     pwall, nbins = sums.pressure_wall, sums.nbins
     for c in prange(nchunk):
         wall_ovl[c] = 0.0
@@ -72,7 +75,7 @@ def gather(grains, pairs, walls, law, sums, gravity, dt_hist, acc_weight, dt, mo
         i0 = c * csize
         i1 = min(n, i0 + csize)
         for i in range(i0, i1):
-            if not grains.active[i]:
+            if not active[i]:
                 for k in range(3):
                     force[i, k] = 0.0
                     torque[i, k] = 0.0
@@ -109,12 +112,22 @@ def gather(grains, pairs, walls, law, sums, gravity, dt_hist, acc_weight, dt, mo
                         tx -= prtorque[p, 0]
                         ty -= prtorque[p, 1]
                         tz -= prtorque[p, 2]
-            am = 0 if one else grains.mat[i]
+            am = 0 if one else mat[i]
             for w in range(nw):
-                if not walls.active[w]:
+                if not w_active[w]:
                     continue
-                hit, delta, dist, n3, bc = primitive_contact(pos[i, 0] - walls.point[w, 0], pos[i, 1] - walls.point[w, 1],
-                                                             pos[i, 2] - walls.point[w, 2], ri, walls, w)
+                rx = pos[i, 0] - w_point[w, 0]
+                ry = pos[i, 1] - w_point[w, 1]
+                rz = pos[i, 2] - w_point[w, 2]
+                shape = w_shape[w]          # dem.geometry.SHAPES: a new shape is a branch here
+                bc = 0.0
+                if shape == 1:
+                    hit, delta, dist, n3 = cylinder_inside(rx, ry, rz, ri, w_normal, w_umax, w_radius, w)
+                elif shape == 2:
+                    hit, delta, dist, n3 = sphere_outside(rx, ry, rz, ri, w_radius, w)
+                else:
+                    hit, delta, dist, n3, bc = panel(rx, ry, rz, ri, w_normal, w_u, w_v, w_umin, w_umax, w_vmin, w_vmax,
+                                                     w_two, w)
                 if not hit:
                     release_wall(whist, wrhist, i, w, rmodel)
                     continue
@@ -132,26 +145,26 @@ def gather(grains, pairs, walls, law, sums, gravity, dt_hist, acc_weight, dt, mo
                 bvx = 0.0
                 bvy = 0.0
                 bvz = 0.0
-                moving = walls.moving[w] == 1
-                moments = walls.moments[w] == 1
+                moving = w_moving[w] == 1
+                moments = w_moments[w] == 1
                 if moments:
-                    cx = pos[i, 0] + dist * nx - walls.centre[w, 0]
-                    cy = pos[i, 1] + dist * ny - walls.centre[w, 1]
-                    cz = pos[i, 2] + dist * nz - walls.centre[w, 2]
-                bw = walls.ang_vel
+                    cx = pos[i, 0] + dist * nx - w_centre[w, 0]
+                    cy = pos[i, 1] + dist * ny - w_centre[w, 1]
+                    cz = pos[i, 2] + dist * nz - w_centre[w, 2]
+                bw = w_ang
                 if moving:
-                    bvx = walls.lin_vel[w, 0] + (bw[w, 1] * cz - bw[w, 2] * cy)
-                    bvy = walls.lin_vel[w, 1] + (bw[w, 2] * cx - bw[w, 0] * cz)
-                    bvz = walls.lin_vel[w, 2] + (bw[w, 0] * cy - bw[w, 1] * cx)
+                    bvx = w_lin[w, 0] + (bw[w, 1] * cz - bw[w, 2] * cy)
+                    bvy = w_lin[w, 1] + (bw[w, 2] * cx - bw[w, 0] * cz)
+                    bvz = w_lin[w, 2] + (bw[w, 0] * cy - bw[w, 1] * cx)
                     vx -= bvx
                     vy -= bvy
                     vz -= bvz
-                kn, ks, gn, gt, _ = pair_constants(law, am, am, mi)
-                if law.law == 1:    # a rigid body: E*, G* twice the pair values
+                kn, ks, gn, gt, _ = pair_constants(kn_c, kn_m, ks_c, ks_m, gn_t, gt_t, mu_t, am, am, mi)
+                if hertz:    # a rigid body: E*, G* twice the pair values
                     kn, ks = hertz_stiffness(2.0 * kn, 2.0 * ks, ri, delta)
                 cfx, cfy, cfz, hx, hy, hz, fn = contact_law(
                     delta, n3, (vx, vy, vz), (whist[i, w, 0], whist[i, w, 1], whist[i, w, 2]),
-                    mi, kn, ks, gn, gt, walls.mu[w], dt_hist)
+                    mi, kn, ks, gn, gt, w_mu[w], dt_hist)
                 whist[i, w, 0] = hx
                 whist[i, w, 1] = hy
                 whist[i, w, 2] = hz
@@ -174,8 +187,8 @@ def gather(grains, pairs, walls, law, sums, gravity, dt_hist, acc_weight, dt, mo
                     spring = (wrhist[i, w, 0], wrhist[i, w, 1], wrhist[i, w, 2]) if rmodel == 2 \
                         else (0.0, 0.0, 0.0)
                     rmx, rmy, rmz, kx, ky, kz = rolling_torque(
-                        rmodel, n3, (owx, owy, owz), spring, fn, law.mu_r, ri, kr,
-                        law.eta_r * 2.0 * math.sqrt(ir * kr), ii, dt_hist, dt)
+                        rmodel, n3, (owx, owy, owz), spring, fn, mu_r, ri, kr,
+                        eta_r * 2.0 * math.sqrt(ir * kr), ii, dt_hist, dt)
                     if rmodel == 2:
                         wrhist[i, w, 0] = kx
                         wrhist[i, w, 1] = ky
@@ -200,7 +213,7 @@ def gather(grains, pairs, walls, law, sums, gravity, dt_hist, acc_weight, dt, mo
                     wall_power[c, w] += acc_weight * (cfx * bvx + cfy * bvy + cfz * bvz)
                 if w == pwall and nbins > 0:
                     # contact point height along v (its closest panel point), binned over [vmin, vmax]
-                    k = int((bc - walls.vmin[w]) / (walls.vmax[w] - walls.vmin[w]) * nbins)
+                    k = int((bc - w_vmin[w]) / (w_vmax[w] - w_vmin[w]) * nbins)
                     if k < 0:
                         k = 0
                     if k >= nbins:

@@ -10,11 +10,12 @@ towards the contact point (the direction the grain pushes its partner). The slow
 * :func:`sphere_sphere` — a pair of grains, or a grain and a sphere obstacle (shape 2);
 * :func:`panel` — a plane or bounded rectangular panel (shape 0), one- or two-sided, edges included;
 * :func:`cylinder_inside` — the inside of a cylinder shell (shape 1);
-* :func:`sphere_outside` — the outside of a rigid sphere obstacle (shape 2);
-* :func:`primitive_contact` — the dispatch on a primitive's shape code (:data:`SHAPES`).
+* :func:`sphere_outside` — the outside of a rigid sphere obstacle (shape 2).
 
-A new primitive shape is a function here, its entry in ``SHAPES`` and ``primitive_contact``, and its
-twin in :mod:`dem.reference`; nothing else in dem/ changes.
+They take the arrays of :class:`dem.records.Walls` they read, not the record: they are called inside
+parallel loops, where a record's field costs a reference count per access (dem.records). A new
+primitive shape is a function here, its name in ``SHAPES``, its branch in the shape dispatch of
+:func:`dem.accumulate.gather`, and its twin in :mod:`dem.reference`.
 """
 
 from __future__ import annotations
@@ -39,23 +40,23 @@ def sphere_sphere(dx, dy, dz, rs):
 
 
 @njit(cache=True, inline="always")
-def panel(rx, ry, rz, ri, walls, w):
+def panel(rx, ry, rz, ri, normal, u, v, umin, umax, vmin, vmax, two_sided, w):
     """A grain of radius ``ri`` whose centre is ``(rx, ry, rz)`` from the panel's point, against panel
-    ``w`` of ``walls`` (:class:`dem.records.Walls`). Contact when the closest point of the rectangle
+    ``w`` (the :class:`dem.records.Walls` arrays of those names). Contact when the closest point of the rectangle
     lies within ri: on the face (one-sided: the centre on the normal's side, 0 < s < ri; two-sided:
     either side) or on an edge of a bounded panel (either side; n then from the edge point). Also
     returns ``bc``, the closest point's coordinate along v (m; the pressure bins use it):
     ``(hit, delta, dist, n, bc)``."""
-    nrm, u, v = walls.normal, walls.u, walls.v
+    nrm = normal
     s = rx * nrm[w, 0] + ry * nrm[w, 1] + rz * nrm[w, 2]
     if s >= ri or s <= -ri:
         return False, 0.0, 0.0, (0.0, 0.0, 0.0), 0.0
     a = rx * u[w, 0] + ry * u[w, 1] + rz * u[w, 2]
     b = rx * v[w, 0] + ry * v[w, 1] + rz * v[w, 2]
-    ac = min(max(a, walls.umin[w]), walls.umax[w])
-    bc = min(max(b, walls.vmin[w]), walls.vmax[w])
+    ac = min(max(a, umin[w]), umax[w])
+    bc = min(max(b, vmin[w]), vmax[w])
     edge = ac != a or bc != b
-    if not edge and s <= 0.0 and walls.two_sided[w] == 0:  # one-sided faces: the grain side only
+    if not edge and s <= 0.0 and two_sided[w] == 0:  # one-sided faces: the grain side only
         return False, 0.0, 0.0, (0.0, 0.0, 0.0), bc
     # centre minus closest point: s n + (a − ac) u + (b − bc) v
     dx = s * nrm[w, 0] + (a - ac) * u[w, 0] + (b - bc) * v[w, 0]
@@ -68,41 +69,28 @@ def panel(rx, ry, rz, ri, walls, w):
 
 
 @njit(cache=True, inline="always")
-def cylinder_inside(rx, ry, rz, ri, walls, w):
-    """A grain of radius ``ri`` at ``(rx, ry, rz)`` from the axis point of cylinder shell ``w``: s along
-    the axis (0 ≤ s ≤ umax), ρ its distance from the axis; δ = ri − (R − ρ), n radial outwards."""
-    nrm = walls.normal
+def cylinder_inside(rx, ry, rz, ri, normal, umax, radius, w):
+    """A grain of radius ``ri`` at ``(rx, ry, rz)`` from the axis point of cylinder shell ``w`` (axis
+    ``normal[w]``, length ``umax[w]``, radius ``radius[w]``): s along the axis (0 ≤ s ≤ umax), ρ its
+    distance from the axis; δ = ri − (R − ρ), n radial outwards."""
+    nrm = normal
     s = rx * nrm[w, 0] + ry * nrm[w, 1] + rz * nrm[w, 2]
-    if s < 0.0 or s > walls.umax[w]:
+    if s < 0.0 or s > umax[w]:
         return False, 0.0, 0.0, (0.0, 0.0, 0.0)
     px = rx - s * nrm[w, 0]
     py = ry - s * nrm[w, 1]
     pz = rz - s * nrm[w, 2]
     rho = math.sqrt(px * px + py * py + pz * pz)
-    gap = walls.radius[w] - rho
+    gap = radius[w] - rho
     if gap >= ri or rho == 0.0:
         return False, 0.0, 0.0, (0.0, 0.0, 0.0)
     return True, ri - gap, gap, (px / rho, py / rho, pz / rho)
 
 
 @njit(cache=True, inline="always")
-def sphere_outside(rx, ry, rz, ri, walls, w):
+def sphere_outside(rx, ry, rz, ri, radius, w):
     """A grain of radius ``ri`` at ``(rx, ry, rz)`` from the centre of sphere obstacle ``w`` (radius
-    R = ``walls.radius[w]``): :func:`sphere_sphere` with the branch vector −r and r_i + R; the contact
+    R = ``radius[w]``): :func:`sphere_sphere` with the branch vector −r and r_i + R; the contact
     point on the obstacle's surface, at ``dist`` = r_i − δ from the grain's centre."""
-    hit, delta, _, n = sphere_sphere(-rx, -ry, -rz, ri + walls.radius[w])
+    hit, delta, _, n = sphere_sphere(-rx, -ry, -rz, ri + radius[w])
     return hit, delta, ri - delta, n
-
-
-@njit(cache=True, inline="always")
-def primitive_contact(rx, ry, rz, ri, walls, w):
-    """Dispatch on ``walls.shape[w]`` (:data:`SHAPES`): ``(hit, delta, dist, n, bc)``, ``bc`` the
-    contact point's v coordinate on a panel (0 for the other shapes)."""
-    shape = walls.shape[w]
-    if shape == 1:
-        hit, delta, dist, n = cylinder_inside(rx, ry, rz, ri, walls, w)
-        return hit, delta, dist, n, 0.0
-    if shape == 2:
-        hit, delta, dist, n = sphere_outside(rx, ry, rz, ri, walls, w)
-        return hit, delta, dist, n, 0.0
-    return panel(rx, ry, rz, ri, walls, w)

@@ -185,10 +185,9 @@ def wall_rolling_inertia(mi, ri):
 
 
 @njit(cache=True, inline="always")
-def pair_constants(law, a, b, meff):
+def pair_constants(kn_c, kn_m, ks_c, ks_m, gn, gt, mu, a, b, meff):
     """(k_n, k_s, g_n, g_t, μ) of a contact between grain materials ``a`` and ``b`` (indices into the
-    :class:`dem.records.Law` tables) with effective mass ``meff`` (kg), before any Hertz scaling:
-    k = k_c + k_m·m_eff (N/m). Against a body: ``a = b`` the grain's material, m_eff = m (the body's
-    own friction replaces μ)."""
-    return (law.kn_c[a, b] + law.kn_m[a, b] * meff, law.ks_c[a, b] + law.ks_m[a, b] * meff,
-            law.gn[a, b], law.gt[a, b], law.mu[a, b])
+    (M, M) tables of :class:`dem.records.Law`, passed as arrays: this runs inside parallel loops)
+    with effective mass ``meff`` (kg), before any Hertz scaling: k = k_c + k_m·m_eff (N/m). Against a
+    body: ``a = b`` the grain's material, m_eff = m (the body's own friction replaces μ)."""
+    return (kn_c[a, b] + kn_m[a, b] * meff, ks_c[a, b] + ks_m[a, b] * meff, gn[a, b], gt[a, b], mu[a, b])

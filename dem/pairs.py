@@ -48,14 +48,15 @@ def pair_forces(grains, pairs, law, dt_hist, dt_step, chunk_ovl, period_x):
     (dx − L·⌊dx / L + ½⌋), as :func:`dem.neighbours.build_pairs` found the pair.
     """
     pos, vel, omega, radius, mass, mat = grains.pos, grains.vel, grains.omega, grains.radius, grains.mass, grains.mat
-    # the arrays written inside the parallel loop are bound here (dem.records: writes through a field are lost there)
+    # every array used inside the parallel loop is bound to a local here (dem.records: no record inside prange)
     pi, pj, hist, rhist = pairs.i, pairs.j, pairs.hist, pairs.rhist
     pforce, ptorque, prtorque = pairs.force, pairs.torque, pairs.rtorque
-    rmodel = law.rolling
+    kn_c, kn_m, ks_c, ks_m, gn_t, gt_t, mu_t = law.kn_c, law.kn_m, law.ks_c, law.ks_m, law.gn, law.gt, law.mu
+    rmodel, hertz, mu_r, eta_r = law.rolling, law.law == 1, law.mu_r, law.eta_r
     npair = pi.shape[0]
     nchunk = chunk_ovl.shape[0]
     csize = (npair + nchunk - 1) // nchunk
-    one = law.kn_c.shape[0] == 1   # one grain material: no material lookup (the same numbers)
+    one = kn_c.shape[0] == 1   # one grain material: no material lookup (the same numbers)
     for c in prange(nchunk):
         chunk_ovl[c] = 0.0
         for p in range(c * csize, min(npair, (c + 1) * csize)):
@@ -84,8 +85,8 @@ def pair_forces(grains, pairs, law, dt_hist, dt_step, chunk_ovl, period_x):
             meff = mi * mj / (mi + mj)
             a = 0 if one else mat[i]
             b = 0 if one else mat[j]
-            kn, ks, gn, gt, mu = pair_constants(law, a, b, meff)
-            if law.law == 1:
+            kn, ks, gn, gt, mu = pair_constants(kn_c, kn_m, ks_c, ks_m, gn_t, gt_t, mu_t, a, b, meff)
+            if hertz:
                 kn, ks = hertz_stiffness(kn, ks, ri * rj / rs, delta)
             fx, fy, fz, hx, hy, hz, fn = contact_law(delta, n, v, (hist[p, 0], hist[p, 1], hist[p, 2]),
                                                      meff, kn, ks, gn, gt, mu, dt_hist)
@@ -106,7 +107,7 @@ def pair_forces(grains, pairs, law, dt_hist, dt_step, chunk_ovl, period_x):
                 spring = (rhist[p, 0], rhist[p, 1], rhist[p, 2]) if rmodel == 2 else (0.0, 0.0, 0.0)
                 mx, my, mz, kx, ky, kz = rolling_torque(
                     rmodel, n, (omega[i, 0] - omega[j, 0], omega[i, 1] - omega[j, 1], omega[i, 2] - omega[j, 2]),
-                    spring, fn, law.mu_r, rstar, kr, law.eta_r * 2.0 * math.sqrt(ir * kr), ia, dt_hist, dt_step)
+                    spring, fn, mu_r, rstar, kr, eta_r * 2.0 * math.sqrt(ir * kr), ia, dt_hist, dt_step)
                 prtorque[p, 0] = mx
                 prtorque[p, 1] = my
                 prtorque[p, 2] = mz

@@ -9,14 +9,13 @@ twins in :mod:`dem.reference` read by name. The arrays inside are shared, not co
 updates them in place; a field whose array is *replaced* (the pair list at a neighbour rebuild) is
 handed over by building a new record (:meth:`dem.system.System.records`).
 
-One rule for kernel writers: inside a ``prange`` loop, write to an array bound to a local name
-before the loop (``force = grains.force``), never through the record (``grains.force[i, 0] = …``)
-or an inlined helper that takes the record. numba 0.68 compiles the latter without complaint and
-the writes are lost (reads through the record are fine); outside parallel loops both work. The
-kernel twins' tests (tests/unit/test_dem_kernels.py) fail if a write goes missing.
-
-Shapes: N grains, P listed pairs, W primitives, M grain materials, C chunks (the fixed work
-split that makes every sum independent of the thread count), B pressure bins. Units SI.
+One rule for kernel writers: inside a ``prange`` loop use only arrays and scalars bound to local
+names before the loop (``force = grains.force``), never a record's field (``grains.force[i, 0]``)
+nor an inlined helper that takes a record. numba 0.68 compiles both without complaint, but a write
+through a record's field there is lost, and each read costs a reference count: the per-grain kernel
+ran 3–4× slower that way (measured, issue 26's note). The helpers called in those loops
+(:mod:`dem.geometry`, :mod:`dem.law`, :mod:`dem.integrate`) therefore take arrays and scalars; the
+records are the kernels' interface. The twins' tests fail if a write goes missing.
 """
 
 from __future__ import annotations
