@@ -43,6 +43,20 @@ UNITS = {
 }
 
 
+WALL_FORCE_MEASURES = ("peak_kN_m", "t_peak_s", "t_rise90_s", "peak_raw_kN_m", "t_peak_raw_s", "arrival_s",
+                       "static_kN_m", "static_std_kN_m", "plateau_start_s", "plateau_end_s", "plateau_found",
+                       "impulse_kNs_m", "impulse_impact_kNs_m", "dynamic_static_ratio", "peak_over_measured",
+                       "peak_over_combined")
+"""The measures taken from the retaining wall's force history: not given (NaN, the reason in
+``force_note``) when the case has no retaining wall or the history cannot be measured."""
+
+
+def not_given(m: dict) -> dict:
+    """{metric: why} of the measures of ``m`` that are not given for a stated reason."""
+    why = m.get("force_note")
+    return {k: why for k in WALL_FORCE_MEASURES if why and k in m} if why else {}
+
+
 @dataclass
 class Settings:
     """Every analysis setting, recorded with the metrics."""
@@ -117,6 +131,8 @@ def analyse_run(result, settings: Settings = Settings(), with_deadzone: bool = T
          "deadzone_settings": dzs.describe() if dzs.cell_m else ""}
     if "note" in fa.settings:   # a force history that cannot be measured (signals.unmeasurable): say why
         m["force_note"] = fa.settings["note"]
+        m["plateau_found"] = None   # not "no plateau": no force to look for one in (not given, NaN in the API)
+        m["plateau_end_s"] = math.nan
     if len(fa.t):
         t_end = float(fa.t[-1])
         m.update(force_balance(result, t_end - 0.2 * (t_end - float(fa.t[0])), t_end))  # final 20 % of the record

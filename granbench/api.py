@@ -1,33 +1,10 @@
-"""The Python API: :func:`load` a result file as a :class:`Run`, :func:`run` a case, :func:`load_case`.
+"""The Python API's core: :func:`load` a result file as a :class:`Run`, :func:`run` a case,
+:func:`load_case`. The commands' twins (list and show cases, sweep, import, export, report,
+metrics across results, score) are in :mod:`granbench.api_commands`; the column-naming rule of
+every frame is in :mod:`granbench.api_frames`; the exceptions in :mod:`granbench.errors`.
 
 Loaded by ``granbench/__init__.py`` on first use of one of its names. It may import every
 layer below it (the contract, the runner, compare); only the command line imports it.
-
-Time-series column names (:attr:`Run.timeseries`)
--------------------------------------------------
-Every stored column that is already a scalar per row keeps its stored name
-(``kinetic_energy_J``, ``front_x_m``, ``force_retaining_normal_N``,
-``force_base_tangential_N``, ``body_drum_power_W``, ``max_overlap_ratio`` …). A column with
-more than one value per row becomes one scalar column per component, named
-``<owner>_<symbol><component>_<unit>``:
-
-==========================================  ==========================================
-stored column (shape per row)               columns of the frame
-==========================================  ==========================================
-``force_<wall>_N`` (3)                      ``<wall>_Fx_N``, ``<wall>_Fy_N``, ``<wall>_Fz_N``
-``body_<name>_force_N`` (3)                 ``<name>_Fx_N``, ``<name>_Fy_N``, ``<name>_Fz_N``
-``body_<name>_torque_Nm`` (3)               ``<name>_Tx_Nm``, ``<name>_Ty_Nm``, ``<name>_Tz_Nm``
-``wall_pressure_Pa`` (bins)                 ``wall_pressure_bin0_Pa`` … (bin 0 lowest)
-``tracked_position_m`` (k, 3)               ``tracked0_x_m``, ``tracked0_y_m``, ``tracked0_z_m``, ``tracked1_x_m`` …
-``tracked_velocity_m_s`` (k, 3)             ``tracked0_vx_m_s`` …
-any other array column ``<col>`` (a, b …)   ``<col>_0``, ``<col>_0_1`` … (its indices appended)
-==========================================  ==========================================
-
-x, y, z are the case's frame (the chute frame of a chute case, the lab frame of a bodies
-case). The index is ``time_s`` (s). ``df.attrs["units"]`` maps every column (and
-``time_s``) to its unit, ``df.attrs["source"]`` every column to the stored column and index
-it came from (``"force_retaining_N[0]"``), ``df.attrs["wall_pressure_edges_m"]`` holds the
-pressure bins' edges over the wall height when the file has them. All columns are float64.
 """
 
 from __future__ import annotations
@@ -36,40 +13,29 @@ import contextlib
 import math
 import numbers
 import os
-from pathlib import Path
-from typing import Iterable, NamedTuple
+from pathlib import Path, PosixPath
+from typing import Iterable, Mapping
 
 import numpy as np
 import pandas as pd
 
 from granbench.cases.loader import load_case as _load_case
-from granbench.cases.results import WALLS, read_result
+from granbench.cases.results import read_result
+from granbench.cases.results_layout import SNAPSHOT_FIELDS
 from granbench.cases.schema import Case
 
-__all__ = ["ArgumentError", "Run", "RunError", "Snapshot", "load", "load_case", "run", "split_columns"]
+from .api_frames import snapshot_frame, split_columns
+from .errors import ArgumentError, RunError, SolverRefused, translate
 
-_XYZ = ("x", "y", "z")
-
-
-class Snapshot(NamedTuple):
-    """One snapshot: its time (s) and its point fields (name → numpy array, one row per point)."""
-
-    time_s: float
-    fields: dict
+__all__ = ["ArgumentError", "ResultPath", "Run", "RunError", "load", "load_case", "run", "split_columns"]
 
 
-class RunError(RuntimeError):
-    """A :func:`run` that did not produce a completed result (failed, locked by another runner)."""
+class ResultPath(PosixPath):
+    """The path of a result file (a :class:`pathlib.Path`) that :func:`run` returns; ``.load()``
+    reads it as a :class:`Run`."""
 
-    def __init__(self, message: str, record: dict):
-        super().__init__(message)
-        self.record = record
-
-
-class ArgumentError(TypeError, ValueError):
-    """An argument of an API call that cannot mean anything (a timeout of -1 or NaN, a snapshot
-    time of NaN, settings of the wrong type, an override that is not a string); the message names
-    the function, the argument and the value. Both a TypeError and a ValueError, so either catches it."""
+    def load(self, allow_incomplete: bool = False) -> "Run":
+        return load(self, allow_incomplete=allow_incomplete)
 
 
 def _refuse(where: str, name: str, value, rule: str):
@@ -94,15 +60,45 @@ def _spec(where: str, spec) -> str:
     return os.fspath(spec)
 
 
+def _toml(where: str, key: str, v) -> str:
+    """A Python value as the TOML literal of an override (what ``--set KEY=VALUE`` takes)."""
+    import json
+    if isinstance(v, np.generic):
+        v = v.item()
+    if isinstance(v, bool):
+        return "true" if v else "false"
+    if isinstance(v, numbers.Integral):
+        return str(int(v))
+    if isinstance(v, numbers.Real):
+        f = float(v)
+        return repr(f) if math.isfinite(f) else ("nan" if f != f else ("inf" if f > 0 else "-inf"))
+    if isinstance(v, str):
+        return json.dumps(v, ensure_ascii=False)        # a TOML basic string
+    if isinstance(v, (list, tuple)):
+        return "[" + ", ".join(_toml(where, key, x) for x in v) + "]"
+    if isinstance(v, Mapping):
+        return "{ " + ", ".join(f"{k} = {_toml(where, key, x)}" for k, x in v.items()) + " }"
+    _refuse(where, f"overrides[{key!r}]", v, "a value is a bool, number, string, list or dict (a TOML value)")
+
+
 def _overrides(where: str, overrides) -> tuple:
-    """The overrides as a tuple of strings: a single string is ONE override ("run.end_time_s=0.5",
-    not its characters); None is none; anything else must be an iterable of strings."""
+    """The overrides as a tuple of ``"block.key=value"`` strings: a dict ``{"block.key": value}``
+    (values as Python: 35, True, "hertz_mindlin", [0.0, 0.1], {"model": "mu_i", …}), a single
+    string (ONE override, not its characters), an iterable of strings, or None (none)."""
     if overrides is None:
         return ()
     if isinstance(overrides, str):
         return (overrides,)
+    if isinstance(overrides, Mapping):
+        out = []
+        for k, v in overrides.items():
+            if not isinstance(k, str):
+                _refuse(where, "overrides", k, 'a key of the overrides is a string "block.key"')
+            out.append(f"{k}={_toml(where, k, v)}")
+        return tuple(out)
     if isinstance(overrides, (bytes, bytearray)) or not isinstance(overrides, Iterable):
-        _refuse(where, "overrides", overrides, 'a string "block.key=value" or a list of them')
+        _refuse(where, "overrides", overrides, 'a dict {"block.key": value}, a string "block.key=value" or a '
+                                               "list of them")
     out = tuple(overrides)
     for i, o in enumerate(out):
         if not isinstance(o, str):
@@ -110,62 +106,15 @@ def _overrides(where: str, overrides) -> tuple:
     return out
 
 
-def load_case(spec, overrides: Iterable[str] = ()) -> Case:
+def load_case(spec, overrides=()) -> Case:
     """The validated case ``spec`` (a library name or a TOML path, optionally ``:variant``) with
-    ``overrides`` (``"block.key=value"``; a single string is one override) applied —
-    :func:`cases.loader.load_case`."""
+    ``overrides`` applied: a dict ``{"geometry.inclination_deg": 35}``, a string
+    ``"block.key=value"`` or a list of them (:func:`cases.loader.load_case`). A broken rule raises
+    :class:`granbench.errors.CaseError` naming the file, the key, the value and the rule."""
     where = "granbench.load_case"
-    return _load_case(_spec(where, spec), _overrides(where, overrides))
-
-
-# ------------------------------------------------------------------ column names
-def _component_names(col: str, shape: tuple, body_names: Iterable[str]) -> list[tuple[str, tuple]]:
-    """[(new name, index into the row)] of one stored column with per-row ``shape`` (the module's table)."""
-    if shape == ():
-        return [(col, ())]
-    if shape == (3,):
-        for w in WALLS:
-            if col == f"force_{w}_N":
-                return [(f"{w}_F{c}_N", (i,)) for i, c in enumerate(_XYZ)]
-        for b in body_names:
-            if col == f"body_{b}_force_N":
-                return [(f"{b}_F{c}_N", (i,)) for i, c in enumerate(_XYZ)]
-            if col == f"body_{b}_torque_Nm":
-                return [(f"{b}_T{c}_Nm", (i,)) for i, c in enumerate(_XYZ)]
-    if col == "wall_pressure_Pa" and len(shape) == 1:
-        return [(f"wall_pressure_bin{i}_Pa", (i,)) for i in range(shape[0])]
-    if len(shape) == 2 and shape[1] == 3:
-        if col == "tracked_position_m":
-            return [(f"tracked{j}_{c}_m", (j, i)) for j in range(shape[0]) for i, c in enumerate(_XYZ)]
-        if col == "tracked_velocity_m_s":
-            return [(f"tracked{j}_v{c}_m_s", (j, i)) for j in range(shape[0]) for i, c in enumerate(_XYZ)]
-    return [(f"{col}_{'_'.join(map(str, idx))}", idx) for idx in np.ndindex(*shape)]
-
-
-def split_columns(timeseries: dict, units: dict, body_names: Iterable[str] = (),
-                  wall_pressure_edges_m=None) -> pd.DataFrame:
-    """The stored time series (column → array, first axis the rows) as a frame of scalar
-    float64 columns indexed by ``time_s``, named by the module's rule."""
-    body_names = tuple(body_names)
-    time = np.asarray(timeseries.get("time_s", np.zeros(0)), float)
-    data, unit_of, source = {}, {"time_s": units.get("time_s", "s")}, {}
-    for col, arr in timeseries.items():
-        if col == "time_s":
-            continue
-        arr = np.asarray(arr, float)
-        for name, idx in _component_names(col, arr.shape[1:], body_names):
-            if name in data or name == "time_s":
-                raise ValueError(f"time-series columns {source.get(name, 'time_s')} and {col} would both be "
-                                 f"named {name!r}")
-            data[name] = arr[(slice(None), *idx)]
-            unit_of[name] = units.get(col, "")
-            source[name] = f"{col}[{', '.join(map(str, idx))}]" if idx else col
-    df = pd.DataFrame(data, index=pd.Index(time, name="time_s"), dtype="float64")
-    df.attrs["units"] = unit_of
-    df.attrs["source"] = source
-    if wall_pressure_edges_m is not None:
-        df.attrs["wall_pressure_edges_m"] = [float(x) for x in np.asarray(wall_pressure_edges_m, float)]
-    return df
+    spec, overrides = _spec(where, spec), _overrides(where, overrides)
+    with translate():
+        return _load_case(spec, overrides)
 
 
 # ------------------------------------------------------------------ metrics
@@ -206,6 +155,9 @@ def _family(result):
 
 
 # ------------------------------------------------------------------ the Run
+_FIELD_UNITS = {k: v[0] for k, v in SNAPSHOT_FIELDS.items()}
+
+
 def _plain(v):
     if isinstance(v, bytes):
         return v.decode(errors="replace")
@@ -220,9 +172,9 @@ class Run:
     ``case``: the validated :class:`cases.schema.Case`; ``meta``: the file's root attributes
     (solver, solver_version, dt_s, dt_reason, steps, completed, failure, channel_width_m,
     wall_seconds, case_label, …; ``target_*`` when the runner made it) as plain Python values;
-    ``timeseries``: a pandas DataFrame (module docstring); ``snapshots``: a list of
-    :class:`Snapshot` (time_s, fields); ``result``: the underlying
-    :class:`cases.results.Result` (raw arrays, numerics, extra).
+    ``timeseries``: a DataFrame indexed by ``time_s``; ``snapshots``: one long DataFrame, a row per
+    point per snapshot time (the naming rule of both: :mod:`granbench.api_frames`); ``result``: the
+    underlying :class:`cases.results.Result` (the raw arrays, numerics, extra).
     """
 
     def __init__(self, result):
@@ -231,6 +183,7 @@ class Run:
         self.case = result.case
         self.meta = {k: _plain(v) for k, v in result.attrs.items()}
         self._timeseries = None
+        self._snapshots = None
         self._metrics = None
 
     def __repr__(self):
@@ -241,6 +194,7 @@ class Run:
 
     @property
     def solver(self) -> str:
+        """``dem``, ``mpm``, … or ``external:NAME`` for an import."""
         return str(self.meta.get("solver", ""))
 
     @property
@@ -254,7 +208,8 @@ class Run:
 
     @property
     def timeseries(self) -> pd.DataFrame:
-        """The time series as scalar float64 columns indexed by time_s (built once; module docstring)."""
+        """The time series: scalar float64 columns (N, J, m, Pa, … in ``attrs["units"]``) indexed by
+        ``time_s`` (s), one row per output time (built once; :func:`granbench.api_frames.split_columns`)."""
         if self._timeseries is None:
             r = self.result
             self._timeseries = split_columns(r.timeseries, r.units, [b.name for b in self.case.bodies],
@@ -262,13 +217,25 @@ class Run:
         return self._timeseries
 
     @property
-    def snapshots(self) -> list:
-        """[Snapshot(time_s, {field: array})] in time order."""
-        return [Snapshot(float(s.time_s), dict(s.fields)) for s in self.result.snapshots]
+    def snapshot_times_s(self) -> list[float]:
+        """The snapshot times (s), in order."""
+        return [float(s.time_s) for s in self.result.snapshots]
 
-    def snapshot(self, t: float) -> Snapshot:
+    @property
+    def snapshots(self) -> pd.DataFrame:
+        """Every snapshot as one long frame: a row per point (grain, material point) per snapshot,
+        MultiIndex (``time_s`` s, ``point``), columns ``position_x_m`` … ``velocity_x_m_s`` …
+        ``mass_kg``, ``volume_m3`` (and ``radius_m``, ``angular_velocity_x_rad_s``, ``stress_xx_Pa``,
+        ``id``, ``colour`` where the solver writes them); units in ``attrs["units"]``
+        (:func:`granbench.api_frames.snapshot_frame`). ``df.xs(t, level="time_s")`` is one snapshot."""
+        if self._snapshots is None:
+            self._snapshots = snapshot_frame(self.result.snapshots, _FIELD_UNITS)
+        return self._snapshots
+
+    def snapshot(self, t: float) -> pd.DataFrame:
         """The snapshot nearest to time ``t`` (s, a finite number: NaN or inf is an
-        :class:`ArgumentError`); the earlier one on a tie."""
+        :class:`ArgumentError`; the earlier one on a tie) as a frame indexed by ``point``, with the
+        columns of :attr:`snapshots`; ``attrs["time_s"]`` is its time (s). No snapshot: LookupError."""
         t = _real("Run.snapshot", "t", t, "a time in s: a finite number")
         snaps = self.result.snapshots
         if not snaps:
@@ -278,7 +245,9 @@ class Run:
         # tie went to the first one (t = 0) instead of the last
         t = min(max(t, float(times[0])), float(times[-1]))
         s = snaps[int(np.argmin(np.abs(times - t)))]
-        return Snapshot(float(s.time_s), dict(s.fields))
+        df = snapshot_frame([s], _FIELD_UNITS).droplevel("time_s")
+        df.attrs["time_s"] = float(s.time_s)
+        return df
 
     def _computed(self, settings=None):
         if settings is not None:
@@ -289,8 +258,9 @@ class Run:
         return self._metrics
 
     def metrics(self, settings=None) -> pd.DataFrame:
-        """The run's metrics: columns ``metric``, ``value`` (float64; booleans 1/0, missing NaN),
-        ``unit`` — compare.metrics for a chute case, compare.report_bodies for a bodies case.
+        """The run's metrics: columns ``metric``, ``value`` (float64; booleans 1/0; NaN: not given),
+        ``unit``, ``note`` (why a value is not given, e.g. "the case has no retaining wall: no wall
+        force to measure"; "" otherwise) — compare.metrics for a chute case, compare.report_bodies for a bodies case.
         Text entries (case, solver, path, filter, …) are in :attr:`info` instead. ``settings``: a
         :class:`compare.metrics.Settings` (chute) or :class:`compare.report_bodies.BodiesSettings`
         (bodies); default: the report's."""
@@ -313,46 +283,65 @@ def _check_settings(result, settings):
 
 
 def _metrics_frame(m: dict, units: dict) -> tuple[pd.DataFrame, dict]:
+    """(frame metric / value / unit / note, the text entries) of a metrics dict; ``note`` says why a
+    measure is not given (NaN) where the analysis says (:func:`compare.metrics.not_given`)."""
+    from granbench.compare.metrics import not_given
+    why = not_given(m)
     rows, info = [], {}
     for k, v in m.items():
-        if _is_number(v):
-            rows.append((k, float(v), units.get(k, "")))
-        elif v is None:
-            rows.append((k, math.nan, units.get(k, "")))
+        if _is_number(v) or v is None:
+            value = math.nan if v is None else float(v)
+            rows.append((k, value, units.get(k, ""), why.get(k, "") if not math.isfinite(value) else ""))
         else:
             info[k] = v
     df = pd.DataFrame({"metric": pd.Series([r[0] for r in rows], dtype="object"),
                        "value": pd.Series([r[1] for r in rows], dtype="float64"),
-                       "unit": pd.Series([r[2] for r in rows], dtype="object")})
+                       "unit": pd.Series([r[2] for r in rows], dtype="object"),
+                       "note": pd.Series([r[3] for r in rows], dtype="object")})
     return df, info
 
 
 # ------------------------------------------------------------------ load / run
 def load(path, allow_incomplete: bool = False) -> Run:
-    """Read a result file (``.h5``) as a :class:`Run`. An incomplete run's file
-    (``*.incomplete.h5``) is refused unless ``allow_incomplete``; a damaged or foreign file
-    raises :class:`cases.results.ResultFormatError` naming it."""
+    """Read a result file (``.h5``: a run's, or an import's) as a :class:`Run`. An incomplete run's
+    file (``*.incomplete.h5``) raises :class:`granbench.errors.IncompleteResultError` unless
+    ``allow_incomplete``; a missing, damaged or foreign file :class:`granbench.errors.ResultError`
+    naming it."""
     if not isinstance(path, (str, os.PathLike)):
         _refuse("granbench.load", "path", path, "a result file's path (str or os.PathLike)")
-    return Run(read_result(os.fspath(path), allow_incomplete=allow_incomplete))
+    with translate():
+        return Run(read_result(os.fspath(path), allow_incomplete=allow_incomplete))
 
 
-def run(spec, solver: str = "dem", overrides: Iterable[str] = (), results=None, *, force: bool = False,
-        timeout: float | None = None, quiet: bool = True) -> Path:
+def results_folder(results) -> Path:
+    """The results folder as an absolute path: ``results`` (str or os.PathLike, taken from the
+    current working folder), or by default ``$GRANBENCH_RESULTS``, else the repository's
+    ``results/``. Absolute, because a worker process runs in the project root."""
+    from granbench.cases.runner import default_results
+    from granbench.cases.runner.targets import results_folder as _folder
+    if results is not None and not isinstance(results, (str, os.PathLike)):
+        _refuse("granbench", "results", results, "a results folder (str or os.PathLike) or None (the default)")
+    with translate():   # an empty results="" is refused like --results '' and GRANBENCH_RESULTS=''
+        return Path(os.path.abspath(_folder(results, "results") if results is not None else default_results()))
+
+
+def run(spec, solver: str = "dem", overrides=(), results=None, *, force: bool = False,
+        timeout: float | None = None, quiet: bool = True) -> ResultPath:
     """Run case ``spec`` with ``solver`` (a registered one: dem, mpm) unless its result is up to
-    date, and return the result file's path. Goes through the runner (:class:`cases.runner.Target`
-    + :func:`cases.runner.run_targets`), so it caches exactly as ``granbench run``: same key, same
-    file ``<results>/<case>/<solver>-<key>.h5``, same lock, log and failure record. ``results``:
-    the results folder (default ``$GRANBENCH_RESULTS``, else the repository's ``results/``; a
-    relative one is taken from the current working folder); ``overrides``: strings
-    ``"block.key=value"`` (a single string is one override); ``force``: rerun even if up to date;
-    ``timeout``: seconds before the worker is killed (None: no limit; a finite number > 0, else
-    :class:`ArgumentError`); ``quiet`` (default): nothing printed
-    (a failure raises :class:`RunError`); ``quiet=False``: the runner's progress lines and summary. A solver the case leaves out, or whose model cannot run it (its
-    capability check, :mod:`granbench.cases.runner.capability`), raises ValueError with the reason; a failed or locked run raises :class:`RunError` (its ``record`` holds the runner's
-    record, with the log tail)."""
-    from granbench.cases.runner import Target, default_results, run_targets
-    from granbench.cases.runner.targets import results_folder
+    date, and return the result file's path (a :class:`ResultPath`: ``.load()`` reads it). Goes
+    through the runner (:class:`cases.runner.Target` + :func:`cases.runner.run_targets`), so it
+    caches exactly as ``granbench run``: same key, same file ``<results>/<case>/<solver>-<key>.h5``,
+    same lock, log and failure record. ``results``: the results folder (:func:`results_folder`);
+    ``overrides``: a dict ``{"block.key": value}``, a string ``"block.key=value"`` or a list of them;
+    ``force``: rerun even if up to date; ``timeout``: seconds before the worker is killed (None: no
+    limit; a finite number > 0, else :class:`ArgumentError`); ``quiet`` (default): nothing printed
+    (a failure raises :class:`RunError`); ``quiet=False``: the runner's progress lines and summary.
+
+    Raises :class:`granbench.errors.CaseError` for a bad case or override,
+    :class:`granbench.errors.SolverRefused` (a ValueError) for a solver the case leaves out or whose
+    model cannot run it (its capability check), :class:`granbench.errors.RunError` for a failed or
+    locked run (its ``record`` holds the runner's record, with the log tail)."""
+    from granbench.cases.runner import Target, run_targets
     where = "granbench.run"
     spec, overrides = _spec(where, spec), _overrides(where, overrides)
     from granbench.cases.runner.solvers import solver_names
@@ -363,20 +352,19 @@ def run(spec, solver: str = "dem", overrides: Iterable[str] = (), results=None, 
         if not _real(where, "timeout", timeout, rule) > 0:
             _refuse(where, "timeout", timeout, rule)
         timeout = float(timeout)
-    # absolute: the worker process runs in the project root, where a relative folder means another place;
-    # an empty results="" is refused like --results '' and GRANBENCH_RESULTS='' (CaseError, a ValueError)
-    folder = Path(os.path.abspath(results_folder(results, "results") if results is not None else default_results()))
-    t = Target(spec, solver, overrides, folder)
-    why = t.refusal()
-    if why:
-        raise ValueError(why)
-    from granbench.cases.runner.capability import solver_refusal   # what the solver's model can run, before a worker starts
-    why = solver_refusal(solver, t.case)
-    if why:
-        raise ValueError(why)
-    import io   # quiet means quiet: not even the runner's summary line (a failure raises RunError)
-    [rec] = run_targets([t], force=force, timeout=timeout, quiet=quiet, out=io.StringIO() if quiet else None)
+    folder = results_folder(results)
+    with translate():
+        t = Target(spec, solver, overrides, folder)
+        why = t.refusal()
+        if why:
+            raise SolverRefused(why)
+        from granbench.cases.runner.capability import solver_refusal   # what the solver's model can run
+        why = solver_refusal(solver, t.case)
+        if why:
+            raise SolverRefused(why)
+        import io   # quiet means quiet: not even the runner's summary line (a failure raises RunError)
+        [rec] = run_targets([t], force=force, timeout=timeout, quiet=quiet, out=io.StringIO() if quiet else None)
     if rec["status"] in ("done", "skipped"):
-        return Path(rec["path"])
+        return ResultPath(rec["path"])
     tail = rec.get("log_tail") or ""
     raise RunError(f"{rec['target']}: {rec['status']}: {rec.get('why', '')}" + (f"\n{tail}" if tail else ""), rec)

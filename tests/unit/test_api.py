@@ -64,24 +64,26 @@ def test_load_splits_vectors_into_named_scalar_columns(tmp_path):
     assert (df.dtypes == "float64").all()
     expected = {"kinetic_energy_J", "front_x_m", "mass_lost_kg", *(f"wall_pressure_bin{i}_Pa" for i in range(8))}
     for wall in R.WALLS:
-        expected |= {f"{wall}_Fx_N", f"{wall}_Fy_N", f"{wall}_Fz_N", f"force_{wall}_normal_N",
+        expected |= {f"force_{wall}_x_N", f"force_{wall}_y_N", f"force_{wall}_z_N", f"force_{wall}_normal_N",
                      f"force_{wall}_tangential_N"}
     assert set(df.columns) == expected
     assert not {f"force_{wall}_N" for wall in R.WALLS} & set(df.columns)      # the vectors are split
     i = np.arange(5.0)
     k = R.WALLS.index("retaining")
-    np.testing.assert_array_equal(df["retaining_Fx_N"], i + k)
-    np.testing.assert_array_equal(df["retaining_Fy_N"], 10 * i + k)
-    np.testing.assert_array_equal(df["retaining_Fz_N"], 100 * i + k)
+    np.testing.assert_array_equal(df["force_retaining_x_N"], i + k)
+    np.testing.assert_array_equal(df["force_retaining_y_N"], 10 * i + k)
+    np.testing.assert_array_equal(df["force_retaining_z_N"], 100 * i + k)
     # the derived columns as stored: retaining normal = +x, tangential = +z
-    np.testing.assert_array_equal(df["force_retaining_normal_N"], df["retaining_Fx_N"])
-    np.testing.assert_array_equal(df["force_retaining_tangential_N"], df["retaining_Fz_N"])
+    np.testing.assert_array_equal(df["force_retaining_normal_N"], df["force_retaining_x_N"])
+    np.testing.assert_array_equal(df["force_retaining_tangential_N"], df["force_retaining_z_N"])
     np.testing.assert_array_equal(df["wall_pressure_bin3_Pa"], 3 + 100 * i)
     np.testing.assert_array_equal(df["kinetic_energy_J"], 2 * i)
     units = df.attrs["units"]
-    assert units["retaining_Fx_N"] == "N" and units["wall_pressure_bin0_Pa"] == "Pa" and units["time_s"] == "s"
+    assert units["force_retaining_x_N"] == "N" and units["wall_pressure_bin0_Pa"] == "Pa" and units["time_s"] == "s"
     assert set(units) == set(df.columns) | {"time_s"}
-    assert df.attrs["source"]["retaining_Fy_N"] == "force_retaining_N[1]"
+    assert df.attrs["source"]["force_retaining_y_N"] == "force_retaining_N[1]"
+    assert df.attrs["old_names"]["retaining_Fy_N"] == "force_retaining_y_N"      # for migrating code only
+    assert "retaining_Fy_N" not in df
     assert df.attrs["source"]["force_retaining_normal_N"] == "force_retaining_normal_N"
     assert df.attrs["wall_pressure_edges_m"] == pytest.approx(list(EDGES))
     # meta: the root attributes as plain Python values
@@ -89,16 +91,26 @@ def test_load_splits_vectors_into_named_scalar_columns(tmp_path):
     assert m["solver"] == "dem" and m["solver_version"] == "test-1" and m["completed"] is True
     assert m["steps"] == 4000 and type(m["steps"]) is int and m["dt_s"] == 1e-5 and type(m["dt_s"]) is float
     assert r.channel_width_m == 0.15 and "integrity_sha256" not in m
-    # snapshots: (time_s, fields) in time order; the nearest one (the earlier on a tie)
-    assert [t for t, _ in r.snapshots] == [0.0, 0.02, 0.04]
-    t, fields = r.snapshots[1]
-    assert isinstance(fields["mass_kg"], np.ndarray) and fields["position_m"].shape == (4, 3)
-    assert r.snapshot(0.026).time_s == 0.02 and r.snapshot(1.0).time_s == 0.04 and r.snapshot(0.01).time_s == 0.0
+    # snapshots: one long frame, a row per point per snapshot time (issue 30 item 8: not dicts of arrays)
+    sn = r.snapshots
+    assert isinstance(sn, pd.DataFrame) and list(sn.index.names) == ["time_s", "point"] and len(sn) == 3 * 4
+    assert r.snapshot_times_s == [0.0, 0.02, 0.04]
+    assert sorted(sn.columns) == sorted(["position_x_m", "position_y_m", "position_z_m", "velocity_x_m_s",
+                                         "velocity_y_m_s", "velocity_z_m_s", "mass_kg", "volume_m3"])
+    assert (sn.dtypes == "float64").all() and sn.attrs["units"]["velocity_x_m_s"] == "m/s"
+    assert sn.attrs["units"]["position_z_m"] == "m" and sn.attrs["source"]["position_z_m"] == "position_m[2]"
+    np.testing.assert_array_equal(sn.xs(0.02, level="time_s")["position_y_m"], 0.02)
+    np.testing.assert_array_equal(sn["mass_kg"], 0.5)
+    # the nearest one (the earlier on a tie), indexed by point
+    t = lambda x: r.snapshot(x).attrs["time_s"]      # noqa: E731
+    assert t(0.026) == 0.02 and t(1.0) == 0.04 and t(0.01) == 0.0
     # a huge finite t is past the last snapshot, a huge negative one before the first (before: 1e300
     # rounded every |time − t| to one value and the tie gave t = 0)
-    assert [r.snapshot(t).time_s for t in (1e15, 1e16, 1e300)] == [0.04] * 3
-    assert r.snapshot(-1e300).time_s == 0.0
-    np.testing.assert_array_equal(r.snapshot(0.03).fields["position_m"], 0.02)
+    assert [t(x) for x in (1e15, 1e16, 1e300)] == [0.04] * 3
+    assert t(-1e300) == 0.0
+    one = r.snapshot(0.03)
+    assert one.index.name == "point" and len(one) == 4
+    np.testing.assert_array_equal(one["position_x_m"], 0.02)
 
 
 def test_incomplete_files_need_allow_incomplete(tmp_path):
@@ -120,7 +132,7 @@ def test_incomplete_files_need_allow_incomplete(tmp_path):
 def test_metrics_of_a_chute_case_are_numeric(chute):
     r = granbench.load(chute)
     m = r.metrics()
-    assert list(m.columns) == ["metric", "value", "unit"] and m["value"].dtype == np.float64
+    assert list(m.columns) == ["metric", "value", "unit", "note"] and m["value"].dtype == np.float64
     v = m.set_index("metric")
     ref = run_metrics(chute)
     assert v.loc["peak_kN_m", "value"] == pytest.approx(ref["peak_kN_m"]) and v.loc["peak_kN_m", "unit"] == "kN/m"
@@ -135,11 +147,12 @@ def test_bodies_columns_and_metrics(drum, tmp_path):
     r = granbench.load(drum)
     df = r.timeseries
     raw = r.result.timeseries
-    assert {"drum_Fx_N", "drum_Fy_N", "drum_Fz_N", "drum_Tx_Nm", "drum_Ty_Nm", "drum_Tz_Nm",
-            "body_drum_power_W"} <= set(df.columns)
-    assert not any(c.startswith("body_drum_torque") or c.startswith("body_drum_force") for c in df.columns)
-    np.testing.assert_array_equal(df["drum_Ty_Nm"], raw["body_drum_torque_Nm"][:, 1])
-    assert df.attrs["units"]["drum_Tx_Nm"] == "N·m" and (df.dtypes == "float64").all()
+    assert {"body_drum_force_x_N", "body_drum_force_y_N", "body_drum_force_z_N", "body_drum_torque_x_Nm",
+            "body_drum_torque_y_Nm", "body_drum_torque_z_Nm", "body_drum_power_W"} <= set(df.columns)
+    assert not {"body_drum_torque_Nm", "body_drum_force_N", "drum_Tx_Nm"} & set(df.columns)
+    np.testing.assert_array_equal(df["body_drum_torque_y_Nm"], raw["body_drum_torque_Nm"][:, 1])
+    assert df.attrs["units"]["body_drum_torque_x_Nm"] == "N·m" and (df.dtypes == "float64").all()
+    assert df.attrs["old_names"]["drum_Tx_Nm"] == "body_drum_torque_x_Nm"
     m = r.metrics()
     assert m["value"].dtype == np.float64
     v = m.set_index("metric")["value"]
@@ -148,8 +161,9 @@ def test_bodies_columns_and_metrics(drum, tmp_path):
     # sphere pairs: tracked grains per index and component
     pair = granbench.load(SB.write_sphere_pair(tmp_path / "dem-pair.h5", "sphere_pair:double")[0])
     cols = pair.timeseries.columns
-    assert {"tracked0_x_m", "tracked1_z_m", "tracked0_vz_m_s", "tracked1_vx_m_s"} <= set(cols)
-    np.testing.assert_array_equal(pair.timeseries["tracked1_z_m"],
+    assert {"tracked_position_0_x_m", "tracked_position_1_z_m", "tracked_velocity_0_z_m_s",
+            "tracked_velocity_1_x_m_s"} <= set(cols)
+    np.testing.assert_array_equal(pair.timeseries["tracked_position_1_z_m"],
                                   pair.result.timeseries["tracked_position_m"][:, 1, 2])
     assert pair.metrics()["value"].dtype == np.float64
 
@@ -178,10 +192,13 @@ def test_run_the_real_dem_and_load_it(tmp_path, monkeypatch, capsys):
     r = granbench.load(p)
     assert r.completed and r.solver == "dem" and r.meta["target_key"] in p.name
     assert r.timeseries.index[-1] == pytest.approx(0.05, abs=1e-4) and (r.timeseries.dtypes == "float64").all()
-    assert r.timeseries["kinetic_energy_J"].iloc[-1] > 0 and "retaining_Fx_N" in r.timeseries
+    assert r.timeseries["kinetic_energy_J"].iloc[-1] > 0 and "force_retaining_x_N" in r.timeseries
     assert r.metrics()["value"].dtype == np.float64
     v = r.metrics().set_index("metric")   # bounce has no retaining wall: no wall-force measure (it said 0.0 and "found")
-    assert np.isnan(v.loc["peak_kN_m", "value"]) and v.loc["plateau_found", "value"] == 0
+    for k in ("peak_kN_m", "static_kN_m", "plateau_found", "plateau_end_s", "arrival_s"):
+        assert np.isnan(v.loc[k, "value"]) and "no retaining wall" in v.loc[k, "note"], k
+    assert v.loc["steps", "note"] == "" and v.loc["steps", "value"] > 0
+    assert isinstance(p, granbench.ResultPath) and p.load().path == r.path
 
 
 # ------------------------------------------------------------------ one installed name (issue 25)

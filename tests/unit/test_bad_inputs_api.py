@@ -106,7 +106,7 @@ API = [
     ApiBad("run-spec-number", _run(spec=5), AE, ("argument spec = 5", "library name or a TOML path")),
     ApiBad("run-override-not-text", _run(overrides=[1]), AE, ("argument overrides[0] = 1",)),
     ApiBad("run-overrides-bytes", _run(overrides=b"run.end_time_s=0.5"), AE, ("argument overrides = b'run.",)),
-    ApiBad("run-override-empty-key", _run(overrides="=5"), CaseError, ("(override --set =5)", "no key")),
+    ApiBad("run-override-empty-key", _run(overrides="=5"), CaseError, ("(override =5)", "no key")),
     ApiBad("run-mpm-of-a-panel", _panel_run, ValueError, ("p.toml", "bodies[1] 'shelf'", "bounded-panel"),
            setup=lambda tmp: panel_case(tmp / "p.toml")),
     ApiBad("snapshot-nan", _snapshot(math.nan), AE, ("Run.snapshot", "argument t = nan", "finite")),
@@ -142,6 +142,7 @@ def test_bad_api_arguments_raise_a_typed_error_naming_them(bad, tmp_path, monkey
     assert not isinstance(e.value, AttributeError)
     for needle in bad.needles:
         assert needle in str(e.value), (bad.id, needle, str(e.value))
+    assert "--set" not in str(e.value), (bad.id, str(e.value))     # a Python call is told of overrides
     outside = [p for p in _tree(tmp_path) - before if not p.is_relative_to(tmp_path / "results")]
     assert not outside, outside
     res = tmp_path / "results"
