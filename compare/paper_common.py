@@ -82,6 +82,22 @@ def _f(v, fmt=".3g") -> str:
     return "n/a" if v is None or not np.isfinite(v) else format(float(v), fmt)
 
 
+ROUND_OFF_DEG = 1e-9
+"""An angle (°) smaller than this is round-off of the geometry (the least-squares fits of points that
+did not move), not a measurement: shown, and compared, as 0 (a strip that did not shear read
+"shear 1.57e-16°", issue 30)."""
+
+
+def _deg0(v):
+    """``v`` (°) with round-off (|v| < :data:`ROUND_OFF_DEG`) made exactly 0; NaN and None kept."""
+    return 0.0 if v is not None and np.isfinite(v) and abs(v) < ROUND_OFF_DEG else v
+
+
+def _deg(v) -> str:
+    """An angle in degrees, 3 significant digits; round-off (below :data:`ROUND_OFF_DEG`) reads 0."""
+    return _f(_deg0(v))
+
+
 def _m(v) -> str:
     """A length in m, 3 significant digits."""
     return _f(v) + " m"

@@ -19,8 +19,8 @@ import matplotlib.pyplot as plt  # noqa: E402
 import numpy as np  # noqa: E402
 
 from . import kinematics, references  # noqa: E402
-from .paper_common import (FS, FS_LABEL, PaperFigure, _case, _colours, _draw_chute, _f, _label, _m,  # noqa: E402
-                           _missing_note, _name, _no_snap_note, _order, _paper_pair, _style, _verdict, _with_snaps)
+from .paper_common import (FS, FS_LABEL, PaperFigure, _case, _colours, _deg, _deg0, _draw_chute, _f,  # noqa: E402
+                           _label, _m, _missing_note, _name, _no_snap_note, _order, _paper_pair, _style, _verdict, _with_snaps)
 from .paper_measures import (MIN_CELL_FILL, N_STRIPS, band_deformation, front_motion,  # noqa: E402
                              last_snapshot_before, match_points, nearest_snapshot, snapshot_times, velocity_field)
 
@@ -241,7 +241,7 @@ def fig5_bands(analyses: dict, n_strips: int = N_STRIPS) -> PaperFigure | None:
             title = f"{_name(s)}, {what}\nt = {sn.time_s:.3g} s"   # two lines: three columns ran together
             if i > 0:
                 bb = bd if i == 2 else band_deformation(rows[s][0][1], sn, n_strips, x_max)
-                title += f", median c {_f(bb.median_compression)}, shear {_f(bb.median_shear_deg)}°"
+                title += f", median c {_f(bb.median_compression)}, shear {_deg(bb.median_shear_deg)}°"
             ax.set_title(title, fontsize=FS)
             ax.set_aspect("equal")
             ax.set_xlim(x_lo, x_hi)
@@ -255,11 +255,11 @@ def fig5_bands(analyses: dict, n_strips: int = N_STRIPS) -> PaperFigure | None:
                  fontsize=FS_LABEL)
     parts = [f"{_name(s)} ({meas[f'{s}_before_s']:.3g} → {meas[f'{s}_after_s']:.3g} s, "
              f"{int(meas[f'{s}_strips_measured'])} strips): width ratio {_f(meas[f'{s}_compression_median'])}, shear "
-             f"{_f(meas[f'{s}_shear_deg_median'])}°, bow {_f(meas[f'{s}_bow_median_m'] * 1e3)} mm" for s in bands]
+             f"{_deg(meas[f'{s}_shear_deg_median'])}°, bow {_f(meas[f'{s}_bow_median_m'] * 1e3)} mm" for s in bands]
     pair = _paper_pair(bands)
     if pair:
         cd, cm = meas[f"{pair[0]}_compression_median"], meas[f"{pair[1]}_compression_median"]
-        gd, gm = abs(meas[f"{pair[0]}_shear_deg_median"]), abs(meas[f"{pair[1]}_shear_deg_median"])
+        gd, gm = (abs(_deg0(meas[f"{p}_shear_deg_median"])) for p in pair)   # round-off is no shear
         comp, shear = cd < cm, gm > gd
         tail = (f"; DEM {'is' if comp else 'is not'} compressed more than MPM and MPM "
                 f"{'is' if shear else 'is not'} sheared more than DEM, so the paper's 'DEM strips compressed "

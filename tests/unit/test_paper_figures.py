@@ -320,3 +320,12 @@ def test_another_solver_is_drawn_by_its_name_in_its_own_colour(synthetic):
     assert lines["yade (imported)"] == COLORS["external:yade"]
     assert "DEM" in b["fig4_velocity"].finding and "yade (imported)" in b["fig4_velocity"].finding
     assert not any("external:yade" in t.get_text() for f in b.values() for t in f.fig.findobj(matplotlib.text.Text))
+
+
+def test_an_angle_below_round_off_reads_0():
+    """Fig. 5 printed a strip that did not shear as "shear 1.57e-16°" (issue 30): round-off of the
+    fits reads 0, and counts as no shear when DEM and MPM are compared; a real angle is kept."""
+    from granbench.compare.paper_common import ROUND_OFF_DEG, _deg, _deg0
+    assert [_deg(v) for v in (1.57e-16, -2.2e-15, 0.0, 0.5, -12.34, float("nan"), None)] == \
+        ["0", "0", "0", "0.5", "-12.3", "n/a", "n/a"]
+    assert _deg0(1.57e-16) == 0.0 and _deg0(0.01) == 0.01 and ROUND_OFF_DEG <= 1e-6
