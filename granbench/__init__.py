@@ -1,22 +1,27 @@
-"""granbench's Python API: read result files as pandas frames, run cases, load cases.
+"""granbench's Python API: what the command line does, from Python (reference: docs/API.md).
 
 ::
 
     import granbench
 
-    r = granbench.load("results/chute_40__small/dem-<key>.h5")
-    r.case                  # the validated Case (cases.schema.Case)
-    r.meta                  # root attributes: solver, solver_version, dt_s, steps, completed, …
-    r.timeseries            # DataFrame indexed by time_s, scalar float64 columns (retaining_Fx_N, …)
-    r.timeseries.attrs["units"]
-    r.snapshots             # [(time_s, {field: array})]; r.snapshot(0.5) the nearest one
-    r.metrics()             # DataFrame metric / value (float64) / unit; r.info the text entries
+    granbench.list_cases()                       # DataFrame: name, description, family, variants
+    v = granbench.show_case("chute_40:small", {"geometry.inclination_deg": 35})
+    v.case, v.derived                            # the validated Case; derived quantities (value, unit)
 
-    path = granbench.run("chute_40:small", "dem", overrides=["run.end_time_s=0.5"])
-    case = granbench.load_case("chute_40:small", ["geometry.inclination_deg=35"])
+    path = granbench.run("bounce", "dem", {"run.end_time_s": 0.05})   # cached like granbench run
+    r = path.load()                              # or granbench.load(path): a Run
+    r.timeseries                                 # DataFrame indexed by time_s (s); units in .attrs["units"]
+    r.snapshots                                  # long DataFrame: a row per grain per snapshot time
+    r.metrics()                                  # metric / value / unit / note (why a value is not given)
 
-The column-naming rule is in :mod:`granbench.api`. The API may import every layer below it;
-only the command line :mod:`granbench.cli` imports it.
+    granbench.sweep("chute_40:small", {"geometry.inclination_deg": [35, 40]}, solver="dem")
+    granbench.import_result("yade.csv", "yade"); granbench.export(path, csv="dem.csv")
+    granbench.report(["chute_40:small"], out="reports/mine"); granbench.score(path)
+
+Columns follow one naming rule (:mod:`granbench.api_frames`); errors are the classes of
+:mod:`granbench.errors` (one base, :class:`granbench.errors.GranbenchError`), never SystemExit;
+``quiet=True`` (the default of every call that runs something) prints nothing. The API may import
+every layer below it; only the command line :mod:`granbench.cli` imports it.
 
 One installed name
 ------------------
@@ -36,7 +41,11 @@ if (_checkout / "pyproject.toml").is_file() and (_checkout / "cases" / "schema.p
         and str(_checkout) not in __path__:
     __path__.append(str(_checkout))
 
-_API = ("ArgumentError", "Run", "RunError", "Snapshot", "load", "load_case", "run")
+_API = ("ResultPath", "Run", "load", "load_case", "results_folder", "run")
+_COMMANDS = ("export", "import_result", "list_cases", "metrics", "report", "schema", "score", "show_case", "sweep")
+_ERRORS = ("ArgumentError", "BaselineError", "CaseError", "CommandError", "ExportError", "GranbenchError",
+           "ImportFileError", "IncompleteResultError", "OutputError", "ReportError", "ResultError", "RunError",
+           "SolverRefused", "SweepError")
 
 
 def __getattr__(name: str):
@@ -45,6 +54,12 @@ def __getattr__(name: str):
     if name in _API:
         from . import api
         return getattr(api, name)
+    if name in _COMMANDS:
+        from . import api_commands
+        return getattr(api_commands, name)
+    if name in _ERRORS:
+        from . import errors
+        return getattr(errors, name)
     if name == "__version__":
         from importlib import metadata
         try:
@@ -55,4 +70,4 @@ def __getattr__(name: str):
     raise AttributeError(f"module 'granbench' has no attribute {name!r}")
 
 
-__all__ = [*_API, "__version__"]
+__all__ = [*_API, *_COMMANDS, *_ERRORS, "__version__"]

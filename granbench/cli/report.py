@@ -132,7 +132,10 @@ def _results_dir(a) -> Path:
     return Path(a.results) if a.results else default_results()
 
 
-def main(argv=None) -> int:
+def main(argv=None, outcome: dict | None = None) -> int:
+    """The report command. ``outcome`` (the Python API's :func:`granbench.report`): a dict given
+    each case's page (``pages``: label → report.html) and the index page (``index``)."""
+    outcome = {} if outcome is None else outcome
     ap = build_parser()
     argv_used = list(sys.argv[1:] if argv is None else argv)
     a = ap.parse_args(argv_used)
@@ -300,9 +303,11 @@ def main(argv=None) -> int:
         missing = [f"{report.NAMES[s]} {e.status}" for s, e in cr.entries.items() if e.analysis is None]
         print(f"report {labels[spec]}: {page}" + (f"  (without: {', '.join(missing)})" if missing else ""))
         crs.append(cr)
+        outcome.setdefault("pages", {})[labels[spec]] = page
     if not a.quiet:
         print(f"index of {len(crs)} case(s)", flush=True)
     idx = report.build_index(crs, out)
+    outcome["index"] = idx
     print(f"index: {idx.resolve()}")
     return 0
 

@@ -168,10 +168,13 @@ def build_parser() -> argparse.ArgumentParser:
     return ap
 
 
-def main(argv=None, metrics_fn=None) -> int:
+def main(argv=None, metrics_fn=None, outcome: dict | None = None) -> int:
     """The sweep command; ``metrics_fn(path) -> dict`` (keys of METRICS) fills the table
-    (default: :func:`sweep_metrics`, compare's measures)."""
+    (default: :func:`sweep_metrics`, compare's measures). ``outcome`` (the Python API's
+    :func:`granbench.sweep`): a dict given the table's rows (``rows``), the runner's records
+    (``records``) and the files written (``csv``, ``figure``, ``family_report``)."""
     metrics_fn = metrics_fn or sweep_metrics
+    outcome = {} if outcome is None else outcome
     a = build_parser().parse_args(argv)
     try:
         grid = sweep.parse_grid(a.grid)
@@ -249,6 +252,7 @@ def main(argv=None, metrics_fn=None) -> int:
         imports = ("imported", "no import", "stale import", "unreadable")   # --external rows: nothing runs
         todo = sum(v for k, v in counts.items() if k != "done" and k not in imports) if not a.force \
             else len(targets)
+        outcome["rows"] = [dict(zip(head, r)) for r in rows]
         print(f"dry run: nothing was run ({', '.join(f'{v} {k}' for k, v in sorted(counts.items()))}; "
               f"{todo} would run)")
         return 0
@@ -276,9 +280,11 @@ def main(argv=None, metrics_fn=None) -> int:
     out = Path(a.out) if a.out else results / "sweeps"
     stem = f"{slug(base.label)}-{'-'.join(k.split('.')[-1] for k in keys)}-{tag}"
     csv_path, png_path = out / f"{stem}.csv", out / f"{stem}.png"
+    outcome.update(rows=rows, records=recs, keys=keys)
     print()
-    sweep.print_table(rows, keys)
+    sweep.print_table(rows, keys, out=sys.stdout)   # the stream of now (redirected by the Python API)
     sweep.write_csv(rows, keys, csv_path)
+    outcome["csv"] = csv_path
     ref = None
     if keys[0] == "geometry.inclination_deg" and base.reference.measured_peak_force_kN_m is not None \
             and "geometry.inclination_deg" not in " ".join(a.overrides):
@@ -287,11 +293,14 @@ def main(argv=None, metrics_fn=None) -> int:
                + (", measured at full size)" if base.variant else ")"))
     try:
         sweep.plot(rows, keys, png_path, f"sweep of {base.label}: peak wall force", ref)
+        outcome["figure"] = png_path
         print(f"\ntable: {csv_path}\nfigure: {png_path}")
     except Exception as e:  # noqa: BLE001 — a figure problem must not hide the table
         print(f"\ntable: {csv_path}\nfigure: not written ({type(e).__name__}: {e})", file=sys.stderr)
 
-    family_failed = a.family == "column" and build_family(rows, out) is None
+    if a.family == "column":
+        outcome["family_report"] = build_family(rows, out)
+    family_failed = a.family == "column" and outcome["family_report"] is None
 
     bad = [r for r in recs if r["status"] in ("failed", "locked")]
     if bad:
