@@ -71,7 +71,7 @@ for r, style in ((run, "-"), (other, "--")):
     f = r.timeseries["force_retaining_normal_N"] / r.channel_width_m / 1e3
     ax.plot(f.index, f, style, label=f"{r.solver}")
 ax.set_xlabel("time since release (s)")
-ax.set_ylabel("retaining wall, normal force (kN/m)")
+ax.set_ylabel("retaining wall, normal force (kN/m, raw)")
 ax.legend(title=CASE)
 fig.tight_layout()
 fig.savefig(folder / "wall_force.png", dpi=120)

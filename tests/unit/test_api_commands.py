@@ -157,3 +157,10 @@ def test_the_example_script_runs_end_to_end(tmp_path):
     assert (tmp_path / "reports" / "index.html").is_file()
     assert "Traceback" not in p.stderr
     print(f"example: {time.monotonic() - t0:.1f} s")
+
+
+def test_the_reference_page_lists_every_public_name():
+    """docs/API.md names every public function, class and error of ``granbench``."""
+    text = (ROOT / "docs" / "API.md").read_text(encoding="utf-8")
+    missing = [n for n in granbench.__all__ if n != "__version__" and f"`{n}" not in text]
+    assert not missing, missing
