@@ -117,8 +117,18 @@ def _case(analyses, solvers):
 
 
 def _label(analyses, solvers) -> str:
+    """The case's label as the report names it: ``impact_block:small [run.end_time_s=0.25]`` with the
+    run's overrides (the paper figures said ``impact_block:small`` beside the report's own figures'
+    label with its overrides: two names for one case)."""
+    import json
     r = analyses[solvers[0]].result
-    return r.attrs.get("case_label", r.case.label)
+    label = r.attrs.get("case_label", r.case.label)
+    try:
+        ov = [str(x) for x in json.loads(r.attrs.get("target_overrides_json", "[]"))]
+    except (TypeError, ValueError):
+        ov = list(r.case.overrides)
+    ov = ov or list(r.case.overrides)
+    return label + (f" [{', '.join(ov)}]" if ov and "[" not in label else "")
 
 
 def _draw_chute(ax, g):

@@ -24,6 +24,7 @@ import matplotlib
 
 matplotlib.use("Agg")
 import matplotlib.pyplot as plt  # noqa: E402
+import matplotlib.ticker  # noqa: E402
 import numpy as np  # noqa: E402
 
 from granbench.cases import derived  # noqa: E402
@@ -364,13 +365,18 @@ def fig_deadzone(cr: CaseReport) -> bytes | None:
         for z in pick:
             ax.contour(xc, zc, z.mask.astype(float), levels=[0.5], colors=[cmap(z.time_s / tmax)], linewidths=1.5)
             ax.plot([], [], color=cmap(z.time_s / tmax), label=f"{z.time_s:.2f} s: L {z.length_m:.2f}, H {z.height_m:.2f} m")
+        x_span = float(zb.x_edges[-1] - zb.x_edges[0])
+        narrow = z_hi is not None and x_span < 0.6 * z_hi   # drawn at most about half as wide as high
         if pick:
-            # below the axes, clear of the tick and axis labels (the pad is in font sizes)
-            ax.legend(fontsize=9, loc="upper center", bbox_to_anchor=(0.5, 0.0), borderaxespad=3.9,
+            # below the axes, clear of the tick and axis labels (the pad is in font sizes; rotated ticks: more)
+            ax.legend(fontsize=9, loc="upper center", bbox_to_anchor=(0.5, 0.0), borderaxespad=5.6 if narrow else 3.9,
                       ncol=2 if len(panel) <= 2 else 1, title="dead-zone outline", title_fontsize=9)
         if z_hi is not None:
             ax.set_ylim(0, z_hi)
         ax.set_aspect("equal", adjustable="box")
+        if narrow:   # an equal-aspect map of a short deposit is narrow: its x tick labels ran together
+            ax.xaxis.set_major_locator(matplotlib.ticker.MaxNLocator(nbins=3, min_n_ticks=2))
+            ax.tick_params(axis="x", labelrotation=90)   # ("0.2250.250" under a small impact block's map)
         ax.set_xlabel("x along the chute (m)")
         ax.set_ylabel("z (m)")
         ax.set_title(f"{NAMES[e.solver]}: speed at t = {zb.time_s:.2f} s (peak + 0.1 s)", fontsize=9)
