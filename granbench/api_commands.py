@@ -25,7 +25,7 @@ from typing import Mapping
 
 import pandas as pd
 
-from .api import ResultPath, _overrides, _refuse, _spec, load, load_case, results_folder
+from .api import ResultPath, _overrides, _refuse, _spec, _toml, load, load_case, results_folder
 from .errors import (ArgumentError, BaselineError, CommandError, ExportError, ReportError, SweepError,
                      python_words, translate)
 
@@ -193,7 +193,9 @@ def sweep(spec, grid: Mapping, overrides=None, *, solver: str = "both", jobs: in
     for k, values in grid.items():
         if isinstance(values, (str, bytes)) or not hasattr(values, "__iter__"):
             _refuse(where, f"grid[{k!r}]", values, "a list of values")
-        argv += ["--grid", f"{k}=" + ",".join(v if isinstance(v, str) else repr(_number(where, k, v))
+        # a value as the command line takes it: a word as given, a number as its TOML literal (35, 0.25;
+        # not numpy's repr "np.float64(0.25)")
+        argv += ["--grid", f"{k}=" + ",".join(v if isinstance(v, str) else _toml(where, k, _number(where, k, v))
                                                for v in values)]
     names = [external] if isinstance(external, str) else list(external)
     argv += _sets(ov) + ["--solver", _solver_word(where, solver), "-j", str(_number(where, "jobs", jobs, True))]

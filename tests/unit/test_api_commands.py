@@ -164,3 +164,12 @@ def test_the_reference_page_lists_every_public_name():
     text = (ROOT / "docs" / "API.md").read_text(encoding="utf-8")
     missing = [n for n in granbench.__all__ if n != "__version__" and f"`{n}" not in text]
     assert not missing, missing
+
+
+def test_a_sweep_grid_of_numpy_numbers_reads_as_numbers(tmp_path, monkeypatch):
+    monkeypatch.setenv("GRANBENCH_SOLVER_MODULE_DEM", FAKE)
+    plan = granbench.sweep("chute_40:small", {"geometry.inclination_deg": np.array([35.0, 40.5])}, solver="dem",
+                           results=tmp_path / "r", dry_run=True)
+    assert list(plan.table["geometry.inclination_deg"]) == ["35.0", "40.5"]
+    with pytest.raises(granbench.ArgumentError, match=r"argument geometry.inclination_deg = nan"):
+        granbench.sweep("chute_40:small", {"geometry.inclination_deg": [float("nan")]}, dry_run=True)

@@ -264,7 +264,7 @@ def test_snapshots_without_volume_import_and_read_back(tmp_path):
     snap()(z)
     rep = E.import_external(f, "novol", tmp_path / "results", snapshots=z)
     r = granbench.load(rep.path)
-    assert np.isnan(r.snapshots[0].fields["volume_m3"]).all()
+    assert np.isnan(r.snapshots["volume_m3"]).all() and len(r.snapshots) > 0
 
 
 # ------------------------------------------------------------------ clean on a read-only folder (item 10)

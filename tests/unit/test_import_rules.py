@@ -16,8 +16,9 @@ Layers, bottom to top (what each may import of the project; anything outside it 
     api           granbench (granbench/*.py)            everything below (not the cli)
     cli           granbench.cli (granbench/cli/)        everything (the composition root)
 
-Every arrow points down: nothing imports the command line, and only the command line imports the
-API. The old bare names (``import compare``, ``from cases.loader import …``) are violations
+Every arrow points down: nothing imports the command line (except the command modules that
+:data:`CLI_USERS` names for ``granbench.api_commands``, the Python API's twins of the commands, which
+the command line in turn never imports), and only the command line imports the API. The old bare names (``import compare``, ``from cases.loader import …``) are violations
 anywhere: they no longer name our modules. Every module's imports are parsed (ast), so a
 violation anywhere fails here even if that module is never executed by other tests. Relative
 imports are resolved (``from ..loader import x`` in cases/runner/ is granbench.cases.loader).
@@ -52,6 +53,11 @@ ALLOWED = {
     "api": {"contract", "runner", "dem", "mpm", "compare", "benchmarks", "api"},
     "cli": set(LAYERS),
 }
+# one module of the api floor may import the command line's command modules, and why (issue 30 item 8):
+# granbench.sweep / report / export / show_case call the command's own main (its checks and messages
+# once, not copied into the API); the command line never imports this module (checked below: no cycle)
+CLI_USERS = {"granbench.api_commands": ("granbench.cli.export", "granbench.cli.main", "granbench.cli.options",
+                                        "granbench.cli.report", "granbench.cli.sweep")}
 # the order of the floors: an allowed import never points up
 FLOOR = {"contract": 0, "runner": 1, "dem": 2, "mpm": 2, "compare": 2, "benchmarks": 3, "api": 4, "cli": 5}
 
@@ -225,7 +231,11 @@ def violations(root: Path = ROOT) -> list[str]:
             found, run_time = imports_of(path, root)
             for name in sorted(found):
                 other = layer(name)
-                if other is None or other in ALLOWED[own]:
+                if own == "cli" and name in CLI_USERS:
+                    bad.append(f"{mod} ({path.relative_to(root)}) imports {name}: it imports the command line "
+                               "(CLI_USERS), so the command line must not import it")
+                    continue
+                if other is None or other in ALLOWED[own] or name in CLI_USERS.get(mod, ()):
                     continue
                 if other == "old":
                     why = f"the bare name {name.split('.')[0]!r} is not ours (import granbench.{name})"
