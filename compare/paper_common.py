@@ -82,6 +82,22 @@ def _f(v, fmt=".3g") -> str:
     return "n/a" if v is None or not np.isfinite(v) else format(float(v), fmt)
 
 
+ROUND_OFF_DEG = 1e-9
+"""An angle (°) smaller than this is round-off of the geometry (the least-squares fits of points that
+did not move), not a measurement: shown, and compared, as 0 (a strip that did not shear read
+"shear 1.57e-16°", issue 30)."""
+
+
+def _deg0(v):
+    """``v`` (°) with round-off (|v| < :data:`ROUND_OFF_DEG`) made exactly 0; NaN and None kept."""
+    return 0.0 if v is not None and np.isfinite(v) and abs(v) < ROUND_OFF_DEG else v
+
+
+def _deg(v) -> str:
+    """An angle in degrees, 3 significant digits; round-off (below :data:`ROUND_OFF_DEG`) reads 0."""
+    return _f(_deg0(v))
+
+
 def _m(v) -> str:
     """A length in m, 3 significant digits."""
     return _f(v) + " m"
@@ -101,8 +117,18 @@ def _case(analyses, solvers):
 
 
 def _label(analyses, solvers) -> str:
+    """The case's label as the report names it: ``impact_block:small [run.end_time_s=0.25]`` with the
+    run's overrides (the paper figures said ``impact_block:small`` beside the report's own figures'
+    label with its overrides: two names for one case)."""
+    import json
     r = analyses[solvers[0]].result
-    return r.attrs.get("case_label", r.case.label)
+    label = r.attrs.get("case_label", r.case.label)
+    try:
+        ov = [str(x) for x in json.loads(r.attrs.get("target_overrides_json", "[]"))]
+    except (TypeError, ValueError):
+        ov = list(r.case.overrides)
+    ov = ov or list(r.case.overrides)
+    return label + (f" [{', '.join(ov)}]" if ov and "[" not in label else "")
 
 
 def _draw_chute(ax, g):
