@@ -45,10 +45,11 @@ def _cell_sort(pos, active, lo, h, nx, ny, nz):
 
 
 @njit(cache=True, parallel=True)
-def _scan(pos, radius, skin, cell_of, cell_start, cell_pid, nx, ny, nz, pstart, pair_j, fill, period_x):
-    """Count (fill=False) or write (fill=True) the pairs of every particle i. With ``period_x`` > 0
-    the cells wrap along x (nx ≥ 3 cells tile the period exactly) and the distance is the
-    minimum image, ex − L·⌊ex / L + ½⌋."""
+def _scan(pos, radius, skin, cell_of, cell_start, cell_pid, nx, ny, nz, pstart, pair_j, fill, period):
+    """Count (fill=False) or write (fill=True) the pairs of every particle i. ``period`` = (L_x, L_y):
+    with L > 0 the cells wrap along that axis (≥ 3 cells tile the period exactly) and the distance
+    is the minimum image, e − L·⌊e / L + ½⌋; 0: not periodic."""
+    period_x, period_y = period
     n = pos.shape[0]
     counts = np.zeros(n, np.int64)
     for i in prange(n):
@@ -68,7 +69,9 @@ def _scan(pos, radius, skin, cell_of, cell_start, cell_pid, nx, ny, nz, pstart, 
                 continue
             for dy in range(-1, 2):
                 y = cy + dy
-                if y < 0 or y >= ny:
+                if period_y > 0.0:
+                    y = (y + ny) % ny
+                elif y < 0 or y >= ny:
                     continue
                 for dx in range(-1, 2):
                     x = cx + dx
@@ -85,6 +88,8 @@ def _scan(pos, radius, skin, cell_of, cell_start, cell_pid, nx, ny, nz, pstart, 
                         if period_x > 0.0:
                             ex -= period_x * np.floor(ex / period_x + 0.5)
                         ey = pos[j, 1] - pos[i, 1]
+                        if period_y > 0.0:
+                            ey -= period_y * np.floor(ey / period_y + 0.5)
                         ez = pos[j, 2] - pos[i, 2]
                         cut = radius[i] + radius[j] + skin
                         if ex * ex + ey * ey + ez * ez < cut * cut:
@@ -152,13 +157,15 @@ def carry_history(old_pstart, old_pair_j, old_hist, pstart, pair_j, hist):
                 hist[p, 2] = 0.0
 
 
-def build_pairs(pos, radius, active, skin, max_cells=None, period=None):
+def build_pairs(pos, radius, active, skin, max_cells=None, period=None, period_y=None, exclude=None):
     """Verlet pair list of the active particles.
 
     ``period = (x0, L)``: periodic along x with period L from x0 (the positions must lie in
     [x0, x0 + L); :meth:`dem.system.System.rebuild` wraps them); pairs across the seam are found
-    by minimum image. L must hold at least 3 cells of the cut-off 2 r_max + skin (else one
-    neighbour cell would be visited twice). Returns ``(pstart, pair_i, pair_j, gstart, gidx)``:
+    by minimum image. ``period_y = (y0, L)`` likewise along y. A periodic L must hold at least 3
+    cells of the cut-off 2 r_max + skin (else one neighbour cell would be visited twice).
+    ``exclude`` (N,) bool: pairs of two excluded particles are not listed (fixed grains: their
+    mutual force acts on nothing). Returns ``(pstart, pair_i, pair_j, gstart, gidx)``:
     int64 CSR offsets by i, int32 pair indices (i < j, sorted by (i, j)), and the per-particle pair CSR.
     """
     n = pos.shape[0]
@@ -171,42 +178,53 @@ def build_pairs(pos, radius, active, skin, max_cells=None, period=None):
     lo = p.min(axis=0) - 1e-9
     hi = p.max(axis=0) + 1e-9
     h = 2.0 * float(radius[act].max()) + skin
-    period_x = 0.0
-    if period is not None:
-        x0, period_x = float(period[0]), float(period[1])
-        if not period_x >= 3.0 * h:
-            raise ValueError(f"a periodic length of {period_x:g} m along x holds fewer than 3 neighbour cells of "
-                             f"{h:g} m (2 r_max + skin): make the domain longer")
-        lo[0], hi[0] = x0, x0 + period_x
+    lengths = [0.0, 0.0]
+    for ax, per in enumerate((period, period_y)):
+        if per is not None:
+            x0, L = float(per[0]), float(per[1])
+            if not L >= 3.0 * h:
+                raise ValueError(f"a periodic length of {L:g} m along {'xy'[ax]} holds fewer than 3 neighbour cells "
+                                 f"of {h:g} m (2 r_max + skin): make the domain longer")
+            lo[ax], hi[ax] = x0, x0 + L
+            lengths[ax] = L
     # cap the number of cells (a stray particle far away must not explode memory)
     max_cells = max_cells or max(64, 8 * int(act.sum()))
     while True:
         dims = np.maximum(1, np.floor((hi - lo) / h).astype(np.int64))
-        if int(np.prod(dims)) <= max_cells or (period_x and dims[0] < 6):
+        if int(np.prod(dims)) <= max_cells or any(lengths[a] and dims[a] < 6 for a in range(2)):
             break
         h *= 1.5
-    if period_x and dims[0] < 3:
-        raise ValueError(f"a periodic length of {period_x:g} m along x holds fewer than 3 neighbour cells")
+    for a in range(2):
+        if lengths[a] and dims[a] < 3:
+            raise ValueError(f"a periodic length of {lengths[a]:g} m along {'xy'[a]} holds fewer than 3 neighbour cells")
     nx, ny, nz = (int(d) for d in dims)
+    periods = (lengths[0], lengths[1])
     # cells of width h ≥ cut-off; the last cell along each axis absorbs the remainder
     cell_of, cell_start, cell_pid = _cell_sort(pos, act, lo, h, nx, ny, nz)
     dummy_start = np.zeros(n + 1, np.int64)
     dummy_j = np.zeros(0, np.int32)
     counts = _scan(pos, radius, skin, cell_of, cell_start, cell_pid, nx, ny, nz, dummy_start, dummy_j, False,
-                   period_x)
+                   periods)
     pstart = np.zeros(n + 1, np.int64)
     np.cumsum(counts, out=pstart[1:])
     npair = int(pstart[-1])
     pair_j = np.empty(npair, np.int32)
-    _scan(pos, radius, skin, cell_of, cell_start, cell_pid, nx, ny, nz, pstart, pair_j, True, period_x)
+    _scan(pos, radius, skin, cell_of, cell_start, cell_pid, nx, ny, nz, pstart, pair_j, True, periods)
     pair_i = np.repeat(np.arange(n, dtype=np.int32), counts)
+    if exclude is not None and npair:
+        keep = ~(exclude[pair_i] & exclude[pair_j])
+        if not keep.all():
+            pair_i, pair_j = pair_i[keep], pair_j[keep]
+            counts = np.bincount(pair_i, minlength=n)
+            pstart = np.zeros(n + 1, np.int64)
+            np.cumsum(counts, out=pstart[1:])
     gstart, gidx = _gather_csr(n, pstart, pair_i, pair_j)
     return pstart, pair_i, pair_j, gstart, gidx
 
 
-def brute_force_pairs(pos, radius, active, skin, period_x=0.0):
+def brute_force_pairs(pos, radius, active, skin, period_x=0.0, period_y=0.0):
     """Slow twin: every active pair (i < j) with |x_i − x_j| < r_i + r_j + skin, as a set (with
-    ``period_x`` > 0, the minimum-image distance along x)."""
+    ``period_x``, ``period_y`` > 0, the minimum-image distance along x, y)."""
     idx = np.flatnonzero(np.asarray(active, bool))
     out = set()
     for a in range(len(idx)):
@@ -214,6 +232,8 @@ def brute_force_pairs(pos, radius, active, skin, period_x=0.0):
         e = pos[idx[a + 1:]] - pos[i]
         if period_x:
             e[:, 0] -= period_x * np.floor(e[:, 0] / period_x + 0.5)
+        if period_y:
+            e[:, 1] -= period_y * np.floor(e[:, 1] / period_y + 0.5)
         d = np.sqrt((e ** 2).sum(axis=1))
         cut = radius[i] + radius[idx[a + 1:]] + skin
         for j in idx[a + 1:][d < cut]:

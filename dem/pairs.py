@@ -31,7 +31,7 @@ def release_pair(hist, force, torque, rtorque, rhist, p, rolling):
 
 
 @njit(cache=True, parallel=True)
-def pair_forces(grains, pairs, law, dt_hist, dt_step, chunk_ovl, period_x):
+def pair_forces(grains, pairs, law, dt_hist, dt_step, chunk_ovl, period):
     """Force of every listed pair of :class:`dem.records.Pairs` on its first grain.
 
     ``pairs.force[p]`` is the force on ``pairs.i[p]`` (on ``pairs.j[p]`` its negative);
@@ -44,9 +44,11 @@ def pair_forces(grains, pairs, law, dt_hist, dt_step, chunk_ovl, period_x):
 
     ``dt_hist`` (s): the springs' increment time (0: evaluate without stepping); ``dt_step`` (s): the
     integration step (type A's cap). ``chunk_ovl[c]`` ← the largest overlap / smaller diameter of
-    pair chunk c. ``period_x`` > 0: periodic along x, the branch vector by minimum image
-    (dx − L·⌊dx / L + ½⌋), as :func:`dem.neighbours.build_pairs` found the pair.
+    pair chunk c. ``period`` = (L_x, L_y) (:class:`dem.records.Step`'s period_x, period_y): an L > 0
+    makes that axis periodic, the branch vector by minimum image (dx − L·⌊dx / L + ½⌋), as
+    :func:`dem.neighbours.build_pairs` found the pair; 0: not periodic.
     """
+    period_x, period_y = period
     pos, vel, omega, radius, mass, mat = grains.pos, grains.vel, grains.omega, grains.radius, grains.mass, grains.mat
     # the arrays written inside the parallel loop are bound here (dem.records: writes through a field are lost there)
     pi, pj, hist, rhist = pairs.i, pairs.j, pairs.hist, pairs.rhist
@@ -64,10 +66,13 @@ def pair_forces(grains, pairs, law, dt_hist, dt_step, chunk_ovl, period_x):
             dx = pos[j, 0] - pos[i, 0]
             if period_x > 0.0:
                 dx -= period_x * math.floor(dx / period_x + 0.5)
+            dy = pos[j, 1] - pos[i, 1]
+            if period_y > 0.0:
+                dy -= period_y * math.floor(dy / period_y + 0.5)
             ri = radius[i]
             rj = radius[j]
             rs = ri + rj
-            hit, delta, _, n = sphere_sphere(dx, pos[j, 1] - pos[i, 1], pos[j, 2] - pos[i, 2], rs)
+            hit, delta, _, n = sphere_sphere(dx, dy, pos[j, 2] - pos[i, 2], rs)
             if not hit:
                 release_pair(hist, pforce, ptorque, prtorque, rhist, p, rmodel)
                 continue

@@ -175,6 +175,7 @@ class Step(NamedTuple):
     half_skin: float     # m: rebuild when a grain moved further since the last build
     ovl_bound: float     # overlap / d that stops the run
     period_x: float      # m, periodic length along x (0: not periodic)
+    period_y: float      # m, periodic length along y (0: not periodic)
     any_moving: bool     # some primitive moves (poses updated every step)
     gravity: np.ndarray  # (3,) m/s²
 

@@ -28,7 +28,7 @@ def advance(nsteps, drifted, t0, grains, pairs, walls, motion, law, sums, step):
     NEED_REBUILD the next step is drifted and awaits its forces: rebuild, then call again with
     ``drifted=True``. With DONE velocities are at full steps and forces current. Moving primitives
     take their pose at each step's force time t0 + (k + 1) dt (:func:`dem.bodies.update_poses`).
-    ``step`` (:class:`dem.records.Step`): dt, half skin, overlap bound, periodic length, gravity.
+    ``step`` (:class:`dem.records.Step`): dt, half skin, overlap bound, periodic lengths, gravity.
     """
     dt = step.dt
     if not drifted:
@@ -44,7 +44,7 @@ def advance(nsteps, drifted, t0, grains, pairs, walls, motion, law, sums, step):
         if step.any_moving:
             update_poses(t0 + (k + 1) * dt, motion, walls)
         if pairs.i.shape[0] > 0:
-            pair_forces(grains, pairs, law, dt, dt, sums.chunk_ovl, step.period_x)
+            pair_forces(grains, pairs, law, dt, dt, sums.chunk_ovl, (step.period_x, step.period_y))
             for c in range(sums.chunk_ovl.shape[0]):
                 if sums.chunk_ovl[c] > omax:
                     omax = sums.chunk_ovl[c]

@@ -99,7 +99,7 @@ class System:
     def __init__(self, pos, radius, *, density, walls, gravity, dt, skin, kn=None, ks=None, beta=None, mu=None,
                  cpar=None, mat=None, vel=None, omega=None, lock_rotation=False, pressure_wall=None, nbins=0,
                  bounds=None, nchunk=None, health=None, rolling_friction=0.0, fixed=None, history=None,
-                 periodic_x=None, rolling_model="none", rolling_damping=0.0, contact_model="linear"):
+                 periodic_x=None, rolling_model="none", rolling_damping=0.0, contact_model="linear", periodic_y=None):
         """Contact parameters: either ``kn, ks, beta, mu`` (one stiffness-form material) or
         ``cpar``: :func:`cases.derived.contact_parameters`' named (M, M) arrays (kn_c, kn_m, ks_c,
         ks_m, gn, gt, mu) per pair of grain materials, or the same stacked in that order into one
@@ -108,7 +108,8 @@ class System:
         re-enters the other (wrapped at each neighbour rebuild; between rebuilds it may lie up to
         skin/2 outside), pairs act across the seam by minimum image, and contacts keep their
         springs (pairs are keyed by grain index, not position). Walls must be invariant along x
-        (planes with n·x̂ = 0: the caller's check); ``bounds`` then limit y and z only.
+        (n·x̂ = 0: the caller's check); ``bounds`` then limit y and z only. ``periodic_y = (y0, L)``: the same
+        along y. Pairs of two ``fixed`` grains are not listed (their force acts on nothing).
 
         ``contact_model``: "linear" or "hertz_mindlin" (then ``cpar`` rows 0 and 2 hold (4/3) E* and
         8 G*, Pa, and rows 4, 5 the Tsuji dashpot factors: :func:`cases.derived.contact_parameters`).
@@ -197,10 +198,11 @@ class System:
         self.nbins = int(nbins)
         self.pwall = -1 if pressure_wall is None else int(pressure_wall)
         self.bounds = bounds
-        self.period = None if periodic_x is None else (float(periodic_x[0]), float(periodic_x[1]))
-        self.period_x = 0.0 if self.period is None else self.period[1]
-        if self.period is not None and not self.period[1] > 0:
-            raise ValueError(f"periodic_x length must be > 0, got {self.period[1]!r}")
+        self.period, self.period_y_of = ((None if p is None else (float(p[0]), float(p[1]))) for p in (periodic_x, periodic_y))
+        self.period_x, self.period_y = (0.0 if p is None else p[1] for p in (self.period, self.period_y_of))
+        if any(p is not None and not p[1] > 0 for p in (self.period, self.period_y_of)):
+            raise ValueError(f"periodic lengths must be > 0, got periodic_x={periodic_x!r}, periodic_y={periodic_y!r}")
+        self._exclude = None if fixed is None or not fixed.any() else fixed
         self.health = health or Health()
         self._set_wall_arrays()
         self._pforce = np.zeros((0, 3))
@@ -255,7 +257,7 @@ class System:
         sums = Sums(s.wall_acc, s.wall_tacc, s.wall_pacc, s.p_acc, self.pwall, self.nbins, self._chunk_disp,
                     self._chunk_ovl, self._wall_ovl)
         step = Step(self.dt, 0.5 * self.skin, float(self.health.max_overlap_fraction), self.period_x,
-                    self.any_moving, s.gravity)
+                    self.period_y, self.any_moving, s.gravity)
         return s.grains(), pr, prim, sums, step
 
     # ------------------------------------------------------------ set-up
@@ -334,18 +336,19 @@ class System:
 
     def active_mass(self):
         """Mass of the active, movable grains, kg."""
-        s = self.state
-        a = s.active & (s.inv_mass > 0)
-        return float(s.mass[a].sum())
+        return float(self.state.mass[self.state.active & (self.state.inv_mass > 0)].sum())
 
     def contacts_per_particle(self):
-        """Mean number of particle-particle contacts per active particle (2 × contacts / N)."""
+        """Mean number of particle-particle contacts per active particle (2 × contacts / N; minimum image
+        along periodic axes)."""
         s = self.state
         i, j = s.pair_i, s.pair_j
         d = s.pos[j] - s.pos[i]
+        for k, L in ((0, self.period_x), (1, self.period_y)):
+            if L:
+                d[:, k] -= L * np.floor(d[:, k] / L + 0.5)
         touching = np.einsum("ij,ij->i", d, d) < (s.radius[i] + s.radius[j]) ** 2
-        na = max(1, int(s.active.sum()))
-        return 2.0 * float(touching.sum()) / na
+        return 2.0 * float(touching.sum()) / max(1, int(s.active.sum()))
 
     def nbytes(self):
         """Bytes held by the loop state (arrays), for the memory-per-particle figure."""
@@ -359,9 +362,8 @@ class System:
         if self.bounds is None:
             return 0
         s = self.state
-        lo, hi = self.bounds
-        p = s.pos
-        ax = slice(1, 3) if self.period is not None else slice(0, 3)     # periodic x: no bound along x
+        (lo, hi), p = self.bounds, s.pos
+        ax = [k for k, per in ((0, self.period), (1, self.period_y_of), (2, None)) if per is None]  # none along periodic axes
         out = s.active & (np.any(p[:, ax] < np.asarray(lo)[ax], axis=1) | np.any(p[:, ax] > np.asarray(hi)[ax], axis=1)
                           | ~np.isfinite(p).all(axis=1))
         k = int(out.sum())
@@ -383,11 +385,12 @@ class System:
         self.remove_outside()
         if not np.isfinite(s.pos[s.active]).all():
             raise DemBlowUp(f"non-finite particle position at t = {self.time:.6g} s (step {self.steps})")
-        if self.period is not None:     # back into [x0, x0 + L): the same grain, the same pairs and springs
-            x0, L = self.period
-            s.pos[:, 0] = x0 + np.mod(s.pos[:, 0] - x0, L)
+        for k, per in ((0, self.period), (1, self.period_y_of)):   # back into [x0, x0 + L): same grain, pairs, springs
+            if per is not None:
+                s.pos[:, k] = per[0] + np.mod(s.pos[:, k] - per[0], per[1])
         pstart, pair_i, pair_j, gstart, gidx = neighbours.build_pairs(s.pos, s.radius, s.active, self.skin,
-                                                                      period=self.period)
+                                                                      period=self.period, period_y=self.period_y_of,
+                                                                      exclude=self._exclude)
         hist = np.zeros((pair_i.shape[0], 3))
         if s.hist.shape[0]:
             neighbours.carry_history(s.pstart, s.pair_j, s.hist, pstart, pair_j, hist)
@@ -400,8 +403,7 @@ class System:
         self._gstart, self._gidx = gstart, gidx
         npair = pair_i.shape[0]
         if self._pforce.shape[0] != npair:
-            self._pforce = np.zeros((npair, 3))
-            self._ptorque = np.zeros((npair, 3))
+            self._pforce, self._ptorque = np.zeros((npair, 3)), np.zeros((npair, 3))
         if self.rmodel and self._prtorque.shape[0] != npair:
             self._prtorque = np.zeros((npair, 3))
         s.pos_build[:] = s.pos
@@ -416,7 +418,7 @@ class System:
         g, pr, prim, sums, step = self.records()
         ovl_p = 0.0
         if pr.i.shape[0]:
-            pairs.pair_forces(g, pr, self.law, dt_hist, self.dt, self._chunk_ovl, self.period_x)
+            pairs.pair_forces(g, pr, self.law, dt_hist, self.dt, self._chunk_ovl, (self.period_x, self.period_y))
             ovl_p = self._chunk_ovl.max()
         accumulate.gather(g, pr, prim, self.law, sums, step.gravity, dt_hist, acc_weight, self.dt,
                           accumulate.FORCES_ONLY)
