@@ -169,9 +169,10 @@ def _chute_checks(file, c: Case):
         if getattr(g, k) is not None:
             raise CaseError(file, f"geometry.{k}", list(getattr(g, k)), "given, but geometry.kind = 'chute' "
                             "(the chute's domain follows from its geometry)")
-    if g.periodic_x:
-        raise CaseError(file, "geometry.periodic_x", True, "periodic boundaries are for geometry.kind = 'bodies' "
-                        "(a chute has a back wall and an end)")
+    for k in ("periodic_x", "periodic_y"):
+        if getattr(g, k):
+            raise CaseError(file, f"geometry.{k}", True, "periodic boundaries are for geometry.kind = 'bodies' "
+                            "(a chute has a back wall and an end)")
     if c.bodies:
         raise CaseError(file, "bodies", NO_VALUE, "bodies beside the chute are not supported yet: use "
                         "geometry.kind = 'bodies'")
@@ -288,11 +289,13 @@ def _bodies_checks(file, c: Case):
         raise CaseError(file, "geometry.inclination_deg", g.inclination_deg, "in a bodies case it tilts gravity for "
                         "an inclined periodic flow (the base plane z = 0 becomes the incline): needs "
                         "geometry.periodic_x = true")
-    if g.periodic_x:
+    for ax, k in ((0, "periodic_x"), (1, "periodic_y")):
+        if not getattr(g, k):
+            continue
         for i, b in enumerate(c.bodies):
-            if b.kind != "plane" or abs(b.normal[0]) > 1e-12 * _norm(b.normal):
-                raise CaseError(file, f"bodies[{i}]", b.name, "geometry.periodic_x needs every body to be a plane "
-                                f"whose normal has no x component (this is a {b.kind}"
+            if b.kind != "plane" or abs(b.normal[ax]) > 1e-12 * _norm(b.normal):
+                raise CaseError(file, f"bodies[{i}]", b.name, f"geometry.{k} needs every body to be a plane "
+                                f"whose normal has no {'xy'[ax]} component (this is a {b.kind}"
                                 + (f" with normal {list(b.normal)}" if b.kind == "plane" else "") + ")")
     if len(c.bodies) > MAX_BODIES:
         raise CaseError(file, "bodies", NO_VALUE, f"{len(c.bodies)} bodies; at most {MAX_BODIES} are allowed")

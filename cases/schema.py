@@ -58,6 +58,7 @@ HASH_NEUTRAL = {
     ("geometry", "domain_lo_m"): None,
     ("geometry", "domain_hi_m"): None,
     ("geometry", "periodic_x"): False,
+    ("geometry", "periodic_y"): False,
     ("contact", "contact_time_s"): None,
     ("continuum", "model"): "mohr_coulomb",
     ("continuum", "mu_s"): None,

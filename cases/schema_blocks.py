@@ -76,6 +76,9 @@ class Geometry:
     periodic_x: bool = spec("1", "bodies, DEM: periodic along x over [domain_lo_m.x, domain_hi_m.x) (a grain "
                             "leaving one side re-enters the other with its contacts); every body a plane "
                             "with normal·x = 0", default=False)
+    periodic_y: bool = spec("1", "bodies, DEM: periodic along y over [domain_lo_m.y, domain_hi_m.y), as periodic_x "
+                            "(with both, a doubly periodic layer); every body a plane with normal·y = 0",
+                            default=False)
 
     @property
     def is_chute(self) -> bool:

@@ -65,12 +65,12 @@ def validate(case):
             if v < dt:
                 return (f"output.{k}", v, f"must not be shorter than the DEM time step ({dt:.4g} s)")
     g = case.geometry
-    if g.periodic_x:
+    for ax, on in ((0, g.periodic_x), (1, g.periodic_y)):
         lo, hi = g.domain_lo_m, g.domain_hi_m
         cut = 3.0 * case.material.d_max_m * (1.0 + nd.skin_fraction)
-        if not hi[0] - lo[0] >= cut:
-            return ("geometry.domain_hi_m", list(hi), f"the periodic length along x, {hi[0] - lo[0]:g} m, must hold "
-                    f"3 neighbour cells: at least {cut:.4g} m (3 × (d_max + skin))")
+        if on and not hi[ax] - lo[ax] >= cut:
+            return ("geometry.domain_hi_m", list(hi), f"the periodic length along {'xy'[ax]}, {hi[ax] - lo[ax]:g} m, "
+                    f"must hold 3 neighbour cells: at least {cut:.4g} m (3 × (d_max + skin))")
     return None
 
 

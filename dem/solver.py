@@ -126,15 +126,16 @@ def _system(case, pos, radius, walls, gravity, dt, vel=None, omega=None, fixed=N
                   # the rolling dashpot exists only in the elastic_plastic model (the schema requires it there)
                   rolling_damping=c.rolling_damping if c.rolling_model == "elastic_plastic" else 0.0,
                   contact_model=c.model,
-                  fixed=fixed, history=history, periodic_x=periodic_x(case))
+                  fixed=fixed, history=history, periodic_x=periodic_x(case), periodic_y=periodic_x(case, 1))
 
 
-def periodic_x(case):
-    """(x0, L) of a bodies case periodic along x (geometry.periodic_x), else None."""
+def periodic_x(case, axis=0):
+    """(x0, L) of a bodies case periodic along x (geometry.periodic_x), else None; ``axis`` 1: along y
+    (geometry.periodic_y)."""
     g = case.geometry
-    if g.is_chute or not g.periodic_x:
+    if g.is_chute or not (g.periodic_x, g.periodic_y)[axis]:
         return None
-    return float(g.domain_lo_m[0]), float(g.domain_hi_m[0] - g.domain_lo_m[0])
+    return float(g.domain_lo_m[axis]), float(g.domain_hi_m[axis] - g.domain_lo_m[axis])
 
 
 def _cpar(case):

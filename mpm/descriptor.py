@@ -70,9 +70,10 @@ def validate(case):
     if n.slice_width_m is not None and g.is_chute and n.slice_width_m > g.chute_width_m:
         return ("numerics.mpm.slice_width_m", n.slice_width_m,
                 f"must not exceed geometry.chute_width_m = {g.chute_width_m}")
-    if g.periodic_x:
-        return ("geometry.periodic_x", True, "the MPM model has no periodic boundaries: set run.solvers = ['dem'] "
-                "(and say why in run.solver_notes)")
+    for k in ("periodic_x", "periodic_y"):
+        if getattr(g, k):
+            return (f"geometry.{k}", True, "the MPM model has no periodic boundaries: set run.solvers = ['dem'] "
+                    "(and say why in run.solver_notes)")
     if n.dt_s is not None:
         for k in ("timeseries_interval_s", "snapshot_interval_s"):
             v = getattr(case.output, k)

@@ -258,7 +258,8 @@ def test_physics_never_silently_defaulted():
     # value defaults that are not physics: a case without geometry.kind is a chute (every case before bodies),
     # one pressure bin, both solvers, one sphere pair, no colours, no periodic boundary unless asked for
     valued = {("geometry", "kind"), ("output", "wall_pressure_bins"), ("run", "solvers"), ("run", "solver_notes"),
-              ("preparation", "pairs"), ("preparation", "colour_axis"), ("geometry", "periodic_x")}
+              ("preparation", "pairs"), ("preparation", "colour_axis"), ("geometry", "periodic_x"),
+              ("geometry", "periodic_y")}
     for key in conditional:
         f = {f.name: f for f in dataclasses.fields(BLOCKS[key[0]])}[key[1]]
         assert f.default is None, key
