@@ -164,9 +164,10 @@ def generate(seed: int = 0, lx: float = 40.0, ly: float = 20.0, base_nx: int = 3
                     params=params, vel=vel)
 
 
-def tiny(seed: int = 0) -> Workload:
-    """A small workload of the same character (for tests): 8 × 4 base area, 24 base spheres, 160 flowing."""
-    return generate(seed=seed, lx=8.0, ly=4.0, base_nx=8, base_ny=4, nx=7, ny=3, n_flow=160)
+def tiny(seed: int = 0, surface_velocity: float = 0.0) -> Workload:
+    """A small workload of the same character (for tests): 8 × 4 base area, 32 base spheres, 160 flowing."""
+    return generate(seed=seed, lx=8.0, ly=4.0, base_nx=8, base_ny=4, nx=7, ny=3, n_flow=160,
+                    surface_velocity=surface_velocity)
 
 
 # ---------------------------------------------------------------- LAMMPS input
@@ -496,7 +497,7 @@ def main(argv=None) -> int:
         print(res["version"])
         _report(res, 0, a.ke_from, a.ke_to)
         return 0
-    w = tiny(a.seed) if a.tiny else generate(seed=a.seed, surface_velocity=a.surface_velocity)
+    w = tiny(a.seed, a.surface_velocity) if a.tiny else generate(seed=a.seed, surface_velocity=a.surface_velocity)
     paths = write_lammps(w, a.folder, a.steps, a.thermo, limit_damping=a.limit_damping)
     print(f"workload: {w.n} spheres ({w.n_flow} flowing, {int(w.frozen.sum())} frozen base), box "
           f"{w.box_hi[0]:g} × {w.box_hi[1]:g}, segments {a.steps}; wrote {paths['data']} and {paths['input']}")

@@ -7,7 +7,7 @@
     granbench status [CASE…]             done / stale / missing / failed / running targets
     granbench clean CASE… [--solver …]   remove a target's outputs
     granbench sweep CASE --grid K=a,b …  parameter sweep (granbench sweep --help)
-    granbench bench dem-bed|dem-chute|mpm-collapse …
+    granbench bench dem-bed|dem-chute|dem-lammps-chute|mpm-collapse …
     granbench report CASE… [--out reports/]
     granbench show-result RESULT.h5      what made a result: case, solver, dt, library versions, CPU
     granbench export RESULT.h5           XDMF beside the file for ParaView (--csv: the import format)
@@ -283,6 +283,7 @@ def cmd_clean(a) -> int:
 
 BENCHES = {"dem-bed": "DEM: stepping a settled bed of N polydisperse spheres",
            "dem-chute": "DEM: the flow phase of a library chute case, neighbour rebuilds included",
+           "dem-lammps-chute": "DEM: LAMMPS's granular chute benchmark (32 000 spheres, periodic x and y)",
            "mpm-collapse": "MPM: granular column collapse"}
 
 
@@ -292,6 +293,8 @@ def cmd_bench(a, rest) -> int:
             from granbench.benchmarks import dem_bed as bench
         elif a.name == "dem-chute":
             from granbench.benchmarks import dem_chute as bench
+        elif a.name == "dem-lammps-chute":
+            from granbench.benchmarks import dem_lammps_chute as bench
         else:
             from granbench.benchmarks import mpm_collapse as bench
     except ModuleNotFoundError as e:
