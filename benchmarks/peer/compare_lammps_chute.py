@@ -66,6 +66,7 @@ def compare(startup=20000, steps=5000, repeat=3, threads=1, ranks=1, thermo=500,
     ours = run_bench(startup, steps, threads, repeat, seconds, thermo, workload=w, log=log)
     load.append(os.getloadavg()[0])
     out = {"lammps": lmp, "granbench": {k: v for k, v in ours.items() if k != "windows"}, "load_avg_1min": load,
+           "granbench_window_rates": [x["rate"] for x in ours["windows"]],
            "cpus": os.cpu_count()}
     if "skipped" not in lmp:
         out["ratio"] = ours["particle_steps_per_s"] / lmp["rate"]
