@@ -68,6 +68,10 @@ def compare(startup=20000, steps=5000, repeat=3, threads=1, ranks=1, thermo=500,
     out = {"lammps": lmp, "granbench": {k: v for k, v in ours.items() if k != "windows"}, "load_avg_1min": load,
            "granbench_window_rates": [x["rate"] for x in ours["windows"]],
            "cpus": os.cpu_count()}
+    want = (int(startup), int(startup) + int(repeat) * int(steps))
+    if tuple(ours["ke_window_steps"]) != want:        # a window shorter than --seconds was grown (harness.window)
+        log(f"note: our windows ran steps {ours['ke_window_steps'][0]}–{ours['ke_window_steps'][1]}, LAMMPS's "
+            f"{want[0]}–{want[1]}: the KE windows differ (raise --steps or lower --seconds)")
     if "skipped" not in lmp:
         out["ratio"] = ours["particle_steps_per_s"] / lmp["rate"]
         out["ke_rel_diff"] = ours["ke_sphere_window"] / lmp["ke_sphere_window"] - 1.0
