@@ -11,6 +11,8 @@ except the MPM thread-count check at the end.
 from __future__ import annotations
 
 import re
+import subprocess
+import sys
 import tracemalloc
 from pathlib import Path
 
@@ -253,15 +255,24 @@ def test_unreadable_case_file_in_a_subprocess(tmp_path):
 
 
 # ------------------------------------------------------------------ item 15: bounded text
-def test_50_MB_description_refused_fast(capsys, tmp_path):
+def test_50_MB_description_refused_fast(tmp_path):
+    """Read once, refused with the key and the length, the value shown cut; a few copies of the 50 MB
+    text at most: the peak resident memory of the process that reads it stays below 1 GB (248 MiB
+    measured, most of it the interpreter and its imports). Measured
+    in a child process (its own ru_maxrss: the interpreter, numpy and the copies), not with
+    tracemalloc in this one, which made tomllib's parse 16× slower (45 s against 2.8 s)."""
     p = _case_file(tmp_path, re.sub(r'^description = ".*"$', 'description = "' + "x" * 50_000_000 + '"', BASE,
                                     count=1, flags=re.M))
-    tracemalloc.start()   # read once, refused: a few copies of the 50 MB text at most (no timing asserted)
-    err = _refused(capsys, ["show", p], f"{p}: key 'description' = 'xxx", "(50000000 characters)",
-                   f"too long: a string may have at most {MAX_DESCRIPTION_CHARS:,} characters")
-    peak = tracemalloc.get_traced_memory()[1]
-    tracemalloc.stop()
-    assert peak < 1e9, f"{peak / 1e6:.0f} MB allocated before the refusal"   # 200 MB measured
+    code = ("import resource, sys\nfrom granbench.cli.main import main\nrc = main(['show', sys.argv[1]])\n"
+            "print('RESULT', rc, resource.getrusage(resource.RUSAGE_SELF).ru_maxrss)")
+    out = subprocess.run([sys.executable, "-c", code, str(p)], capture_output=True, text=True, timeout=600)
+    _, rc, rss_kib = out.stdout.strip().splitlines()[-1].split()
+    err = out.stderr
+    assert int(rc) == 2 and err.startswith("error: ") and "Traceback" not in err, (rc, err)
+    for needle in (f"{p}: key 'description' = 'xxx", "(50000000 characters)",
+                   f"too long: a string may have at most {MAX_DESCRIPTION_CHARS:,} characters"):
+        assert needle in err, f"{needle!r} not in {err!r}"
+    assert int(rss_kib) * 1024 < 1e9, f"peak RSS {int(rss_kib) / 1024:.0f} MiB"
     assert len(err) < 500  # the value is shown cut
 
 
